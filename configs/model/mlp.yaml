@@ -1,0 +1,4 @@
+# separate actor and critic MLPs
+actor_hidden: [64, 64]
+critic_hidden: [64, 64]
+activation: tanh

@@ -1,0 +1,64 @@
+"""Checkpoints: everything needed to continue a run, written atomically.
+
+A checkpoint is a ``torch.save`` dict with ``format``, ``config`` (the resolved config as plain
+data), ``model``, ``optimizer``, ``value_norm``, ``iteration``, ``global_step``, ``rng`` and
+``progress`` (evaluation history, best and reached), so a tool can read it without knowing how
+the run was made.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from ppo_cli.errors import ConfigError
+
+FORMAT = "ppo_cli.checkpoint/1"
+
+
+def rng_state() -> dict[str, Any]:
+    return {
+        "python": random.getstate(),
+        "numpy": np.random.get_state(),
+        "torch": torch.get_rng_state(),
+    }
+
+
+def set_rng_state(state: dict[str, Any]) -> None:
+    random.setstate(state["python"])
+    np.random.set_state(state["numpy"])
+    torch.set_rng_state(state["torch"])
+
+
+def save(path: Path, payload: dict[str, Any]) -> None:
+    """Write to a temp file in the same folder, fsync, then rename over ``path``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            torch.save({"format": FORMAT, **payload}, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def load(path: Path) -> dict[str, Any]:
+    """Load a checkpoint; ConfigError naming the file when it is missing or unreadable."""
+    if not path.is_file():
+        raise ConfigError(f"resume: no checkpoint at {path}")
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as e:  # a torn or foreign file: any unpickling error
+        raise ConfigError(f"resume: cannot read checkpoint {path} ({type(e).__name__})") from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise ConfigError(f"resume: {path} is not a ppo_cli checkpoint")
+    return data

@@ -1,0 +1,264 @@
+"""Typed run configuration.
+
+Hydra composes the YAML in ``configs/``; :func:`from_omegaconf` checks it against these
+dataclasses once (unknown keys and wrong types fail there) and :func:`validate` checks the
+values. Below the CLI, code sees only these dataclasses, never a ``DictConfig``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from ppo_cli.errors import ConfigError
+
+
+@dataclass
+class EnvConfig:
+    # preset name, written into summary.json
+    name: str = "cartpole"
+    # "gymnasium" or "pettingzoo"
+    family: str = "gymnasium"
+    # gymnasium: a registered id ("CartPole-v1") or a class path ("pkg.module:MyEnv");
+    # pettingzoo: a module with parallel_env()/env() ("mpe2.simple_spread_v3") or a
+    # "pkg.module:factory" returning a ParallelEnv
+    id: str = "CartPole-v1"
+    # passed to the env constructor
+    kwargs: dict[str, Any] = field(default_factory=dict)
+    # episode step limit added on top of the env's own (gymnasium TimeLimit); null = env's own
+    max_episode_steps: int | None = None
+    # parallel env copies for training rollouts
+    num_envs: int = 4
+    # "sync" (all copies in this process) or "subprocess" (copies split over worker processes)
+    vectorization: str = "sync"
+    # worker processes for vectorization=subprocess; null = one per CPU core
+    num_workers: int | None = None
+    # global state for a centralised critic: "auto" (env.state() where the env has one, else
+    # the concatenation of all agents' observations), "env" (env.state(), required) or "concat"
+    state: str = "auto"
+
+
+@dataclass
+class AlgoConfig:
+    # preset name, written into summary.json
+    name: str = "ppo"
+    # Adam learning rate
+    lr: float = 2.5e-4
+    # anneal the learning rate linearly to 0 over training
+    anneal_lr: bool = True
+    # Adam epsilon
+    adam_eps: float = 1e-5
+    # env steps per env copy per rollout; batch = num_envs * num_steps env steps
+    num_steps: int = 128
+    # discount factor
+    gamma: float = 0.99
+    # GAE lambda
+    gae_lambda: float = 0.95
+    # minibatches per epoch; must divide num_envs * num_steps
+    num_minibatches: int = 4
+    # passes over each rollout
+    update_epochs: int = 4
+    # normalize advantages per minibatch
+    norm_adv: bool = True
+    # PPO surrogate clipping epsilon; null = no clipping (vanilla policy gradient, as in A2C)
+    clip_coef: float | None = 0.2
+    # anneal clip_coef linearly to 0 with training progress (rl-baselines3-zoo's "lin_0.2")
+    anneal_clip: bool = False
+    # clip the value loss around the old values with clip_coef (as in the PPO paper's code)
+    clip_vloss: bool = False
+    # entropy bonus coefficient
+    ent_coef: float = 0.0
+    # value loss coefficient
+    vf_coef: float = 0.5
+    # global gradient-norm clipping
+    max_grad_norm: float = 0.5
+    # stop the epochs of an update once a minibatch's approx KL exceeds this; null = never
+    target_kl: float | None = None
+    # what the critic reads: "local" (each agent's observation: PPO, IPPO) or "global"
+    # (the global state: MAPPO)
+    critic: str = "local"
+    # append a one-hot agent id to actor and critic inputs (shared networks)
+    agent_id: bool = False
+    # running mean/std normalization of value targets (official MAPPO's ValueNorm)
+    value_norm: bool = False
+    # reward each agent trains on: "individual", or the team reward "sum" / "mean" over agents
+    reward: str = "individual"
+    # one network for all agents; per-group and per-agent networks are not supported yet
+    parameter_sharing: str = "all"
+
+
+@dataclass
+class ModelConfig:
+    # hidden layer sizes of the actor MLP
+    actor_hidden: list[int] = field(default_factory=lambda: [64, 64])
+    # hidden layer sizes of the critic MLP (a separate network from the actor)
+    critic_hidden: list[int] = field(default_factory=lambda: [64, 64])
+    # "tanh" or "relu"
+    activation: str = "tanh"
+
+
+@dataclass
+class EvalConfig:
+    # evaluate every this many iterations (0 = only the final evaluation)
+    every: int = 10
+    # episodes per periodic evaluation
+    episodes: int = 10
+    # episodes of the final evaluation (and of the random-policy baseline)
+    final_episodes: int = 100
+    # greedy actions (argmax / mean) instead of sampling
+    deterministic: bool = True
+    # env copies stepped side by side during evaluation
+    num_envs: int = 10
+    # episode j of an evaluation (and of the random baseline) is reset with seed + j
+    seed: int = 0
+    # return (summed over agents) that counts as solved; summary.json's "reached" is the first
+    # env step at which a periodic evaluation met it; null = not tracked
+    target_return: float | None = None
+
+
+@dataclass
+class CheckpointConfig:
+    # write checkpoints/iter_<n>.pt every this many iterations (0 = only last and best)
+    every: int = 50
+
+
+@dataclass
+class TrainConfig:
+    env: EnvConfig = field(default_factory=EnvConfig)
+    algo: AlgoConfig = field(default_factory=AlgoConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
+    seed: int = 1
+    # env steps to train for (summed over env copies; one step of a multi-agent env counts once)
+    total_timesteps: int = 100_000
+    # "auto" (cuda when available), "cpu" or "cuda"
+    device: str = "auto"
+    # torch intra-op threads; 1 is fastest for small MLPs on a CPU
+    torch_threads: int = 1
+    # show a progress bar
+    progress: bool = True
+    # a run directory to continue (its checkpoints/last.pt); the run's own config is used
+    resume: str | None = None
+
+    @property
+    def batch_size(self) -> int:
+        """Env steps per rollout (each holds one row per agent)."""
+        return self.env.num_envs * self.algo.num_steps
+
+    @property
+    def minibatch_size(self) -> int:
+        return self.batch_size // self.algo.num_minibatches
+
+    @property
+    def num_iterations(self) -> int:
+        return self.total_timesteps // self.batch_size
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+CHOICES: dict[str, tuple[str, ...]] = {
+    "env.family": ("gymnasium", "pettingzoo"),
+    "env.vectorization": ("sync", "subprocess"),
+    "env.state": ("auto", "env", "concat"),
+    "algo.critic": ("local", "global"),
+    "algo.reward": ("individual", "sum", "mean"),
+    "algo.parameter_sharing": ("all",),
+    "model.activation": ("tanh", "relu"),
+    "device": ("auto", "cpu", "cuda"),
+}
+
+POSITIVE: tuple[str, ...] = (
+    "env.num_envs",
+    "algo.lr",
+    "algo.num_steps",
+    "algo.num_minibatches",
+    "algo.update_epochs",
+    "algo.adam_eps",
+    "algo.max_grad_norm",
+    "eval.episodes",
+    "eval.final_episodes",
+    "eval.num_envs",
+    "total_timesteps",
+    "torch_threads",
+)
+
+
+def _get(cfg: TrainConfig, key: str) -> Any:
+    value: Any = cfg
+    for part in key.split("."):
+        value = getattr(value, part)
+    return value
+
+
+def validate(cfg: TrainConfig) -> TrainConfig:
+    """Raise :class:`ConfigError` naming the first bad key and value."""
+    for key, allowed in CHOICES.items():
+        value = _get(cfg, key)
+        if value not in allowed:
+            raise ConfigError(f"{key}={value!r}: must be one of {', '.join(allowed)}")
+    for key in POSITIVE:
+        value = _get(cfg, key)
+        if not value > 0:
+            raise ConfigError(f"{key}={value!r}: must be positive")
+    a = cfg.algo
+    for key in ("gamma", "gae_lambda"):
+        value = getattr(a, key)
+        if not 0.0 <= value <= 1.0:
+            raise ConfigError(f"algo.{key}={value!r}: must be in [0, 1]")
+    for key in ("clip_coef", "target_kl"):
+        value = getattr(a, key)
+        if value is not None and not value > 0:
+            raise ConfigError(f"algo.{key}={value!r}: must be positive or null")
+    for key in ("ent_coef", "vf_coef"):
+        value = getattr(a, key)
+        if value < 0:
+            raise ConfigError(f"algo.{key}={value!r}: must be non-negative")
+    if cfg.batch_size % a.num_minibatches != 0:
+        raise ConfigError(
+            f"algo.num_minibatches={a.num_minibatches}: must divide the batch "
+            f"env.num_envs * algo.num_steps = {cfg.batch_size}"
+        )
+    if cfg.num_iterations < 1:
+        raise ConfigError(
+            f"total_timesteps={cfg.total_timesteps}: smaller than one batch "
+            f"(env.num_envs * algo.num_steps = {cfg.batch_size})"
+        )
+    if a.clip_vloss and a.clip_coef is None:
+        raise ConfigError("algo.clip_vloss=true: needs algo.clip_coef to be set")
+    for key in ("eval.every", "checkpoint.every"):
+        if _get(cfg, key) < 0:
+            raise ConfigError(f"{key}={_get(cfg, key)!r}: must be non-negative")
+    if cfg.env.num_workers is not None and cfg.env.num_workers < 1:
+        raise ConfigError(f"env.num_workers={cfg.env.num_workers!r}: must be positive or null")
+    if cfg.env.max_episode_steps is not None and cfg.env.max_episode_steps < 1:
+        raise ConfigError(
+            f"env.max_episode_steps={cfg.env.max_episode_steps!r}: must be positive or null"
+        )
+    for key in ("model.actor_hidden", "model.critic_hidden"):
+        sizes = _get(cfg, key)
+        if not sizes or any(s < 1 for s in sizes):
+            raise ConfigError(f"{key}={list(sizes)!r}: must be a non-empty list of positive sizes")
+    if cfg.device == "cuda":
+        import torch
+
+        if not torch.cuda.is_available():
+            raise ConfigError("device='cuda': no CUDA device is available")
+    return cfg
+
+
+def from_omegaconf(cfg: DictConfig | dict[str, Any]) -> TrainConfig:
+    """Check a composed config against the schema and turn it into a :class:`TrainConfig`."""
+    try:
+        merged = OmegaConf.merge(OmegaConf.structured(TrainConfig), cfg)
+        obj = OmegaConf.to_object(merged)
+    except OmegaConfBaseException as e:
+        key = getattr(e, "full_key", None) or "config"
+        msg = str(e).splitlines()[0]
+        raise ConfigError(f"{key}: {msg}") from None
+    assert isinstance(obj, TrainConfig)
+    return validate(obj)

@@ -1,0 +1,84 @@
+"""The array interface every env adapter provides, for one env copy.
+
+A single-agent env is the one-agent case: every adapter returns per-agent arrays of shape
+``[A, ...]`` and a global state of shape ``[S]``. The vector wrappers in
+:mod:`ppo_cli.envs.vector` stack copies into ``[E, A, ...]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import gymnasium as gym
+import numpy as np
+
+from ppo_cli.errors import ConfigError
+
+
+@dataclass
+class Step:
+    """What one env copy returns from :meth:`AgentEnv.step`."""
+
+    obs: np.ndarray  # [A, D] float32, observation after the step (zeros for absent agents)
+    state: np.ndarray  # [S] float32
+    alive: np.ndarray  # [A] bool, agent present in the next observation
+    reward: np.ndarray  # [A] float32 (0 for agents that were not present)
+    terminated: np.ndarray  # [A] bool, agent's trajectory ended at a terminal state
+    truncated: np.ndarray  # [A] bool, agent's trajectory was cut off (bootstrap from obs)
+    done: bool  # the whole episode is over; the next call must be reset()
+
+
+class AgentEnv(Protocol):
+    """One env copy in array form."""
+
+    agents: list[str]
+    obs_dim: int
+    state_dim: int
+    observation_spaces: dict[str, gym.Space[Any]]
+    action_spaces: dict[str, gym.Space[Any]]
+    has_env_state: bool
+
+    def reset(self, seed: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return (obs [A, D], state [S], alive [A])."""
+        ...
+
+    def step(self, actions: np.ndarray) -> Step: ...
+
+    def close(self) -> None: ...
+
+
+SUPPORTED_OBS = "Box, Discrete, MultiDiscrete, MultiBinary and Dict/Tuple of these"
+SUPPORTED_ACTIONS = "Discrete"
+
+
+def check_obs_space(space: gym.Space[Any], where: str) -> int:
+    """Size of the flattened observation; a clear error for spaces that cannot be flattened."""
+    if isinstance(space, gym.spaces.Box) and len(space.shape) == 3 and space.dtype == np.uint8:
+        raise ConfigError(
+            f"{where}: image observation {space} is not supported (supported: {SUPPORTED_OBS})"
+        )
+    if isinstance(space, gym.spaces.Dict | gym.spaces.Tuple):
+        for sub in space.spaces.values() if isinstance(space, gym.spaces.Dict) else space.spaces:
+            check_obs_space(sub, where)
+    elif not isinstance(
+        space,
+        gym.spaces.Box | gym.spaces.Discrete | gym.spaces.MultiDiscrete | gym.spaces.MultiBinary,
+    ):
+        raise ConfigError(
+            f"{where}: observation space {space} is not supported (supported: {SUPPORTED_OBS})"
+        )
+    return int(gym.spaces.flatdim(space))
+
+
+def check_action_space(space: gym.Space[Any], where: str) -> None:
+    if not isinstance(space, gym.spaces.Discrete):
+        raise ConfigError(
+            f"{where}: action space {space} is not supported yet (supported: {SUPPORTED_ACTIONS})"
+        )
+
+
+def flatten_obs(space: gym.Space[Any], obs: Any) -> np.ndarray:
+    if isinstance(space, gym.spaces.Box):
+        return np.asarray(obs, dtype=np.float32).reshape(-1)
+    return np.asarray(gym.spaces.flatten(space, obs), dtype=np.float32)

@@ -1,0 +1,153 @@
+"""PettingZoo adapter: a ParallelEnv (or a parallelizable AEC env) in array form.
+
+Agents are ``env.possible_agents`` in a fixed order. An agent that is not in ``env.agents``
+(it left the episode, or has not joined yet) gets a zero observation, zero reward and
+``alive = False``, and the trainer masks it out of the loss.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+import numpy as np
+
+from ppo_cli.envs.base import Step, check_action_space, check_obs_space, flatten_obs
+from ppo_cli.envs.gymnasium_env import _import_attr
+from ppo_cli.errors import ConfigError
+
+
+def make_parallel(env_id: str, kwargs: dict[str, Any]) -> Any:
+    """Build a ParallelEnv from a module path (``mpe2.simple_spread_v3``) or a factory path."""
+    try:
+        from pettingzoo import AECEnv, ParallelEnv
+        from pettingzoo.utils.conversions import aec_to_parallel
+    except ImportError as e:
+        raise ConfigError(
+            f"env.family='pettingzoo': {e}; install the extra: pip install 'ppo_cli[pettingzoo]'"
+        ) from None
+
+    if ":" in env_id:
+        factory = _import_attr(env_id, "env.id")
+    else:
+        try:
+            module = importlib.import_module(env_id)
+        except ImportError as e:
+            raise ConfigError(f"env.id={env_id!r}: cannot import module ({e})") from None
+        factory = getattr(module, "parallel_env", None) or getattr(module, "env", None)
+        if factory is None:
+            raise ConfigError(
+                f"env.id={env_id!r}: not a PettingZoo env module (no parallel_env() or env())"
+            )
+    try:
+        env = factory(**kwargs)
+    except TypeError as e:
+        raise ConfigError(f"env.kwargs={kwargs!r}: rejected by {env_id} ({e})") from None
+    if isinstance(env, AECEnv) or (
+        not isinstance(env, ParallelEnv) and hasattr(env, "agent_iter")
+    ):
+        if not env.metadata.get("is_parallelizable", False):
+            raise ConfigError(
+                f"env.id={env_id!r}: an AEC env that PettingZoo cannot convert to the parallel "
+                "API (metadata is_parallelizable is not set)"
+            )
+        env = aec_to_parallel(env)
+    if not (isinstance(env, ParallelEnv) or hasattr(env, "possible_agents")):
+        raise ConfigError(f"env.id={env_id!r}: built {type(env).__name__}, not a PettingZoo env")
+    return env
+
+
+class PettingZooEnv:
+    """One PettingZoo env copy; all agents share observation and action spaces."""
+
+    def __init__(self, env_id: str, kwargs: dict[str, Any], state: str = "auto"):
+        self.env = make_parallel(env_id, kwargs)
+        self.agents = list(self.env.possible_agents)
+        self._index = {a: i for i, a in enumerate(self.agents)}
+        self.observation_spaces = {a: self.env.observation_space(a) for a in self.agents}
+        self.action_spaces = {a: self.env.action_space(a) for a in self.agents}
+        first = self.agents[0]
+        for a in self.agents:
+            where = f"env.id={env_id!r} agent {a!r}"
+            check_obs_space(self.observation_spaces[a], where)
+            check_action_space(self.action_spaces[a], where)
+            for kind, spaces in (("observation", self.observation_spaces),
+                                 ("action", self.action_spaces)):
+                if spaces[a] != spaces[first]:
+                    raise ConfigError(
+                        f"env.id={env_id!r}: agents {first!r} and {a!r} have different {kind} "
+                        f"spaces ({spaces[first]} vs {spaces[a]}); algo.parameter_sharing=all "
+                        "needs one space for all agents"
+                    )
+        self.obs_dim = check_obs_space(self.observation_spaces[first], env_id)
+        self.num_agents = len(self.agents)
+        self.has_env_state = self._probe_state()
+        if state == "env" and not self.has_env_state:
+            raise ConfigError(
+                f"env.state='env': {env_id} has no state(); use env.state=concat (the "
+                "concatenation of all agents' observations) or auto"
+            )
+        self._use_env_state = self.has_env_state and state != "concat"
+        if self._use_env_state:
+            self.state_dim = int(np.asarray(self.env.state()).size)
+        else:
+            self.state_dim = self.obs_dim * self.num_agents
+        self._live: list[str] = []
+
+    def _probe_state(self) -> bool:
+        self.env.reset(seed=0)
+        try:
+            np.asarray(self.env.state(), dtype=np.float32)
+        except (NotImplementedError, AttributeError):
+            return False
+        return True
+
+    def _arrays(
+        self, raw: dict[str, Any], keep: frozenset[str] = frozenset()
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Observations of live agents (and of ``keep``, truncated agents that just left)."""
+        obs = np.zeros((self.num_agents, self.obs_dim), dtype=np.float32)
+        alive = np.zeros(self.num_agents, dtype=bool)
+        for a in self.env.agents:
+            alive[self._index[a]] = True
+        for a, o in raw.items():
+            i = self._index[a]
+            if alive[i] or a in keep:
+                obs[i] = flatten_obs(self.observation_spaces[a], o)
+        if self._use_env_state:
+            state = np.asarray(self.env.state(), dtype=np.float32).reshape(-1)
+        else:
+            state = obs.reshape(-1)
+        return obs, state, alive
+
+    def reset(self, seed: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        raw, _ = self.env.reset(seed=seed)
+        self._live = list(self.env.agents)
+        return self._arrays(raw)
+
+    def step(self, actions: np.ndarray) -> Step:
+        live = self._live
+        raw, rew, term, trunc, _ = self.env.step(
+            {a: actions[self._index[a]].item() for a in live}
+        )
+        reward = np.zeros(self.num_agents, dtype=np.float32)
+        terminated = np.zeros(self.num_agents, dtype=bool)
+        truncated = np.zeros(self.num_agents, dtype=bool)
+        now_live = set(self.env.agents)
+        for a in live:
+            i = self._index[a]
+            reward[i] = rew.get(a, 0.0)
+            if term.get(a, False):
+                terminated[i] = True
+            elif trunc.get(a, False):
+                truncated[i] = True
+            elif a not in now_live:
+                terminated[i] = True  # left without a signal: no future to bootstrap
+        # a truncated agent bootstraps from its last observation although it has left
+        keep = frozenset(a for a in live if truncated[self._index[a]])
+        obs, state, alive = self._arrays(raw, keep)
+        self._live = list(self.env.agents)
+        return Step(obs, state, alive, reward, terminated, truncated, done=not self._live)
+
+    def close(self) -> None:
+        self.env.close()

@@ -1,0 +1,183 @@
+"""Vectorized env copies: ``[E, A, ...]`` arrays, same-step autoreset and episode statistics.
+
+When a copy's episode ends, ``final_obs`` / ``final_state`` hold the observation that ended it
+(for bootstrapping truncated agents) and ``obs`` already holds the first observation of the
+next episode, as in Stable-Baselines3's VecEnv.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from multiprocessing.connection import Connection
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from ppo_cli.envs.base import AgentEnv
+
+
+@dataclass
+class Episode:
+    """A finished training episode of one env copy."""
+
+    return_sum: float  # sum over agents and steps
+    return_mean: float  # per-agent return, averaged over agents
+    length: int  # env steps
+
+
+@dataclass
+class VecStep:
+    obs: np.ndarray  # [E, A, D] next observation (first of a new episode where done)
+    state: np.ndarray  # [E, S]
+    alive: np.ndarray  # [E, A]
+    reward: np.ndarray  # [E, A]
+    terminated: np.ndarray  # [E, A]
+    truncated: np.ndarray  # [E, A]
+    final_obs: np.ndarray  # [E, A, D] observation that ended the episode (= obs where not done)
+    final_state: np.ndarray  # [E, S]
+    done: np.ndarray  # [E]
+    episodes: list[Episode] = field(default_factory=list)
+
+
+def concat_steps(steps: Sequence[VecStep]) -> VecStep:
+    return VecStep(
+        *(np.concatenate([getattr(s, name) for s in steps]) for name in (
+            "obs", "state", "alive", "reward", "terminated", "truncated",
+            "final_obs", "final_state", "done",
+        )),
+        episodes=[e for s in steps for e in s.episodes],
+    )
+
+
+class SyncVectorEnv:
+    """All env copies in this process."""
+
+    def __init__(self, envs: Sequence[AgentEnv]):
+        self.envs = list(envs)
+        first = self.envs[0]
+        self.num_envs = len(self.envs)
+        self.agents = first.agents
+        self.num_agents = len(first.agents)
+        self.obs_dim = first.obs_dim
+        self.state_dim = first.state_dim
+        self.action_space: gym.Space[Any] = first.action_spaces[first.agents[0]]
+        self._returns = np.zeros((self.num_envs, self.num_agents), dtype=np.float64)
+        self._lengths = np.zeros(self.num_envs, dtype=np.int64)
+
+    def reset(self, seeds: Sequence[int | None]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        out = [env.reset(seed=s) for env, s in zip(self.envs, seeds, strict=True)]
+        self._returns[:] = 0.0
+        self._lengths[:] = 0
+        obs, state, alive = zip(*out, strict=True)
+        return np.stack(obs), np.stack(state), np.stack(alive)
+
+    def step(self, actions: np.ndarray) -> VecStep:
+        E, A = self.num_envs, self.num_agents
+        obs = np.empty((E, A, self.obs_dim), dtype=np.float32)
+        state = np.empty((E, self.state_dim), dtype=np.float32)
+        alive = np.empty((E, A), dtype=bool)
+        reward = np.empty((E, A), dtype=np.float32)
+        terminated = np.empty((E, A), dtype=bool)
+        truncated = np.empty((E, A), dtype=bool)
+        done = np.zeros(E, dtype=bool)
+        final_obs = obs.copy()
+        final_state = state.copy()
+        episodes: list[Episode] = []
+        for i, env in enumerate(self.envs):
+            s = env.step(actions[i])
+            reward[i], terminated[i], truncated[i] = s.reward, s.terminated, s.truncated
+            final_obs[i], final_state[i] = s.obs, s.state
+            self._returns[i] += s.reward
+            self._lengths[i] += 1
+            if s.done:
+                done[i] = True
+                episodes.append(Episode(
+                    return_sum=float(self._returns[i].sum()),
+                    return_mean=float(self._returns[i].mean()),
+                    length=int(self._lengths[i]),
+                ))
+                self._returns[i] = 0.0
+                self._lengths[i] = 0
+                obs[i], state[i], alive[i] = env.reset()
+            else:
+                obs[i], state[i], alive[i] = s.obs, s.state, s.alive
+        return VecStep(obs, state, alive, reward, terminated, truncated,
+                       final_obs, final_state, done, episodes)
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+
+
+def _worker(conn: Connection, make: Callable[[], AgentEnv], n: int) -> None:
+    venv = SyncVectorEnv([make() for _ in range(n)])
+    conn.send((venv.agents, venv.obs_dim, venv.state_dim, venv.action_space))
+    try:
+        while True:
+            cmd, data = conn.recv()
+            if cmd == "step":
+                conn.send(venv.step(data))
+            elif cmd == "reset":
+                conn.send(venv.reset(data))
+            elif cmd == "close":
+                venv.close()
+                break
+    except (EOFError, KeyboardInterrupt):
+        pass
+    finally:
+        conn.close()
+
+
+class SubprocVectorEnv:
+    """Env copies split over worker processes, each stepping its share in lockstep."""
+
+    def __init__(self, make: Callable[[], AgentEnv], num_envs: int, num_workers: int | None):
+        workers = min(num_envs, num_workers or os.cpu_count() or 1)
+        sizes = [len(c) for c in np.array_split(np.arange(num_envs), workers)]
+        self._bounds = np.cumsum([0, *sizes])
+        ctx = mp.get_context("spawn")
+        self._conns: list[Connection] = []
+        self._procs = []
+        for n in sizes:
+            parent, child = ctx.Pipe()
+            proc = ctx.Process(target=_worker, args=(child, make, n), daemon=True)
+            proc.start()
+            child.close()
+            self._conns.append(parent)
+            self._procs.append(proc)
+        info = [c.recv() for c in self._conns]
+        self.agents, self.obs_dim, self.state_dim, self.action_space = info[0]
+        self.num_envs = num_envs
+        self.num_agents = len(self.agents)
+
+    def _chunks(self, values: Sequence[Any]) -> list[Any]:
+        return [values[a:b] for a, b in zip(self._bounds[:-1], self._bounds[1:], strict=True)]
+
+    def reset(self, seeds: Sequence[int | None]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        for conn, chunk in zip(self._conns, self._chunks(list(seeds)), strict=True):
+            conn.send(("reset", chunk))
+        out = [c.recv() for c in self._conns]
+        return tuple(np.concatenate(x) for x in zip(*out, strict=True))  # type: ignore[return-value]
+
+    def step(self, actions: np.ndarray) -> VecStep:
+        for conn, chunk in zip(self._conns, self._chunks(actions), strict=True):
+            conn.send(("step", chunk))
+        return concat_steps([c.recv() for c in self._conns])
+
+    def close(self) -> None:
+        for conn in self._conns:
+            try:
+                conn.send(("close", None))
+            except (BrokenPipeError, OSError):
+                pass
+        for proc in self._procs:
+            proc.join(timeout=5)
+            if proc.is_alive():
+                proc.terminate()
+
+
+VectorEnv = SyncVectorEnv | SubprocVectorEnv

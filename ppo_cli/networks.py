@@ -1,0 +1,114 @@
+"""Actor (MLP body + action head) and critic (MLP on local observation or global state)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from torch import nn
+from torch.distributions import Categorical, Distribution
+
+from ppo_cli.config import ModelConfig
+
+ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU}
+
+
+def layer_init(layer: nn.Linear, gain: float = float(np.sqrt(2)), bias: float = 0.0) -> nn.Linear:
+    """Orthogonal weights, constant bias (the PPO implementation detail)."""
+    nn.init.orthogonal_(layer.weight, gain)
+    nn.init.constant_(layer.bias, bias)
+    return layer
+
+
+def mlp(in_dim: int, hidden: list[int], activation: str) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for size in hidden:
+        layers += [layer_init(nn.Linear(in_dim, size)), ACTIVATIONS[activation]()]
+        in_dim = size
+    return nn.Sequential(*layers)
+
+
+class CategoricalHead(nn.Module):
+    """Logits over a Discrete action space."""
+
+    def __init__(self, in_dim: int, n: int):
+        super().__init__()
+        self.logits = layer_init(nn.Linear(in_dim, n), gain=0.01)
+
+    def forward(self, features: torch.Tensor) -> Distribution:
+        return Categorical(logits=self.logits(features))
+
+    @staticmethod
+    def mode(dist: Distribution) -> torch.Tensor:
+        assert isinstance(dist, Categorical)
+        return dist.probs.argmax(-1)
+
+
+def make_head(action_space: gym.Space[Any], in_dim: int) -> CategoricalHead:
+    """The action head for a space (the env adapters reject spaces without one)."""
+    if isinstance(action_space, gym.spaces.Discrete):
+        return CategoricalHead(in_dim, int(action_space.n))
+    raise ValueError(f"no action head for {action_space}")
+
+
+class ActorCritic(nn.Module):
+    """A shared actor on each agent's observation and a critic on its observation or the state.
+
+    Inputs are per-agent rows ``[..., A, D]``; with ``agent_id`` a one-hot agent index is
+    appended to both networks' inputs.
+    """
+
+    def __init__(
+        self,
+        obs_dim: int,
+        state_dim: int,
+        num_agents: int,
+        action_space: gym.Space[Any],
+        model: ModelConfig,
+        critic: str = "local",
+        agent_id: bool = False,
+    ):
+        super().__init__()
+        self.num_agents = num_agents
+        self.global_critic = critic == "global"
+        self.agent_id = agent_id
+        extra = num_agents if agent_id else 0
+        self.actor_body = mlp(obs_dim + extra, model.actor_hidden, model.activation)
+        self.head = make_head(action_space, model.actor_hidden[-1])
+        critic_in = (state_dim if self.global_critic else obs_dim) + extra
+        self.critic = nn.Sequential(
+            mlp(critic_in, model.critic_hidden, model.activation),
+            layer_init(nn.Linear(model.critic_hidden[-1], 1), gain=1.0),
+        )
+        self.register_buffer("eye", torch.eye(num_agents), persistent=False)
+
+    def _with_id(self, x: torch.Tensor) -> torch.Tensor:
+        if not self.agent_id:
+            return x
+        ids = self.eye.expand(*x.shape[:-2], self.num_agents, self.num_agents)
+        return torch.cat([x, ids], dim=-1)
+
+    def actor_input(self, obs: torch.Tensor) -> torch.Tensor:
+        """``obs [..., A, D]`` -> actor rows ``[..., A, D']``."""
+        return self._with_id(obs)
+
+    def critic_input(self, obs: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """``obs [..., A, D]``, ``state [..., S]`` -> critic rows ``[..., A, C]``."""
+        if self.global_critic:
+            x = state.unsqueeze(-2).expand(*state.shape[:-1], self.num_agents, state.shape[-1])
+        else:
+            x = obs
+        return self._with_id(x)
+
+    def dist(self, actor_in: torch.Tensor) -> Distribution:
+        return self.head(self.actor_body(actor_in))
+
+    def value(self, critic_in: torch.Tensor) -> torch.Tensor:
+        return self.critic(critic_in).squeeze(-1)
+
+    @torch.no_grad()
+    def act(self, obs: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
+        dist = self.dist(self.actor_input(obs))
+        return self.head.mode(dist) if deterministic else dist.sample()

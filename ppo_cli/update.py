@@ -1,0 +1,135 @@
+"""The PPO loss (pure functions) and the minibatch epochs over one rollout."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from ppo_cli.config import AlgoConfig
+from ppo_cli.networks import ActorCritic
+
+
+def masked_mean(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Mean over the rows where ``mask`` is 1 (absent agents are padding)."""
+    return (x * mask).sum() / mask.sum().clamp(min=1.0)
+
+
+def policy_loss(
+    new_logprob: torch.Tensor,
+    old_logprob: torch.Tensor,
+    advantages: torch.Tensor,
+    clip_coef: float | None,
+    mask: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Clipped surrogate ``-min(r A, clip(r, 1-eps, 1+eps) A)``; ``clip_coef=None``: ``-r A``.
+
+    Returns ``(loss, approx_kl, clipfrac)``; ``approx_kl`` is the ``(r - 1) - log r``
+    estimator, ``clipfrac`` the share of rows whose ratio left ``[1-eps, 1+eps]``.
+    """
+    log_ratio = new_logprob - old_logprob
+    ratio = log_ratio.exp()
+    surrogate = -advantages * ratio
+    if clip_coef is not None:
+        clipped = -advantages * ratio.clamp(1.0 - clip_coef, 1.0 + clip_coef)
+        surrogate = torch.max(surrogate, clipped)
+        clipfrac = masked_mean(((ratio - 1.0).abs() > clip_coef).float(), mask)
+    else:
+        clipfrac = torch.zeros(())
+    with torch.no_grad():
+        approx_kl = masked_mean((ratio - 1.0) - log_ratio, mask)
+    return masked_mean(surrogate, mask), approx_kl, clipfrac
+
+
+def value_loss(
+    new_values: torch.Tensor,
+    old_values: torch.Tensor,
+    returns: torch.Tensor,
+    clip_coef: float | None,
+    mask: torch.Tensor,
+) -> torch.Tensor:
+    """``0.5 (V - R)^2``; with ``clip_coef``, the max with the loss of V clipped around old V."""
+    loss = (new_values - returns) ** 2
+    if clip_coef is not None:
+        clipped = old_values + (new_values - old_values).clamp(-clip_coef, clip_coef)
+        loss = torch.max(loss, (clipped - returns) ** 2)
+    return 0.5 * masked_mean(loss, mask)
+
+
+def explained_variance(values: torch.Tensor, returns: torch.Tensor, mask: torch.Tensor) -> float:
+    """1 - Var[R - V] / Var[R] over the masked rows (nan when the returns are constant)."""
+    keep = mask > 0
+    y, v = returns[keep], values[keep]
+    var_y = y.var(unbiased=False)
+    return float("nan") if var_y == 0 else float(1.0 - (y - v).var(unbiased=False) / var_y)
+
+
+@dataclass
+class Batch:
+    """One rollout as flat rows ``[N]`` (``N = T * E * A``); values in the critic's space."""
+
+    actor_in: torch.Tensor
+    critic_in: torch.Tensor
+    actions: torch.Tensor
+    logprobs: torch.Tensor
+    advantages: torch.Tensor
+    returns: torch.Tensor
+    values: torch.Tensor
+    mask: torch.Tensor
+
+
+def ppo_update(
+    agent: ActorCritic,
+    optimizer: torch.optim.Optimizer,
+    batch: Batch,
+    algo: AlgoConfig,
+    clip_coef: float | None,
+    generator: torch.Generator,
+) -> dict[str, float]:
+    """``algo.update_epochs`` passes of shuffled minibatches; returns the last epoch's means."""
+    n = batch.mask.shape[0]
+    size = n // algo.num_minibatches
+    vclip = clip_coef if algo.clip_vloss else None
+    stats: dict[str, list[float]] = {k: [] for k in (
+        "policy_loss", "value_loss", "entropy", "approx_kl", "clipfrac")}
+    epochs = 0
+    stop = False
+    for _ in range(algo.update_epochs):
+        epochs += 1
+        for k in stats:
+            stats[k].clear()
+        perm = torch.randperm(n, generator=generator).to(batch.mask.device)
+        for start in range(0, n, size):
+            idx = perm[start:start + size]
+            mask = batch.mask[idx]
+            dist = agent.dist(batch.actor_in[idx])
+            new_logprob = dist.log_prob(batch.actions[idx])
+            adv = batch.advantages[idx]
+            if algo.norm_adv:
+                keep = mask > 0
+                if keep.sum() > 1:
+                    mean, std = adv[keep].mean(), adv[keep].std()
+                    adv = (adv - mean) / (std + 1e-8)
+            pg_loss, approx_kl, clipfrac = policy_loss(
+                new_logprob, batch.logprobs[idx], adv, clip_coef, mask)
+            if algo.target_kl is not None and approx_kl.item() > algo.target_kl:
+                stop = True
+                break
+            v_loss = value_loss(agent.value(batch.critic_in[idx]), batch.values[idx],
+                                batch.returns[idx], vclip, mask)
+            entropy = masked_mean(dist.entropy(), mask)
+            loss = pg_loss - algo.ent_coef * entropy + algo.vf_coef * v_loss
+            optimizer.zero_grad()
+            loss.backward()
+            nn.utils.clip_grad_norm_(agent.parameters(), algo.max_grad_norm)
+            optimizer.step()
+            for k, v in (("policy_loss", pg_loss), ("value_loss", v_loss), ("entropy", entropy),
+                         ("approx_kl", approx_kl), ("clipfrac", clipfrac)):
+                stats[k].append(float(v.item()))
+        if stop:
+            break
+    out = {k: (sum(v) / len(v) if v else float("nan")) for k, v in stats.items()}
+    out["epochs"] = float(epochs)
+    out["early_stop"] = float(stop)
+    return out
