@@ -83,7 +83,8 @@ def preflight(argv: list[str]) -> list[str]:
         if not run_dir.is_dir():
             raise ConfigError(f"resume={resume!r}: not a run directory")
         checkpoint.load(run_dir / "checkpoints" / "last.pt")
-        others = [a for a in overrides if not a.startswith(("resume=", "total_timesteps=", "progress="))]
+        changeable = ("resume=", "total_timesteps=", "progress=")
+        others = [a for a in overrides if not a.startswith(changeable)]
         if others:
             raise ConfigError(
                 f"resume={resume!r}: continues with the run's own config; drop {others[0]!r}")

@@ -7,7 +7,7 @@ values. Below the CLI, code sees only these dataclasses, never a ``DictConfig``.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
@@ -32,7 +32,8 @@ class EnvConfig:
     max_episode_steps: int | None = None
     # parallel env copies for training rollouts
     num_envs: int = 4
-    # "sync" (all copies in this process) or "subprocess" (copies split over worker processes)
+    # "sync" (all copies in this process), "subprocess" (copies split over worker processes) or
+    # "native" (the gymnasium env's own vectorized implementation, e.g. CartPole's numpy one)
     vectorization: str = "sync"
     # worker processes for vectorization=subprocess; null = one per CPU core
     num_workers: int | None = None
@@ -163,7 +164,7 @@ class TrainConfig:
 
 CHOICES: dict[str, tuple[str, ...]] = {
     "env.family": ("gymnasium", "pettingzoo"),
-    "env.vectorization": ("sync", "subprocess"),
+    "env.vectorization": ("sync", "subprocess", "native"),
     "env.state": ("auto", "env", "concat"),
     "algo.critic": ("local", "global"),
     "algo.reward": ("individual", "sum", "mean"),
@@ -251,8 +252,24 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     return cfg
 
 
+def _check_keys(data: Any, schema: type, prefix: str = "") -> None:
+    """Reject keys the schema does not have (OmegaConf lets ``+key=`` additions through)."""
+    if not isinstance(data, dict):
+        return
+    known = {f.name: f for f in fields(schema)}
+    for key, value in data.items():
+        name = f"{prefix}{key}"
+        if key not in known:
+            raise ConfigError(f"{name}: unknown key (see ppo_cli/config.py for the schema)")
+        sub = getattr(schema, "__dataclass_fields__", {})[key].default_factory
+        if is_dataclass(sub):
+            _check_keys(value, sub, f"{name}.")  # type: ignore[arg-type]
+
+
 def from_omegaconf(cfg: DictConfig | dict[str, Any]) -> TrainConfig:
     """Check a composed config against the schema and turn it into a :class:`TrainConfig`."""
+    raw = OmegaConf.to_container(cfg) if isinstance(cfg, DictConfig) else cfg
+    _check_keys(raw, TrainConfig)
     try:
         merged = OmegaConf.merge(OmegaConf.structured(TrainConfig), cfg)
         obj = OmegaConf.to_object(merged)

@@ -38,7 +38,7 @@ class CategoricalHead(nn.Module):
         self.logits = layer_init(nn.Linear(in_dim, n), gain=0.01)
 
     def forward(self, features: torch.Tensor) -> Distribution:
-        return Categorical(logits=self.logits(features))
+        return Categorical(logits=self.logits(features), validate_args=False)
 
     @staticmethod
     def mode(dist: Distribution) -> torch.Tensor:
@@ -87,7 +87,8 @@ class ActorCritic(nn.Module):
     def _with_id(self, x: torch.Tensor) -> torch.Tensor:
         if not self.agent_id:
             return x
-        ids = self.eye.expand(*x.shape[:-2], self.num_agents, self.num_agents)
+        eye: torch.Tensor = self.eye  # type: ignore[assignment]
+        ids = eye.expand(*x.shape[:-2], self.num_agents, self.num_agents)
         return torch.cat([x, ids], dim=-1)
 
     def actor_input(self, obs: torch.Tensor) -> torch.Tensor:

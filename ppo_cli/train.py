@@ -40,6 +40,7 @@ class Progress:
     reached_time_s: float | None = None
     random_policy: dict[str, Any] | None = None
     wall_time_s: float = 0.0
+    eval_time_s: float = 0.0  # of wall_time_s, spent in periodic evaluations
 
 
 def resolve_device(name: str) -> torch.device:
@@ -107,7 +108,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
     A = envs.num_agents
     agent = ActorCritic(envs.obs_dim, envs.state_dim, A, envs.action_space, cfg.model,
                         critic=a.critic, agent_id=a.agent_id).to(device)
-    optimizer = torch.optim.Adam(agent.parameters(), lr=a.lr, eps=a.adam_eps)
+    optimizer = torch.optim.Adam(agent.parameters(), lr=a.lr, eps=a.adam_eps, fused=True)
     value_norm = RunningMeanStd() if a.value_norm else None
     generator = torch.Generator().manual_seed(cfg.seed)
     progress = Progress()
@@ -147,22 +148,22 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
         rand = random_policy(envs.action_space, A, cfg.seed)
         progress.random_policy = run_eval(cfg.eval.final_episodes, rand).summary()
 
-    writer = SummaryWriter(str(run_dir), purge_step=global_step if resume_from else None)
+    writer = SummaryWriter(str(run_dir), purge_step=global_step + 1 if resume_from else None)
     if resume_from is None:
         writer.add_text("hyperparameters", hparams_markdown(cfg))
 
-    # rollout storage [T, E, A, ...]
+    # rollout storage [T, E, A, ...]: model inputs and outputs as tensors, env outputs in numpy
     obs_buf = torch.zeros((T, E, A, envs.obs_dim), device=device)
     state_buf = torch.zeros((T, E, envs.state_dim), device=device)
     alive_buf = torch.zeros((T, E, A), device=device)
     actions_buf = torch.zeros((T, E, A), dtype=torch.long, device=device)
     logprobs_buf = torch.zeros((T, E, A), device=device)
     values_buf = torch.zeros((T, E, A), device=device)
-    rewards_buf = torch.zeros((T, E, A), device=device)
-    term_buf = torch.zeros((T, E, A), device=device)
-    end_buf = torch.zeros((T, E, A), device=device)
-    trunc_buf = torch.zeros((T, E, A), dtype=torch.bool, device=device)
     final_values_buf = torch.zeros((T, E, A), device=device)
+    rewards_np = np.zeros((T, E, A), dtype=np.float32)
+    term_np = np.zeros((T, E, A), dtype=bool)
+    trunc_np = np.zeros((T, E, A), dtype=bool)
+    done_np = np.zeros((T, E), dtype=bool)
 
     def values_of(obs: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         v = agent.value(agent.critic_input(obs, state))
@@ -179,6 +180,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
                disable=not cfg.progress, dynamic_ncols=True, desc=f"{cfg.env.name}/{a.name}")
     loop_start = time.time()
     wall_before = progress.wall_time_s
+    eval_before = progress.eval_time_s
     steps_before = global_step
     for iteration in range(start_iteration + 1, num_iterations + 1):
         frac = 1.0 - (iteration - 1.0) / num_iterations
@@ -198,14 +200,8 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
             actions_buf[t] = action
             step = envs.step(action.cpu().numpy())
             global_step += E
-            reward = torch.as_tensor(step.reward, device=device)
-            rewards_buf[t] = team_reward(reward, alive_buf[t], a.reward)
-            terminated = torch.as_tensor(step.terminated, device=device)
-            truncated = torch.as_tensor(step.truncated, device=device)
-            done = torch.as_tensor(step.done, device=device)
-            term_buf[t] = terminated.float()
-            end_buf[t] = (terminated | truncated | done[:, None]).float()
-            trunc_buf[t] = truncated
+            rewards_np[t], term_np[t], trunc_np[t], done_np[t] = (
+                step.reward, step.terminated, step.truncated, step.done)
             if step.truncated.any():
                 with torch.no_grad():
                     final_values_buf[t] = values_of(
@@ -217,11 +213,16 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
             episodes += step.episodes
 
         with torch.no_grad():
+            rewards = team_reward(torch.as_tensor(rewards_np, device=device), alive_buf, a.reward)
+            terminated = torch.as_tensor(term_np, device=device)
+            truncated = torch.as_tensor(trunc_np, device=device)
+            done = torch.as_tensor(done_np, device=device)
+            episode_end = terminated | truncated | done[..., None]
             last_values = values_of(next_obs, next_state)
             next_values = torch.cat([values_buf[1:], last_values[None]])
-            next_values = torch.where(trunc_buf, final_values_buf, next_values)
-            advantages, returns = compute_gae(rewards_buf, values_buf, next_values, term_buf,
-                                              end_buf, a.gamma, a.gae_lambda)
+            next_values = torch.where(truncated, final_values_buf, next_values)
+            advantages, returns = compute_gae(rewards, values_buf, next_values, terminated,
+                                              episode_end, a.gamma, a.gae_lambda)
             mask = alive_buf.reshape(-1)
             flat_returns = returns.reshape(-1)
             flat_values = values_buf.reshape(-1)
@@ -242,7 +243,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
             )
         stats = ppo_update(agent, optimizer, batch, a, clip_now, generator)
 
-        elapsed = time.time() - loop_start
+        elapsed = time.time() - loop_start - (progress.eval_time_s - eval_before)
         sps = (global_step - steps_before) / max(elapsed, 1e-9)
         for k in ("policy_loss", "value_loss", "entropy", "approx_kl", "clipfrac"):
             writer.add_scalar(f"losses/{k}", stats[k], global_step)
@@ -259,7 +260,9 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
                               float(np.mean([e.length for e in episodes])), global_step)
 
         if cfg.eval.every and iteration % cfg.eval.every == 0:
+            eval_start = time.time()
             result = run_eval(cfg.eval.episodes)
+            progress.eval_time_s += time.time() - eval_start
             record = {"step": global_step, "return_mean": result.mean,
                       "return_std": float(np.std(result.return_sum)),
                       "episode_return_mean": float(np.mean(result.return_mean))}
@@ -309,7 +312,10 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
         "total_timesteps": global_step,
         "num_iterations": num_iterations,
         "wall_time_s": wall,
-        "sps": (global_step - steps_before) / max(train_time, 1e-9),
+        # training throughput: env steps per second of the loop, periodic evaluations excluded
+        "sps": (global_step - steps_before)
+        / max(train_time - (progress.eval_time_s - eval_before), 1e-9),
+        "eval_time_s": progress.eval_time_s,
         "final_eval": final.summary(),
         "random_policy": progress.random_policy,
         "best_eval": progress.best,

@@ -25,6 +25,12 @@ def make_env(cfg: EnvConfig) -> AgentEnv:
 
 def make_vector_env(cfg: EnvConfig, num_envs: int | None = None) -> VectorEnv:
     n = num_envs or cfg.num_envs
+    if cfg.vectorization == "native":
+        if cfg.family != "gymnasium":
+            raise ConfigError("env.vectorization='native': only for env.family=gymnasium")
+        from ppo_cli.envs.gymnasium_env import GymnasiumNativeVectorEnv
+
+        return GymnasiumNativeVectorEnv(cfg.id, dict(cfg.kwargs), n, cfg.max_episode_steps)
     if cfg.vectorization == "subprocess":
         make_env(cfg).close()  # fail here, in this process, with a clear error
         return SubprocVectorEnv(functools.partial(make_env, cfg), n, cfg.num_workers)

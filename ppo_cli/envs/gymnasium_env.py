@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import importlib
+from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 from ppo_cli.envs.base import Step, check_action_space, check_obs_space, flatten_obs
+from ppo_cli.envs.vector import Episode, VecStep
 from ppo_cli.errors import ConfigError
 
 
@@ -87,6 +89,84 @@ class GymnasiumEnv:
             truncated=np.array([trunc]),
             done=term or trunc,
         )
+
+    def close(self) -> None:
+        self.env.close()
+
+
+class GymnasiumNativeVectorEnv:
+    """A gymnasium env's own vectorized implementation (``gym.make_vec(...,
+    vectorization_mode="vector_entry_point")``, e.g. CartPole's numpy ``CartPoleVectorEnv``).
+
+    Gymnasium 1.x vector envs autoreset on the *next* step: the step after an episode ends
+    ignores its action and returns the first observation of the next episode with reward 0.
+    Here that step's row is marked ``alive = False``, so the trainer masks it out of the loss
+    exactly as it masks an agent that has left an episode.
+    """
+
+    agents = ["agent_0"]
+    num_agents = 1
+
+    def __init__(self, env_id: str, kwargs: dict[str, Any], num_envs: int,
+                 max_episode_steps: int | None = None):
+        from gymnasium.vector import AutoresetMode
+
+        extra: dict[str, Any] = dict(kwargs)
+        if max_episode_steps is not None:
+            extra["max_episode_steps"] = max_episode_steps
+        try:
+            self.env = gym.make_vec(env_id, num_envs=num_envs,
+                                    vectorization_mode="vector_entry_point", **extra)
+        except gym.error.Error as e:
+            raise ConfigError(
+                f"env.vectorization='native': {env_id!r} has no vectorized implementation of "
+                f"its own ({e}); use env.vectorization=sync or subprocess") from None
+        except TypeError as e:
+            raise ConfigError(f"env.kwargs={kwargs!r}: rejected by {env_id} ({e})") from None
+        mode = self.env.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
+        if mode != AutoresetMode.NEXT_STEP:
+            raise ConfigError(f"env.vectorization='native': {env_id!r} autoresets in mode "
+                              f"{mode}; only next-step autoreset is supported")
+        where = f"env.id={env_id!r}"
+        self._obs_space = self.env.single_observation_space
+        if not isinstance(self._obs_space, gym.spaces.Box):
+            raise ConfigError(f"env.vectorization='native': {where} needs a Box observation")
+        self.obs_dim = check_obs_space(self._obs_space, where)
+        self.state_dim = self.obs_dim
+        self.action_space = self.env.single_action_space
+        check_action_space(self.action_space, where)
+        self.num_envs = num_envs
+        self._prev_done = np.zeros(num_envs, dtype=bool)
+        self._returns = np.zeros(num_envs)
+        self._lengths = np.zeros(num_envs, dtype=np.int64)
+
+    def reset(self, seeds: Sequence[int | None]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        raw, _ = self.env.reset(seed=seeds[0])
+        obs = np.asarray(raw, dtype=np.float32).reshape(self.num_envs, 1, -1)
+        self._prev_done[:] = False
+        self._returns[:] = 0.0
+        self._lengths[:] = 0
+        return obs, obs[:, 0], np.ones((self.num_envs, 1), dtype=bool)
+
+    def step(self, actions: np.ndarray) -> VecStep:
+        raw, reward, terminated, truncated, _ = self.env.step(actions[:, 0])
+        obs = np.asarray(raw, dtype=np.float32).reshape(self.num_envs, 1, -1)
+        valid = ~self._prev_done  # rows that were real steps, not the autoreset step
+        term = np.asarray(terminated, dtype=bool) & valid
+        trunc = np.asarray(truncated, dtype=bool) & valid & ~term
+        done = term | trunc
+        reward = np.where(valid, reward, 0.0).astype(np.float32)
+        self._returns += reward
+        self._lengths += valid
+        episodes = [Episode(float(self._returns[i]), float(self._returns[i]),
+                                  int(self._lengths[i])) for i in np.flatnonzero(done)]
+        self._returns[done] = 0.0
+        self._lengths[done] = 0
+        self._prev_done = done
+        state = obs[:, 0]
+        return VecStep(obs=obs, state=state, alive=~done[:, None], reward=reward[:, None],
+                       terminated=term[:, None], truncated=trunc[:, None], final_obs=obs,
+                       final_state=state, done=done, episodes=episodes)
 
     def close(self) -> None:
         self.env.close()

@@ -12,7 +12,7 @@ import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
-from typing import Any
+from typing import Any, Protocol
 
 import gymnasium as gym
 import numpy as np
@@ -43,14 +43,13 @@ class VecStep:
     episodes: list[Episode] = field(default_factory=list)
 
 
+ARRAYS = ("obs", "state", "alive", "reward", "terminated", "truncated", "final_obs",
+          "final_state", "done")
+
+
 def concat_steps(steps: Sequence[VecStep]) -> VecStep:
-    return VecStep(
-        *(np.concatenate([getattr(s, name) for s in steps]) for name in (
-            "obs", "state", "alive", "reward", "terminated", "truncated",
-            "final_obs", "final_state", "done",
-        )),
-        episodes=[e for s in steps for e in s.episodes],
-    )
+    arrays = {name: np.concatenate([getattr(s, name) for s in steps]) for name in ARRAYS}
+    return VecStep(**arrays, episodes=[e for s in steps for e in s.episodes])
 
 
 class SyncVectorEnv:
@@ -164,7 +163,7 @@ class SubprocVectorEnv:
         return tuple(np.concatenate(x) for x in zip(*out, strict=True))  # type: ignore[return-value]
 
     def step(self, actions: np.ndarray) -> VecStep:
-        for conn, chunk in zip(self._conns, self._chunks(actions), strict=True):
+        for conn, chunk in zip(self._conns, self._chunks(list(actions)), strict=True):
             conn.send(("step", chunk))
         return concat_steps([c.recv() for c in self._conns])
 
@@ -180,4 +179,20 @@ class SubprocVectorEnv:
                 proc.terminate()
 
 
-VectorEnv = SyncVectorEnv | SubprocVectorEnv
+class VectorEnv(Protocol):
+    """What the trainer needs of a set of env copies."""
+
+    num_envs: int
+    agents: list[str]
+    num_agents: int
+    obs_dim: int
+    state_dim: int
+    action_space: gym.Space[Any]
+
+    def reset(self, seeds: Sequence[int | None]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return (obs [E, A, D], state [E, S], alive [E, A])."""
+        ...
+
+    def step(self, actions: np.ndarray) -> VecStep: ...
+
+    def close(self) -> None: ...

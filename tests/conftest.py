@@ -1,0 +1,53 @@
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from ppo_cli.config import TrainConfig, validate
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def ppo_train_cmd() -> list[str]:
+    """The installed console script (beside this interpreter), else the module."""
+    script = Path(sys.executable).parent / "ppo-train"
+    if script.exists():
+        return [str(script)]
+    found = shutil.which("ppo-train")
+    return [found] if found else [sys.executable, "-m", "ppo_cli.cli"]
+
+
+def run_cli(args: list[str], cwd: Path, timeout: float = 300, **kw) -> subprocess.CompletedProcess:
+    env = {**os.environ, "HYDRA_FULL_ERROR": "0", "SDL_VIDEODRIVER": "dummy",
+           "PYTHONPATH": str(REPO)}
+    return subprocess.run([*ppo_train_cmd(), *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=timeout, env=env, **kw)
+
+
+def tiny_cartpole(**overrides) -> TrainConfig:
+    """A CartPole run of a few iterations."""
+    cfg = TrainConfig(total_timesteps=1024, progress=False)
+    cfg.env.num_envs = 4
+    cfg.algo.num_steps = 64
+    cfg.eval.every = 2
+    cfg.eval.episodes = 2
+    cfg.eval.final_episodes = 3
+    cfg.eval.num_envs = 2
+    cfg.checkpoint.every = 2
+    for key, value in overrides.items():
+        obj = cfg
+        *parents, last = key.split(".")
+        for p in parents:
+            obj = getattr(obj, p)
+        setattr(obj, last, value)
+    return validate(cfg)
+
+
+@pytest.fixture
+def tiny():
+    return tiny_cartpole

@@ -1,0 +1,66 @@
+"""Small PettingZoo envs for tests: agents that leave early, no global state."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+
+class LeavingAgents(ParallelEnv):
+    """3 agents; agent i terminates after 2 * (i + 1) steps unless the episode is truncated at
+    ``max_steps`` first. Reward 1 when the action equals the observation's sign bit, else 0.
+    There is no ``state()``."""
+
+    metadata = {"name": "leaving_agents_v0"}
+
+    def __init__(self, max_steps: int = 5):
+        self.possible_agents = ["walker_0", "walker_1", "walker_2"]
+        self.max_steps = max_steps
+        self._rng = np.random.default_rng(0)
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        return spaces.Box(-1.0, 1.0, (3,), np.float32)
+
+    def action_space(self, agent: str) -> spaces.Discrete:
+        return spaces.Discrete(2)
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        self._signs = {a: int(self._rng.integers(2)) for a in self.agents}
+        return {a: np.array([2.0 * self._signs[a] - 1.0, self.t / 10, i / 3], np.float32)
+                for i, a in enumerate(self.possible_agents) if a in self.agents}
+
+    def reset(self, seed: int | None = None, options: Any = None):
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        self.agents = list(self.possible_agents)
+        self.t = 0
+        return self._obs(), {a: {} for a in self.agents}
+
+    def step(self, actions: dict[str, int]):
+        self.t += 1
+        rew = {a: float(actions[a] == self._signs[a]) for a in self.agents}
+        term = {a: self.t >= 2 * (i + 1) for i, a in enumerate(self.possible_agents)
+                if a in self.agents}
+        trunc = {a: self.t >= self.max_steps and not term[a] for a in self.agents}
+        self.agents = [a for a in self.agents if not (term[a] or trunc[a])]
+        obs = self._obs()
+        # PettingZoo returns the last observation of agents that just left as well
+        for i, a in enumerate(self.possible_agents):
+            if a in term and a not in obs:
+                obs[a] = np.array([0.0, self.t / 10, i / 3], np.float32)
+        return obs, rew, term, trunc, {a: {} for a in term}
+
+
+def parallel_env(**kwargs: Any) -> LeavingAgents:
+    return LeavingAgents(**kwargs)
+
+
+class NotAnEnv:
+    pass
+
+
+def not_an_env() -> NotAnEnv:
+    return NotAnEnv()
