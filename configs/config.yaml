@@ -17,6 +17,7 @@ hydra:
     dir: outputs/multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
     subdir: ${hydra.job.num}_${hydra.job.override_dirname}
   job:
+    name: ppo_train
     config:
       override_dirname:
         exclude_keys: [resume]

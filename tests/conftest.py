@@ -29,6 +29,20 @@ def run_cli(args: list[str], cwd: Path, timeout: float = 300, **kw) -> subproces
                           timeout=timeout, env=env, **kw)
 
 
+def compose_cfg(overrides: list[str]) -> TrainConfig:
+    """The config ``ppo-train <overrides>`` would run, composed in-process."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from ppo_cli.cli import config_dir, register_schema
+    from ppo_cli.config import from_omegaconf
+
+    GlobalHydra.instance().clear()
+    register_schema()
+    with initialize_config_dir(str(config_dir()), version_base=None):
+        return from_omegaconf(compose("config", overrides=overrides))
+
+
 def tiny_cartpole(**overrides) -> TrainConfig:
     """A CartPole run of a few iterations."""
     cfg = TrainConfig(total_timesteps=1024, progress=False)

@@ -3,23 +3,14 @@
 from __future__ import annotations
 
 import pytest
-from hydra import compose, initialize_config_dir
-from hydra.core.global_hydra import GlobalHydra
 
-from ppo_cli.cli import config_dir, presets, register_schema
-from ppo_cli.config import TrainConfig, from_omegaconf
+from ppo_cli.cli import presets
+from tests.conftest import compose_cfg
 
 ENVS = presets("env")
 ALGOS = presets("algo")
 # presets that need a value from the command line
 REQUIRED = {"gym": ["env.id=Acrobot-v1"], "pettingzoo": ["env.id=mpe2.simple_v3"]}
-
-
-def compose_cfg(overrides: list[str]) -> TrainConfig:
-    GlobalHydra.instance().clear()
-    register_schema()
-    with initialize_config_dir(str(config_dir()), version_base=None):
-        return from_omegaconf(compose("config", overrides=overrides))
 
 
 @pytest.mark.parametrize("algo", ALGOS)

@@ -101,3 +101,21 @@ def test_training_with_leaving_agents_runs_and_masks(tmp_path: Path, tiny) -> No
 def test_bad_pettingzoo_envs(env_id: str, kwargs: dict, needle: str) -> None:
     with pytest.raises(ConfigError, match=needle):
         make_env(EnvConfig(family="pettingzoo", id=env_id, kwargs=kwargs))
+
+
+def test_subprocess_vector_env_matches_sync() -> None:
+    sub = EnvConfig(**{**SPREAD.__dict__, "vectorization": "subprocess", "num_workers": 2})
+    a, b = make_vector_env(SPREAD, num_envs=3), make_vector_env(sub, num_envs=3)
+    try:
+        for x, y in zip(a.reset([0, 1, 2]), b.reset([0, 1, 2]), strict=True):
+            assert np.array_equal(x, y)
+        rng = np.random.default_rng(1)
+        for _ in range(30):  # crosses an episode end (25 steps) and its autoreset
+            actions = rng.integers(0, 5, size=(3, 3))
+            s1, s2 = a.step(actions), b.step(actions)
+            for name in ("obs", "state", "reward", "truncated", "done", "final_obs"):
+                assert np.array_equal(getattr(s1, name), getattr(s2, name)), name
+            assert [e.return_sum for e in s1.episodes] == [e.return_sum for e in s2.episodes]
+    finally:
+        a.close()
+        b.close()

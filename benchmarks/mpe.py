@@ -1,0 +1,112 @@
+"""MPE (mpe2) benchmarks for the multi-agent path.
+
+    python benchmarks/mpe.py throughput        # env steps/s: raw env, MAPPO sync vs subprocess
+    python benchmarks/mpe.py paper             # the paper's budgets: simple 25k, spread 150k
+    python benchmarks/mpe.py compare           # MAPPO vs IPPO on simple_spread, 3 seeds
+    python benchmarks/mpe.py long --steps N    # MAPPO on simple_spread with a larger budget
+
+Returns are the final 100-episode evaluation, summed over agents and the 25 steps (the
+paper's metric), beside the uniformly random policy over the same seeded episodes. The
+reference points (random about -80 / -40, a hand-written controller about -28 / -7.5 on
+simple_spread / simple) come from the project's reference script.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from hydra import compose, initialize_config_dir
+from hydra.core.global_hydra import GlobalHydra
+
+from ppo_cli.cli import config_dir, register_schema
+from ppo_cli.config import TrainConfig, from_omegaconf
+from ppo_cli.train import train
+
+
+def config(overrides: list[str]) -> TrainConfig:
+    GlobalHydra.instance().clear()
+    register_schema()
+    with initialize_config_dir(str(config_dir()), version_base=None):
+        return from_omegaconf(compose("config", overrides=["progress=false", *overrides]))
+
+
+def run(overrides: list[str], out: Path) -> dict[str, Any]:
+    s = train(config(overrides), out)
+    f, r = s["final_eval"], s["random_policy"]
+    print(f"  {' '.join(overrides)}: final {f['return_mean']:.2f} ± {f['return_std']:.2f} "
+          f"(per agent {f['episode_return_mean']['mean']:.2f}), random {r['return_mean']:.2f}, "
+          f"{s['total_timesteps']} steps, {s['wall_time_s']:.0f} s, {s['sps']:.0f} steps/s",
+          flush=True)
+    return s
+
+
+def raw_env_sps(steps: int = 20_000) -> float:
+    from mpe2 import simple_spread_v3
+
+    env = simple_spread_v3.parallel_env(N=3, max_cycles=25, continuous_actions=False)
+    rng = np.random.default_rng(0)
+    env.reset(seed=0)
+    t0 = time.time()
+    for _ in range(steps):
+        if not env.agents:
+            env.reset()
+        env.step({a: int(rng.integers(5)) for a in env.agents})
+    return steps / (time.time() - t0)
+
+
+def throughput(tmp: Path, steps: int) -> None:
+    print("| what | env steps/s |\n|---|---|")
+    print(f"| raw simple_spread, random actions, one process | {raw_env_sps():.0f} |")
+    for vec in ("sync", "subprocess"):
+        s = train(config(["env=simple_spread", "algo=mappo", f"env.vectorization={vec}",
+                          f"total_timesteps={steps}", "eval.every=0", "eval.final_episodes=10"]),
+                  tmp / vec)
+        print(f"| MAPPO training, env.vectorization={vec} | {s['sps']:.0f} |", flush=True)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("what", choices=["throughput", "paper", "compare", "long"])
+    p.add_argument("--steps", type=int, default=None, help="env steps (throughput, long)")
+    p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    args = p.parse_args()
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        if args.what == "throughput":
+            throughput(tmp, args.steps or 30_000)
+        elif args.what == "paper":
+            print("PPO on simple, 25k env steps (100 iterations x 10 episodes):")
+            simple = [run(["env=simple", "algo=ppo", f"seed={s}"], tmp / f"simple{s}")
+                      for s in args.seeds]
+            print("MAPPO on simple_spread, 150k env steps (150 iterations x 40 episodes):")
+            spread = [run(["env=simple_spread", "algo=mappo", f"seed={s}"], tmp / f"spread{s}")
+                      for s in args.seeds]
+            for name, rs in (("simple", simple), ("simple_spread", spread)):
+                finals = [r["final_eval"]["return_mean"] for r in rs]
+                print(f"{name}: median final {statistics.median(finals):.2f} over "
+                      f"{len(finals)} seeds: {', '.join(f'{x:.2f}' for x in finals)}")
+        elif args.what == "compare":
+            finals: dict[str, list[float]] = {"mappo": [], "ippo": []}
+            for s in args.seeds:
+                for algo in finals:
+                    r = run(["env=simple_spread", f"algo={algo}", f"seed={s}"],
+                            tmp / f"{algo}{s}")
+                    finals[algo].append(r["final_eval"]["return_mean"])
+            for algo, xs in finals.items():
+                print(f"{algo}: mean {statistics.mean(xs):.2f}, seeds "
+                      f"{', '.join(f'{x:.2f}' for x in xs)}")
+        else:
+            steps = args.steps or 1_000_000
+            for s in args.seeds:
+                run(["env=simple_spread", "algo=mappo", f"seed={s}",
+                     f"total_timesteps={steps}"], tmp / f"long{s}")
+
+
+if __name__ == "__main__":
+    main()

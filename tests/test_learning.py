@@ -1,0 +1,29 @@
+"""Short learning tests: the default presets learn within CI-sized budgets."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ppo_cli.train import train
+from tests.conftest import compose_cfg
+
+
+def test_default_cartpole_v1_reaches_475(tmp_path: Path) -> None:
+    cfg = compose_cfg(["env=cartpole", "algo=ppo", "progress=false"])
+    cfg.eval.final_episodes = 20
+    summary = train(cfg, tmp_path / "run")
+    assert summary["final_eval"]["episodes"] == 20
+    assert summary["final_eval"]["return_mean"] >= 475, summary["final_eval"]
+    assert summary["random_policy"]["return_mean"] < 50
+
+
+def test_mappo_simple_spread_improves_over_random(tmp_path: Path) -> None:
+    cfg = compose_cfg(["env=simple_spread", "algo=mappo", "total_timesteps=30000",
+                       "progress=false", "eval.every=0"])
+    summary = train(cfg, tmp_path / "run")
+    final, rand = summary["final_eval"], summary["random_policy"]
+    assert final["episodes"] == rand["episodes"] == 100
+    assert final["episode_length_mean"] == 25
+    # random is about -84 on these 100 episodes; a policy that has learned to approach the
+    # landmarks is clearly above it
+    assert final["return_mean"] > rand["return_mean"] + 12, (final, rand)
