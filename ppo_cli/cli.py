@@ -50,6 +50,8 @@ def _check_presets(overrides: list[str]) -> None:
         if not m or m.group(1) not in GROUPS:
             continue
         group, value = m.groups()
+        if "(" in value:  # a sweep function such as choice(...) or glob(...): Hydra checks it
+            continue
         known = presets(group)
         for choice in value.split(","):
             if choice not in known and choice != "null":
@@ -77,26 +79,66 @@ def preflight(argv: list[str]) -> list[str]:
     _check_presets(overrides)
     resume = next((a.split("=", 1)[1] for a in overrides if a.startswith("resume=")), None)
     if resume is not None:
-        from ppo_cli import checkpoint
-
-        run_dir = Path(resume).expanduser().resolve()
-        if not run_dir.is_dir():
-            raise ConfigError(f"resume={resume!r}: not a run directory")
-        checkpoint.load(run_dir / "checkpoints" / "last.pt")
-        changeable = ("resume=", "total_timesteps=", "progress=")
-        others = [a for a in overrides if not a.startswith(changeable)]
-        if others:
-            raise ConfigError(
-                f"resume={resume!r}: continues with the run's own config; drop {others[0]!r}")
-        rest = [a for a in argv if not a.startswith("resume=")]
-        return [*rest, f"resume={run_dir}", f"hydra.run.dir={run_dir}",
-                "hydra.output_subdir=null"]
+        return _preflight_resume(resume, argv, overrides)
+    run_dir = next((a.split("=", 1)[1] for a in argv if a.startswith("hydra.run.dir=")), None)
+    if run_dir is not None and _holds_run(Path(run_dir).expanduser()):
+        raise ConfigError(f"hydra.run.dir={run_dir!r}: already holds a run; continue it with "
+                          f"resume={run_dir} or choose another directory")
     if not any(a in ("-m", "--multirun") for a in argv) and not any(
             a.startswith("-") for a in argv):
         from ppo_cli.config import from_omegaconf
 
         from_omegaconf(_compose(overrides))
     return argv
+
+
+RESUME_CHANGEABLE = ("total_timesteps", "progress", "device", "torch_threads")
+
+
+def _holds_run(run_dir: Path) -> bool:
+    return (run_dir / "checkpoints").is_dir() or (run_dir / "summary.json").exists()
+
+
+def _resume_config(data: dict[str, Any], overrides: dict[str, str], run_dir: Path) -> Any:
+    """The checkpoint's config with the few overrides a resume accepts, validated."""
+    from omegaconf import OmegaConf
+
+    from ppo_cli.config import from_omegaconf
+
+    saved = OmegaConf.create(data["config"])
+    for key, value in overrides.items():
+        saved[key] = value  # a string; the schema converts it or names the key
+    saved.resume = str(run_dir)
+    cfg = from_omegaconf(saved)
+    if cfg.num_iterations <= data["iteration"]:
+        raise ConfigError(
+            f"total_timesteps={cfg.total_timesteps}: the run already did {data['global_step']} "
+            "env steps; give a larger total_timesteps to train it further")
+    return cfg
+
+
+def _preflight_resume(resume: str, argv: list[str], overrides: list[str]) -> list[str]:
+    from ppo_cli import checkpoint
+
+    run_dir = Path(resume).expanduser().resolve()
+    if not run_dir.is_dir():
+        raise ConfigError(f"resume={resume!r}: not a run directory")
+    if "'" in str(run_dir):
+        raise ConfigError(f"resume={resume!r}: a path with a single quote is not supported")
+    data = checkpoint.load(run_dir / "checkpoints" / "last.pt")
+    changes = {}
+    for arg in overrides:
+        key, _, value = arg.partition("=")
+        if key == "resume":
+            continue
+        if key not in RESUME_CHANGEABLE:
+            raise ConfigError(f"resume={resume!r}: continues with the run's own config; only "
+                              f"{', '.join(RESUME_CHANGEABLE)} may change, not {key!r}")
+        changes[key] = value
+    _resume_config(data, changes, run_dir)
+    rest = [a for a in argv if not a.startswith("resume=")]
+    return [*rest, f"resume='{run_dir}'", f"hydra.run.dir='{run_dir}'",
+            "hydra.output_subdir=null"]
 
 
 def run(cfg: Any) -> float:
@@ -113,12 +155,13 @@ def run(cfg: Any) -> float:
     try:
         if cfg.resume:
             resume_from = checkpoint.load(run_dir / "checkpoints" / "last.pt")
-            saved = OmegaConf.create(resume_from["config"])
-            saved.total_timesteps = cfg.total_timesteps if _overridden("total_timesteps") \
-                else saved.total_timesteps
-            saved.resume = str(run_dir)
-            tcfg = from_omegaconf(saved)
+            changes = {key: str(OmegaConf.select(cfg, key)) for key in _overridden()
+                       if key in RESUME_CHANGEABLE}
+            tcfg = _resume_config(resume_from, changes, run_dir)
         else:
+            if _holds_run(run_dir):
+                raise ConfigError(f"{run_dir}: already holds a run (same name in the same "
+                                  "second?); continue it with resume= or start again")
             tcfg = from_omegaconf(cfg)
         summary = train(tcfg, run_dir, resume_from)
     except ConfigError as e:
@@ -135,11 +178,11 @@ def run(cfg: Any) -> float:
     return float(final["return_mean"])
 
 
-def _overridden(key: str) -> bool:
+def _overridden() -> list[str]:
+    """The keys given on the command line of this Hydra job."""
     from hydra.core.hydra_config import HydraConfig
 
-    return any(o.split("=", 1)[0].lstrip("+") == key
-               for o in HydraConfig.get().overrides.task)
+    return [o.split("=", 1)[0].lstrip("+") for o in HydraConfig.get().overrides.task]
 
 
 def _remove_if_empty(run_dir: Path) -> None:

@@ -24,6 +24,7 @@ from ppo_cli import checkpoint
 from ppo_cli.advantages import compute_gae
 from ppo_cli.config import TrainConfig
 from ppo_cli.envs import make_env, make_vector_env
+from ppo_cli.errors import ConfigError
 from ppo_cli.evaluate import EvalResult, agent_policy, evaluate, random_policy
 from ppo_cli.networks import ActorCritic
 from ppo_cli.normalization import RunningMeanStd
@@ -88,6 +89,20 @@ def team_reward(reward: torch.Tensor, alive: torch.Tensor, mode: str) -> torch.T
     return team.expand_as(reward)
 
 
+def _best_on_disk(path: Path, best: dict[str, float] | None) -> dict[str, float] | None:
+    """The best record that ``best.pt`` holds, where it is better than ``best``: a killed run
+    may have written a better best.pt after its last.pt."""
+    if not path.is_file():
+        return best
+    try:
+        on_disk = checkpoint.load(path)["progress"]["best"]
+    except ConfigError:
+        return best
+    if on_disk is not None and (best is None or on_disk["return_mean"] > best["return_mean"]):
+        return dict(on_disk)
+    return best
+
+
 def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = None
           ) -> dict[str, Any]:
     """Train per ``cfg``, writing TensorBoard events, checkpoints and summary.json in ``run_dir``.
@@ -108,6 +123,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
     A = envs.num_agents
     agent = ActorCritic(envs.obs_dim, envs.state_dim, A, envs.action_space, cfg.model,
                         critic=a.critic, agent_id=a.agent_id).to(device)
+    # fused Adam: one kernel for all parameters (CPU and CUDA, torch >= 2.4)
     optimizer = torch.optim.Adam(agent.parameters(), lr=a.lr, eps=a.adam_eps, fused=True)
     value_norm = RunningMeanStd() if a.value_norm else None
     generator = torch.Generator().manual_seed(cfg.seed)
@@ -123,6 +139,9 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
         generator.set_state(resume_from["rng"]["generator"])
         progress = Progress(**resume_from["progress"])
         start_iteration, global_step = resume_from["iteration"], resume_from["global_step"]
+        for stale in ckpt_dir.glob(".*.tmp"):  # a save the kill interrupted
+            stale.unlink()
+        progress.best = _best_on_disk(ckpt_dir / "best.pt", progress.best)
 
     def payload(iteration: int) -> dict[str, Any]:
         return {
@@ -158,16 +177,18 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
     alive_buf = torch.zeros((T, E, A), device=device)
     actions_buf = torch.zeros((T, E, A), dtype=torch.long, device=device)
     logprobs_buf = torch.zeros((T, E, A), device=device)
-    values_buf = torch.zeros((T, E, A), device=device)
+    values_buf = torch.zeros((T, E, A), device=device)  # in return units (denormalized)
+    raw_values_buf = torch.zeros((T, E, A), device=device)  # the critic's own outputs
     final_values_buf = torch.zeros((T, E, A), device=device)
     rewards_np = np.zeros((T, E, A), dtype=np.float32)
     term_np = np.zeros((T, E, A), dtype=bool)
     trunc_np = np.zeros((T, E, A), dtype=bool)
     done_np = np.zeros((T, E), dtype=bool)
 
-    def values_of(obs: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+    def values_of(obs: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(value in return units, the critic's raw output)."""
         v = agent.value(agent.critic_input(obs, state))
-        return value_norm.denormalize(v) if value_norm is not None else v
+        return (value_norm.denormalize(v) if value_norm is not None else v), v
 
     reset_seeds = [cfg.seed + i + 7919 * start_iteration for i in range(E)]
     o, s, al = envs.reset(reset_seeds)
@@ -196,7 +217,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
                 dist = agent.dist(agent.actor_input(next_obs))
                 action = dist.sample()
                 logprobs_buf[t] = dist.log_prob(action)
-                values_buf[t] = values_of(next_obs, next_state)
+                values_buf[t], raw_values_buf[t] = values_of(next_obs, next_state)
             actions_buf[t] = action
             step = envs.step(action.cpu().numpy())
             global_step += E
@@ -206,7 +227,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
                 with torch.no_grad():
                     final_values_buf[t] = values_of(
                         torch.as_tensor(step.final_obs, device=device),
-                        torch.as_tensor(step.final_state, device=device))
+                        torch.as_tensor(step.final_state, device=device))[0]
             next_obs = torch.as_tensor(step.obs, device=device)
             next_state = torch.as_tensor(step.state, device=device)
             next_alive = torch.as_tensor(step.alive, dtype=torch.float32, device=device)
@@ -218,7 +239,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
             truncated = torch.as_tensor(trunc_np, device=device)
             done = torch.as_tensor(done_np, device=device)
             episode_end = terminated | truncated | done[..., None]
-            last_values = values_of(next_obs, next_state)
+            last_values = values_of(next_obs, next_state)[0]
             next_values = torch.cat([values_buf[1:], last_values[None]])
             next_values = torch.where(truncated, final_values_buf, next_values)
             advantages, returns = compute_gae(rewards, values_buf, next_values, terminated,
@@ -228,9 +249,11 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
             flat_values = values_buf.reshape(-1)
             ev = explained_variance(flat_values, flat_returns, mask)
             if value_norm is not None:
+                # the critic learns normalized targets; value clipping is centred on its own
+                # old outputs, as in the official MAPPO code
                 value_norm.update(flat_returns[mask > 0])
                 flat_returns = value_norm.normalize(flat_returns)
-                flat_values = value_norm.normalize(flat_values)
+                flat_values = raw_values_buf.reshape(-1)
             batch = Batch(
                 actor_in=agent.actor_input(obs_buf).reshape(T * E * A, -1),
                 critic_in=agent.critic_input(obs_buf, state_buf).reshape(T * E * A, -1),

@@ -87,7 +87,11 @@ def ppo_update(
     clip_coef: float | None,
     generator: torch.Generator,
 ) -> dict[str, float]:
-    """``algo.update_epochs`` passes of shuffled minibatches; returns the last epoch's means."""
+    """``algo.update_epochs`` passes of shuffled minibatches.
+
+    Returns the means over all minibatch steps taken, ``epochs`` (full passes completed) and
+    ``early_stop`` (1 when ``target_kl`` ended the update).
+    """
     n = batch.mask.shape[0]
     size = n // algo.num_minibatches
     vclip = clip_coef if algo.clip_vloss else None
@@ -96,9 +100,6 @@ def ppo_update(
     epochs = 0
     stop = False
     for _ in range(algo.update_epochs):
-        epochs += 1
-        for k in stats:
-            stats[k].clear()
         perm = torch.randperm(n, generator=generator).to(batch.mask.device)
         for start in range(0, n, size):
             idx = perm[start:start + size]
@@ -114,7 +115,7 @@ def ppo_update(
             pg_loss, approx_kl, clipfrac = policy_loss(
                 new_logprob, batch.logprobs[idx], adv, clip_coef, mask)
             if algo.target_kl is not None and approx_kl.item() > algo.target_kl:
-                stop = True
+                stop = True  # the policy moved far enough: skip this and later steps
                 break
             v_loss = value_loss(agent.value(batch.critic_in[idx]), batch.values[idx],
                                 batch.returns[idx], vclip, mask)
@@ -129,6 +130,7 @@ def ppo_update(
                 stats[k].append(float(v.item()))
         if stop:
             break
+        epochs += 1
     out = {k: (sum(v) / len(v) if v else float("nan")) for k, v in stats.items()}
     out["epochs"] = float(epochs)
     out["early_stop"] = float(stop)

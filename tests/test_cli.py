@@ -134,3 +134,24 @@ def test_resume_after_kill_finishes_at_same_step_count(tmp_path: Path) -> None:
     assert steps == sorted(set(steps)), "curves continue, with no step logged twice"
     assert steps[0] == 256 and steps[-1] == 40960
     assert len(steps) == 40960 // 256
+
+
+def test_existing_run_dir_is_not_overwritten_and_finished_run_needs_more_steps(
+        tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    assert run_cli([*TINY, f"hydra.run.dir={run}"], cwd=tmp_path).returncode == 0
+    before = {p: p.read_bytes() for p in run.rglob("*") if p.is_file()}
+    again = run_cli([*TINY, f"hydra.run.dir={run}"], cwd=tmp_path)
+    assert again.returncode == 2 and "already holds a run" in again.stderr
+    finished = run_cli([f"resume={run}"], cwd=tmp_path)
+    assert finished.returncode == 2 and "total_timesteps=1024" in finished.stderr
+    bad = run_cli([f"resume={run}", "total_timesteps=lots"], cwd=tmp_path)
+    assert bad.returncode == 2 and "total_timesteps" in bad.stderr
+    other = run_cli([f"resume={run}", "algo.lr=0.1"], cwd=tmp_path)
+    assert other.returncode == 2 and "'algo.lr'" in other.stderr
+    for out in (again, finished, bad, other):
+        assert len(out.stderr.strip().splitlines()) == 1 and "Traceback" not in out.stderr
+    assert {p: p.read_bytes() for p in run.rglob("*") if p.is_file()} == before
+    longer = run_cli([f"resume={run}", "total_timesteps=2048"], cwd=tmp_path)
+    assert longer.returncode == 0, longer.stderr
+    assert json.loads((run / "summary.json").read_text())["total_timesteps"] == 2048

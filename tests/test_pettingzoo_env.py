@@ -33,7 +33,8 @@ def test_arrays_match_direct_pettingzoo_rollout() -> None:
         actions = rng.integers(0, 5, size=3)
         s = env.step(actions)
         ref, rew, term, trunc, _ = direct.step({a: int(actions[i]) for i, a in enumerate(agents)})
-        assert np.array_equal(s.obs, np.stack([ref[a] for a in agents]))
+        seen = s.obs if s.final_obs is None else s.final_obs  # the last step: all truncated
+        assert np.array_equal(seen, np.stack([ref[a] for a in agents]))
         assert np.allclose(s.reward, [rew[a] for a in agents])
         assert np.array_equal(s.state, direct.state())
         assert s.truncated.tolist() == [trunc[a] for a in agents]
@@ -70,7 +71,9 @@ def test_agents_that_leave_are_masked() -> None:
     s5 = env.step(np.zeros(3, dtype=np.int64))
     # walker_1 terminated at 4; walker_2 is truncated at 5 and bootstraps from its last obs
     assert s5.done and s5.truncated.tolist() == [False, False, True]
-    assert s5.obs[2].any()
+    assert not s5.obs.any() and s5.final_obs is not None
+    assert s5.final_obs[2].any() and not s5.final_obs[:2].any()
+    assert s5.final_state is not None and np.array_equal(s5.final_state, s5.final_obs.reshape(-1))
 
 
 def test_vector_episode_stats_with_leaving_agents() -> None:

@@ -27,6 +27,10 @@ class Step:
     terminated: np.ndarray  # [A] bool, agent's trajectory ended at a terminal state
     truncated: np.ndarray  # [A] bool, agent's trajectory was cut off (bootstrap from obs)
     done: bool  # the whole episode is over; the next call must be reset()
+    # observation / state to bootstrap truncated agents from, where it differs from obs/state
+    # (an agent truncated while the episode goes on has left obs already); None = obs/state
+    final_obs: np.ndarray | None = None
+    final_state: np.ndarray | None = None
 
 
 class AgentEnv(Protocol):

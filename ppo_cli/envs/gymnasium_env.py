@@ -35,8 +35,8 @@ def make_gymnasium(env_id: str, kwargs: dict[str, Any], max_episode_steps: int |
             raise ConfigError(f"env.id={env_id!r}: {cls!r} is not a gymnasium.Env subclass")
         try:
             env = cls(**kwargs)
-        except TypeError as e:
-            raise ConfigError(f"env.kwargs={kwargs!r}: rejected by {env_id} ({e})") from None
+        except Exception as e:
+            raise _construction_error(env_id, kwargs, e) from None
         if max_episode_steps is not None:
             env = gym.wrappers.TimeLimit(env, max_episode_steps)
         return env
@@ -46,8 +46,15 @@ def make_gymnasium(env_id: str, kwargs: dict[str, Any], max_episode_steps: int |
         raise ConfigError(f"env.id={env_id!r}: not a registered Gymnasium env ({e})") from None
     except ModuleNotFoundError as e:
         raise ConfigError(f"env.id={env_id!r}: cannot import its module ({e})") from None
-    except TypeError as e:
-        raise ConfigError(f"env.kwargs={kwargs!r}: rejected by {env_id} ({e})") from None
+    except Exception as e:
+        raise _construction_error(env_id, kwargs, e) from None
+
+
+def _construction_error(env_id: str, kwargs: dict[str, Any], e: Exception) -> ConfigError:
+    """Any error from an env's constructor, as one line naming the env and its kwargs."""
+    what = f"{type(e).__name__}: {e}".splitlines()[0]
+    return ConfigError(f"env.id={env_id!r} with env.kwargs={kwargs!r}: the env failed to "
+                       f"build ({what})")
 
 
 class GymnasiumEnv:
@@ -121,8 +128,10 @@ class GymnasiumNativeVectorEnv:
             raise ConfigError(
                 f"env.vectorization='native': {env_id!r} has no vectorized implementation of "
                 f"its own ({e}); use env.vectorization=sync or subprocess") from None
-        except TypeError as e:
-            raise ConfigError(f"env.kwargs={kwargs!r}: rejected by {env_id} ({e})") from None
+        except ModuleNotFoundError as e:
+            raise ConfigError(f"env.id={env_id!r}: cannot import its module ({e})") from None
+        except Exception as e:
+            raise _construction_error(env_id, kwargs, e) from None
         mode = self.env.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
         if mode != AutoresetMode.NEXT_STEP:
             raise ConfigError(f"env.vectorization='native': {env_id!r} autoresets in mode "

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from ppo_cli.envs.base import Step, check_action_space, check_obs_space, flatten_obs
-from ppo_cli.envs.gymnasium_env import _import_attr
+from ppo_cli.envs.gymnasium_env import _construction_error, _import_attr
 from ppo_cli.errors import ConfigError
 
 
@@ -41,8 +41,8 @@ def make_parallel(env_id: str, kwargs: dict[str, Any]) -> Any:
             )
     try:
         env = factory(**kwargs)
-    except TypeError as e:
-        raise ConfigError(f"env.kwargs={kwargs!r}: rejected by {env_id} ({e})") from None
+    except Exception as e:
+        raise _construction_error(env_id, kwargs, e) from None
     if isinstance(env, AECEnv) or (
         not isinstance(env, ParallelEnv) and hasattr(env, "agent_iter")
     ):
@@ -63,6 +63,8 @@ class PettingZooEnv:
     def __init__(self, env_id: str, kwargs: dict[str, Any], state: str = "auto"):
         self.env = make_parallel(env_id, kwargs)
         self.agents = list(self.env.possible_agents)
+        if not self.agents:
+            raise ConfigError(f"env.id={env_id!r} with env.kwargs={kwargs!r}: no agents")
         self._index = {a: i for i, a in enumerate(self.agents)}
         self.observation_spaces = {a: self.env.observation_space(a) for a in self.agents}
         self.action_spaces = {a: self.env.action_space(a) for a in self.agents}
@@ -81,7 +83,10 @@ class PettingZooEnv:
                     )
         self.obs_dim = check_obs_space(self.observation_spaces[first], env_id)
         self.num_agents = len(self.agents)
-        self.has_env_state = self._probe_state()
+        try:
+            self.has_env_state = self._probe_state()
+        except Exception as e:
+            raise _construction_error(env_id, kwargs, e) from None
         if state == "env" and not self.has_env_state:
             raise ConfigError(
                 f"env.state='env': {env_id} has no state(); use env.state=concat (the "
@@ -143,11 +148,14 @@ class PettingZooEnv:
                 truncated[i] = True
             elif a not in now_live:
                 terminated[i] = True  # left without a signal: no future to bootstrap
+        obs, state, alive = self._arrays(raw)
+        self._live = list(self.env.agents)
+        step = Step(obs, state, alive, reward, terminated, truncated, done=not self._live)
         # a truncated agent bootstraps from its last observation although it has left
         keep = frozenset(a for a in live if truncated[self._index[a]])
-        obs, state, alive = self._arrays(raw, keep)
-        self._live = list(self.env.agents)
-        return Step(obs, state, alive, reward, terminated, truncated, done=not self._live)
+        if keep:
+            step.final_obs, step.final_state, _ = self._arrays(raw, keep)
+        return step
 
     def close(self) -> None:
         self.env.close()

@@ -89,7 +89,8 @@ class SyncVectorEnv:
         for i, env in enumerate(self.envs):
             s = env.step(actions[i])
             reward[i], terminated[i], truncated[i] = s.reward, s.terminated, s.truncated
-            final_obs[i], final_state[i] = s.obs, s.state
+            final_obs[i] = s.obs if s.final_obs is None else s.final_obs
+            final_state[i] = s.state if s.final_state is None else s.final_state
             self._returns[i] += s.reward
             self._lengths[i] += 1
             if s.done:
