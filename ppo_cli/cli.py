@@ -32,11 +32,16 @@ def presets(group: str) -> list[str]:
 
 
 def register_schema() -> None:
+    """The typed schema as Hydra's base config; ``env.kwargs`` stays open to new keys, so
+    ``env.kwargs.max_cycles=25`` works without a ``+``."""
     from hydra.core.config_store import ConfigStore
+    from omegaconf import OmegaConf
 
     from ppo_cli.config import TrainConfig
 
-    ConfigStore.instance().store(name="base_config", node=TrainConfig)
+    node = OmegaConf.structured(TrainConfig)
+    OmegaConf.set_struct(node.env.kwargs, False)
+    ConfigStore.instance().store(name="base_config", node=node)
 
 
 def fail(message: str) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
@@ -64,3 +65,22 @@ class NotAnEnv:
 
 def not_an_env() -> NotAnEnv:
     return NotAnEnv()
+
+
+class ChainEnv(gym.Env):
+    """A user's own gymnasium.Env: walk right along a chain of ``length`` cells."""
+
+    def __init__(self, length: int = 4):
+        self.length = length
+        self.observation_space = spaces.Discrete(length)
+        self.action_space = spaces.Discrete(2)
+
+    def reset(self, *, seed: int | None = None, options: Any = None):
+        super().reset(seed=seed)
+        self.pos = 0
+        return self.pos, {}
+
+    def step(self, action: int):
+        self.pos = max(0, self.pos + (1 if action == 1 else -1))
+        done = self.pos == self.length - 1
+        return self.pos, float(done), done, False, {}

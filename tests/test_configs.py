@@ -43,3 +43,11 @@ def test_a2c_is_unclipped_single_step() -> None:
     cfg = compose_cfg(["algo=a2c"])
     assert cfg.algo.clip_coef is None
     assert cfg.algo.update_epochs == 1 and cfg.algo.num_minibatches == 1
+
+
+def test_env_kwargs_accept_new_keys_without_plus() -> None:
+    cfg = compose_cfg(["env=pettingzoo", "env.id=mpe2.simple_reference_v3",
+                       "env.kwargs.max_cycles=25"])
+    assert cfg.env.kwargs == {"max_cycles": 25}
+    cfg = compose_cfg(["env=simple_spread", "env.kwargs.N=4"])
+    assert cfg.env.kwargs["N"] == 4 and cfg.env.kwargs["max_cycles"] == 25

@@ -46,3 +46,16 @@ def test_native_next_step_autoreset_is_masked() -> None:
     lengths = [e.length for s in steps for e in s.episodes]
     assert lengths == [4, 4, 4, 4, 4, 4]
     assert all(e.return_sum == 4.0 for s in steps for e in s.episodes)
+
+
+def test_user_env_class_with_kwargs_trains(tmp_path, tiny) -> None:
+    from ppo_cli.train import train
+
+    env = EnvConfig(name="gym", id="tests.envs_for_tests:ChainEnv", kwargs={"length": 5},
+                    max_episode_steps=20)
+    summary = train(tiny(env=env), tmp_path / "run")
+    assert summary["env"] == "tests.envs_for_tests:ChainEnv"
+    assert summary["final_eval"]["episodes"] == 3
+    venv = make_vector_env(env, num_envs=1)
+    obs, _, _ = venv.reset([0])
+    assert obs.shape == (1, 1, 5)  # a Discrete observation, one-hot by the adapter
