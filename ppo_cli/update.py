@@ -36,7 +36,7 @@ def policy_loss(
         surrogate = torch.max(surrogate, clipped)
         clipfrac = masked_mean(((ratio - 1.0).abs() > clip_coef).float(), mask)
     else:
-        clipfrac = torch.zeros(())
+        clipfrac = torch.zeros((), device=ratio.device)
     with torch.no_grad():
         approx_kl = masked_mean((ratio - 1.0) - log_ratio, mask)
     return masked_mean(surrogate, mask), approx_kl, clipfrac
@@ -55,6 +55,14 @@ def value_loss(
         clipped = old_values + (new_values - old_values).clamp(-clip_coef, clip_coef)
         loss = torch.max(loss, (clipped - returns) ** 2)
     return 0.5 * masked_mean(loss, mask)
+
+
+def normalize(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """``(x - mean) / (std + 1e-8)`` with mean and (unbiased) std over the masked rows."""
+    n = mask.sum().clamp(min=1.0)
+    mean = (x * mask).sum() / n
+    var = (((x - mean) ** 2) * mask).sum() / (n - 1.0).clamp(min=1.0)
+    return (x - mean) / (var.sqrt() + 1e-8)
 
 
 def explained_variance(values: torch.Tensor, returns: torch.Tensor, mask: torch.Tensor) -> float:
@@ -95,8 +103,9 @@ def ppo_update(
     n = batch.mask.shape[0]
     size = n // algo.num_minibatches
     vclip = clip_coef if algo.clip_vloss else None
-    stats: dict[str, list[float]] = {k: [] for k in (
-        "policy_loss", "value_loss", "entropy", "approx_kl", "clipfrac")}
+    names = ("policy_loss", "value_loss", "entropy", "approx_kl", "clipfrac")
+    stats: list[torch.Tensor] = []  # one row of the five per step; read back once at the end
+    params = list(agent.parameters())
     epochs = 0
     stop = False
     for _ in range(algo.update_epochs):
@@ -108,10 +117,7 @@ def ppo_update(
             new_logprob = dist.log_prob(batch.actions[idx])
             adv = batch.advantages[idx]
             if algo.norm_adv:
-                keep = mask > 0
-                if keep.sum() > 1:
-                    mean, std = adv[keep].mean(), adv[keep].std()
-                    adv = (adv - mean) / (std + 1e-8)
+                adv = normalize(adv, mask)
             pg_loss, approx_kl, clipfrac = policy_loss(
                 new_logprob, batch.logprobs[idx], adv, clip_coef, mask)
             if algo.target_kl is not None and approx_kl.item() > algo.target_kl:
@@ -123,15 +129,14 @@ def ppo_update(
             loss = pg_loss - algo.ent_coef * entropy + algo.vf_coef * v_loss
             optimizer.zero_grad()
             loss.backward()
-            nn.utils.clip_grad_norm_(agent.parameters(), algo.max_grad_norm)
+            nn.utils.clip_grad_norm_(params, algo.max_grad_norm)
             optimizer.step()
-            for k, v in (("policy_loss", pg_loss), ("value_loss", v_loss), ("entropy", entropy),
-                         ("approx_kl", approx_kl), ("clipfrac", clipfrac)):
-                stats[k].append(float(v.item()))
+            stats.append(torch.stack([pg_loss, v_loss, entropy, approx_kl, clipfrac]).detach())
         if stop:
             break
         epochs += 1
-    out = {k: (sum(v) / len(v) if v else float("nan")) for k, v in stats.items()}
+    means = torch.stack(stats).mean(0).tolist() if stats else [float("nan")] * len(names)
+    out = dict(zip(names, means, strict=True))
     out["epochs"] = float(epochs)
     out["early_stop"] = float(stop)
     return out

@@ -60,3 +60,14 @@ def test_masked_mean_and_explained_variance():
     ret = torch.tensor([1.0, 2.0, 3.0, 7.0])
     assert explained_variance(ret, ret, torch.ones(4)) == pytest.approx(1.0)
     assert explained_variance(torch.zeros(4), ret, torch.ones(4)) < 0.0 + 1e-6
+
+
+def test_normalize_over_masked_rows_matches_torch():
+    from ppo_cli.update import normalize
+
+    x = torch.tensor([1.0, 2.0, 4.0, 100.0])
+    m = torch.tensor([1.0, 1.0, 1.0, 0.0])
+    kept = x[:3]
+    expected = (kept - kept.mean()) / (kept.std() + 1e-8)
+    assert torch.allclose(normalize(x, m)[:3], expected)
+    assert torch.allclose(normalize(kept, torch.ones(3)), expected)
