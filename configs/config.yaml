@@ -20,4 +20,4 @@ hydra:
     name: ppo_train
     config:
       override_dirname:
-        exclude_keys: [resume]
+        exclude_keys: [resume, progress]
