@@ -87,6 +87,14 @@ class AlgoConfig:
     value_norm: bool = False
     # reward each agent trains on: "individual", or the team reward "sum" / "mean" over agents
     reward: str = "individual"
+    # normalize observations and the global state by running mean/std of the training data
+    # (statistics saved in checkpoints, used at evaluation), then clip to +-clip_obs
+    norm_obs: bool = False
+    clip_obs: float = 10.0
+    # divide rewards by the running std of the discounted return, then clip to +-clip_reward
+    # (training rewards only: logged and evaluated returns stay raw)
+    norm_reward: bool = False
+    clip_reward: float = 10.0
     # one network for all agents; per-group and per-agent networks are not supported yet
     parameter_sharing: str = "all"
 
@@ -181,6 +189,8 @@ POSITIVE: tuple[str, ...] = (
     "algo.update_epochs",
     "algo.adam_eps",
     "algo.max_grad_norm",
+    "algo.clip_obs",
+    "algo.clip_reward",
     "eval.episodes",
     "eval.final_episodes",
     "eval.num_envs",

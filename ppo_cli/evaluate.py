@@ -81,9 +81,14 @@ def evaluate(policy: Policy, envs: Sequence[AgentEnv], episodes: int, seed: int)
     )
 
 
-def agent_policy(agent: ActorCritic, device: torch.device, deterministic: bool) -> Policy:
+def agent_policy(agent: ActorCritic, device: torch.device, deterministic: bool,
+                 preprocess: Callable[[torch.Tensor], torch.Tensor] | None = None) -> Policy:
+    """The agent's actions; ``preprocess`` (observation normalization) runs first."""
+
     def act(obs: np.ndarray) -> np.ndarray:
         x = torch.as_tensor(obs, device=device)
+        if preprocess is not None:
+            x = preprocess(x)
         return agent.act(x, deterministic=deterministic).cpu().numpy()
 
     return act

@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 from torch import nn
-from torch.distributions import Categorical, Distribution
+from torch.distributions import Categorical, Distribution, Independent, Normal
 
 from ppo_cli.config import ModelConfig
 
@@ -46,10 +46,37 @@ class CategoricalHead(nn.Module):
         return dist.probs.argmax(-1)
 
 
-def make_head(action_space: gym.Space[Any], in_dim: int) -> CategoricalHead:
+class GaussianHead(nn.Module):
+    """A diagonal Gaussian over a 1-D Box: state-dependent mean, state-independent log-std.
+
+    Log-probabilities and entropies are summed over the action dimensions. The sample itself
+    is what the log-probability refers to; the env adapters clip it to the bounds.
+    """
+
+    def __init__(self, in_dim: int, act_dim: int):
+        super().__init__()
+        self.mean = layer_init(nn.Linear(in_dim, act_dim), gain=0.01)
+        self.log_std = nn.Parameter(torch.zeros(act_dim))
+
+    def forward(self, features: torch.Tensor) -> Distribution:
+        mean = self.mean(features)
+        std = self.log_std.expand_as(mean).exp()
+        return Independent(Normal(mean, std, validate_args=False), 1, validate_args=False)
+
+    @staticmethod
+    def mode(dist: Distribution) -> torch.Tensor:
+        return dist.mean
+
+
+Head = CategoricalHead | GaussianHead
+
+
+def make_head(action_space: gym.Space[Any], in_dim: int) -> Head:
     """The action head for a space (the env adapters reject spaces without one)."""
     if isinstance(action_space, gym.spaces.Discrete):
         return CategoricalHead(in_dim, int(action_space.n))
+    if isinstance(action_space, gym.spaces.Box) and len(action_space.shape) == 1:
+        return GaussianHead(in_dim, int(action_space.shape[0]))
     raise ValueError(f"no action head for {action_space}")
 
 

@@ -24,10 +24,11 @@ from ppo_cli import checkpoint
 from ppo_cli.advantages import compute_gae
 from ppo_cli.config import TrainConfig
 from ppo_cli.envs import make_env, make_vector_env
+from ppo_cli.envs.base import action_shape
 from ppo_cli.errors import ConfigError
 from ppo_cli.evaluate import EvalResult, agent_policy, evaluate, random_policy
 from ppo_cli.networks import ActorCritic
-from ppo_cli.normalization import RunningMeanStd
+from ppo_cli.normalization import ObsNormalizer, RewardScaler, RunningMeanStd
 from ppo_cli.update import Batch, explained_variance, ppo_update
 
 
@@ -126,6 +127,8 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
     # fused Adam: one kernel for all parameters (CPU and CUDA, torch >= 2.4)
     optimizer = torch.optim.Adam(agent.parameters(), lr=a.lr, eps=a.adam_eps, fused=True)
     value_norm = RunningMeanStd() if a.value_norm else None
+    obs_norm = ObsNormalizer(envs.obs_dim, envs.state_dim, a.clip_obs) if a.norm_obs else None
+    reward_scaler = RewardScaler((E, A), a.gamma, a.clip_reward) if a.norm_reward else None
     generator = torch.Generator().manual_seed(cfg.seed)
     progress = Progress()
     start_iteration, global_step = 0, 0
@@ -133,8 +136,10 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
     if resume_from is not None:
         agent.load_state_dict(resume_from["model"])
         optimizer.load_state_dict(resume_from["optimizer"])
-        if value_norm is not None and resume_from["value_norm"] is not None:
-            value_norm.load_state_dict(resume_from["value_norm"])
+        for part, key in ((value_norm, "value_norm"), (obs_norm, "obs_norm"),
+                          (reward_scaler, "reward_scaler")):
+            if part is not None and resume_from.get(key) is not None:
+                part.load_state_dict(resume_from[key])
         checkpoint.set_rng_state(resume_from["rng"])
         generator.set_state(resume_from["rng"]["generator"])
         progress = Progress(**resume_from["progress"])
@@ -149,6 +154,8 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
             "model": agent.state_dict(),
             "optimizer": optimizer.state_dict(),
             "value_norm": value_norm.state_dict() if value_norm is not None else None,
+            "obs_norm": obs_norm.state_dict() if obs_norm is not None else None,
+            "reward_scaler": reward_scaler.state_dict() if reward_scaler is not None else None,
             "iteration": iteration,
             "global_step": global_step,
             "rng": {**checkpoint.rng_state(), "generator": generator.get_state()},
@@ -158,7 +165,8 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
 
     def run_eval(episodes: int, policy: Any = None) -> EvalResult:
         agent.eval()
-        pol = policy or agent_policy(agent, device, cfg.eval.deterministic)
+        pol = policy or agent_policy(agent, device, cfg.eval.deterministic,
+                                     obs_norm.obs if obs_norm is not None else None)
         result = evaluate(pol, eval_envs, episodes, cfg.eval.seed)
         agent.train()
         return result
@@ -175,7 +183,9 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
     obs_buf = torch.zeros((T, E, A, envs.obs_dim), device=device)
     state_buf = torch.zeros((T, E, envs.state_dim), device=device)
     alive_buf = torch.zeros((T, E, A), device=device)
-    actions_buf = torch.zeros((T, E, A), dtype=torch.long, device=device)
+    act_shape = action_shape(envs.action_space)
+    actions_buf = torch.zeros((T, E, A, *act_shape), device=device,
+                              dtype=torch.float32 if act_shape else torch.long)
     logprobs_buf = torch.zeros((T, E, A), device=device)
     values_buf = torch.zeros((T, E, A), device=device)  # in return units (denormalized)
     raw_values_buf = torch.zeros((T, E, A), device=device)  # the critic's own outputs
@@ -190,10 +200,21 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
         v = agent.value(agent.critic_input(obs, state))
         return (value_norm.denormalize(v) if value_norm is not None else v), v
 
+    def inputs(obs: np.ndarray, state: np.ndarray, alive: np.ndarray | None
+               ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Env arrays as network inputs: normalized (statistics updated when ``alive`` is
+        given: training data) where ``algo.norm_obs`` is on."""
+        o = torch.as_tensor(obs, device=device)
+        st = torch.as_tensor(state, device=device)
+        if obs_norm is None:
+            return o, st
+        update = alive is not None
+        mask = torch.as_tensor(alive, device=device) if update else None
+        return obs_norm.obs(o, mask, update), obs_norm.state(st, update)
+
     reset_seeds = [cfg.seed + i + 7919 * start_iteration for i in range(E)]
     o, s, al = envs.reset(reset_seeds)
-    next_obs = torch.as_tensor(o, device=device)
-    next_state = torch.as_tensor(s, device=device)
+    next_obs, next_state = inputs(o, s, al)
     next_alive = torch.as_tensor(al, dtype=torch.float32, device=device)
 
     num_iterations = cfg.num_iterations
@@ -223,13 +244,15 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
             global_step += E
             rewards_np[t], term_np[t], trunc_np[t], done_np[t] = (
                 step.reward, step.terminated, step.truncated, step.done)
+            if reward_scaler is not None:
+                ended = step.terminated | step.truncated | step.done[:, None]
+                rewards_np[t] = reward_scaler(torch.as_tensor(step.reward), alive_buf[t],
+                                              torch.as_tensor(ended)).numpy()
             if step.truncated.any():
                 with torch.no_grad():
                     final_values_buf[t] = values_of(
-                        torch.as_tensor(step.final_obs, device=device),
-                        torch.as_tensor(step.final_state, device=device))[0]
-            next_obs = torch.as_tensor(step.obs, device=device)
-            next_state = torch.as_tensor(step.state, device=device)
+                        *inputs(step.final_obs, step.final_state, None))[0]
+            next_obs, next_state = inputs(step.obs, step.state, step.alive)
             next_alive = torch.as_tensor(step.alive, dtype=torch.float32, device=device)
             episodes += step.episodes
 
@@ -257,7 +280,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
             batch = Batch(
                 actor_in=agent.actor_input(obs_buf).reshape(T * E * A, -1),
                 critic_in=agent.critic_input(obs_buf, state_buf).reshape(T * E * A, -1),
-                actions=actions_buf.reshape(-1),
+                actions=actions_buf.reshape(T * E * A, *act_shape),
                 logprobs=logprobs_buf.reshape(-1),
                 advantages=advantages.reshape(-1),
                 returns=flat_returns,

@@ -84,3 +84,19 @@ class ChainEnv(gym.Env):
         self.pos = max(0, self.pos + (1 if action == 1 else -1))
         done = self.pos == self.length - 1
         return self.pos, float(done), done, False, {}
+
+
+class MultiBinaryActionEnv(ChainEnv):
+    """Actions the trainer does not support yet."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.action_space = spaces.MultiBinary(3)
+
+
+class ImageObsEnv(ChainEnv):
+    """Image observations, out of scope."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.observation_space = spaces.Box(0, 255, (8, 8, 3), np.uint8)

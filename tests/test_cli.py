@@ -69,7 +69,9 @@ BAD = [
     (["algo.num_minibatches=3"], "algo.num_minibatches=3"),
     (["algo.lr=fast"], "algo.lr"),
     (["+algo.no_such_key=1"], "no_such_key"),
-    (["env=gym", "env.id=Pendulum-v1"], "action space Box"),
+    (["env=gym", "env.id=MountainCarContinuous-v0", "+env.kwargs.nope=1"], "env.kwargs"),
+    (["env=gym", "env.id=tests.envs_for_tests:MultiBinaryActionEnv"], "action space MultiBinary"),
+    (["env=gym", "env.id=tests.envs_for_tests:ImageObsEnv"], "image observation"),
     (["env=gym", "env.id=CarRacing-v3"], None),  # box2d missing or image obs: both clear
     (["env.vectorization=native", "env=gym", "env.id=Acrobot-v1"], "env.vectorization"),
 ]

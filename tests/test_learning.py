@@ -27,3 +27,13 @@ def test_mappo_simple_spread_improves_over_random(tmp_path: Path) -> None:
     # random is about -84 on these 100 episodes; a policy that has learned to approach the
     # landmarks is clearly above it
     assert final["return_mean"] > rand["return_mean"] + 12, (final, rand)
+
+
+def test_pendulum_improves_over_random(tmp_path: Path) -> None:
+    cfg = compose_cfg(["env=pendulum", "algo=ppo", "total_timesteps=40960", "progress=false",
+                       "eval.every=0", "eval.final_episodes=20"])
+    summary = train(cfg, tmp_path / "run")
+    final, rand = summary["final_eval"], summary["random_policy"]
+    # random is about -1200; the default preset is near -250 after 40k steps
+    assert final["return_mean"] > rand["return_mean"] + 500, (final, rand)
+    assert final["return_mean"] > -700

@@ -53,7 +53,7 @@ class AgentEnv(Protocol):
 
 
 SUPPORTED_OBS = "Box, Discrete, MultiDiscrete, MultiBinary and Dict/Tuple of these"
-SUPPORTED_ACTIONS = "Discrete"
+SUPPORTED_ACTIONS = "Discrete, Box (1-D, finite bounds)"
 
 
 def check_obs_space(space: gym.Space[Any], where: str) -> int:
@@ -76,10 +76,25 @@ def check_obs_space(space: gym.Space[Any], where: str) -> int:
 
 
 def check_action_space(space: gym.Space[Any], where: str) -> None:
-    if not isinstance(space, gym.spaces.Discrete):
+    ok = isinstance(space, gym.spaces.Discrete) or (
+        isinstance(space, gym.spaces.Box) and len(space.shape) == 1
+        and bool(np.all(np.isfinite(space.low))) and bool(np.all(np.isfinite(space.high))))
+    if not ok:
         raise ConfigError(
             f"{where}: action space {space} is not supported yet (supported: {SUPPORTED_ACTIONS})"
         )
+
+
+def action_shape(space: gym.Space[Any]) -> tuple[int, ...]:
+    """Shape of one agent's action in the trainer's arrays: ``()`` or ``(act_dim,)``."""
+    return tuple(space.shape) if isinstance(space, gym.spaces.Box) else ()
+
+
+def to_env_action(space: gym.Space[Any], action: np.ndarray) -> Any:
+    """One agent's action as the env takes it: an int, or a float array clipped to the bounds."""
+    if isinstance(space, gym.spaces.Box):
+        return np.clip(np.asarray(action, dtype=space.dtype), space.low, space.high)
+    return int(action)
 
 
 def flatten_obs(space: gym.Space[Any], obs: Any) -> np.ndarray:

@@ -9,7 +9,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from ppo_cli.envs.base import Step, check_action_space, check_obs_space, flatten_obs
+from ppo_cli.envs.base import (
+    Step,
+    check_action_space,
+    check_obs_space,
+    flatten_obs,
+    to_env_action,
+)
 from ppo_cli.envs.vector import Episode, VecStep
 from ppo_cli.errors import ConfigError
 
@@ -83,7 +89,8 @@ class GymnasiumEnv:
         return obs, obs[0], self._alive
 
     def step(self, actions: np.ndarray) -> Step:
-        raw, reward, terminated, truncated, _ = self.env.step(actions[0].item())
+        raw, reward, terminated, truncated, _ = self.env.step(
+            to_env_action(self.env.action_space, actions[0]))
         obs = self._obs(raw)
         term = bool(terminated)
         trunc = bool(truncated) and not term
@@ -158,7 +165,10 @@ class GymnasiumNativeVectorEnv:
         return obs, obs[:, 0], np.ones((self.num_envs, 1), dtype=bool)
 
     def step(self, actions: np.ndarray) -> VecStep:
-        raw, reward, terminated, truncated, _ = self.env.step(actions[:, 0])
+        act = actions[:, 0]
+        if isinstance(self.action_space, gym.spaces.Box):
+            act = np.clip(act, self.action_space.low, self.action_space.high)
+        raw, reward, terminated, truncated, _ = self.env.step(act)
         obs = np.asarray(raw, dtype=np.float32).reshape(self.num_envs, 1, -1)
         valid = ~self._prev_done  # rows that were real steps, not the autoreset step
         term = np.asarray(terminated, dtype=bool) & valid

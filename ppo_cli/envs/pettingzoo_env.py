@@ -12,7 +12,13 @@ from typing import Any
 
 import numpy as np
 
-from ppo_cli.envs.base import Step, check_action_space, check_obs_space, flatten_obs
+from ppo_cli.envs.base import (
+    Step,
+    check_action_space,
+    check_obs_space,
+    flatten_obs,
+    to_env_action,
+)
 from ppo_cli.envs.gymnasium_env import _construction_error, _import_attr
 from ppo_cli.errors import ConfigError
 
@@ -133,7 +139,7 @@ class PettingZooEnv:
     def step(self, actions: np.ndarray) -> Step:
         live = self._live
         raw, rew, term, trunc, _ = self.env.step(
-            {a: actions[self._index[a]].item() for a in live}
+            {a: to_env_action(self.action_spaces[a], actions[self._index[a]]) for a in live}
         )
         reward = np.zeros(self.num_agents, dtype=np.float32)
         terminated = np.zeros(self.num_agents, dtype=bool)
