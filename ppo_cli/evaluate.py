@@ -11,7 +11,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from ppo_cli.envs.base import AgentEnv
+from ppo_cli.envs.base import AgentEnv, sample_action
 from ppo_cli.networks import ActorCritic
 
 Policy = Callable[[np.ndarray], np.ndarray]  # obs [P, A, D] -> actions [P, A]
@@ -95,11 +95,12 @@ def agent_policy(agent: ActorCritic, device: torch.device, deterministic: bool,
 
 
 def random_policy(action_space: gym.Space[Any], num_agents: int, seed: int) -> Policy:
-    """Uniformly random actions for every agent, from a space seeded with ``seed``."""
+    """Uniformly random actions for every agent, from a copy of the space seeded with ``seed``."""
     space = copy.deepcopy(action_space)
     space.seed(seed)
 
     def act(obs: np.ndarray) -> np.ndarray:
-        return np.array([[space.sample() for _ in range(num_agents)] for _ in range(len(obs))])
+        return np.array([[sample_action(space) for _ in range(num_agents)]
+                         for _ in range(len(obs))])
 
     return act

@@ -68,7 +68,41 @@ class GaussianHead(nn.Module):
         return dist.mean
 
 
-Head = CategoricalHead | GaussianHead
+class MultiCategorical:
+    """Independent categoricals, one per MultiDiscrete dimension; log-probs and entropies
+    summed over the dimensions."""
+
+    def __init__(self, logits: list[torch.Tensor]):
+        self.dists = [Categorical(logits=x, validate_args=False) for x in logits]
+
+    def sample(self) -> torch.Tensor:
+        return torch.stack([d.sample() for d in self.dists], dim=-1)
+
+    def log_prob(self, actions: torch.Tensor) -> torch.Tensor:
+        return torch.stack([d.log_prob(actions[..., i]) for i, d in enumerate(self.dists)],
+                           dim=-1).sum(-1)
+
+    def entropy(self) -> torch.Tensor:
+        return torch.stack([d.entropy() for d in self.dists], dim=-1).sum(-1)
+
+
+class MultiCategoricalHead(nn.Module):
+    """Logits for each dimension of a MultiDiscrete action space."""
+
+    def __init__(self, in_dim: int, nvec: list[int]):
+        super().__init__()
+        self.nvec = nvec
+        self.logits = layer_init(nn.Linear(in_dim, sum(nvec)), gain=0.01)
+
+    def forward(self, features: torch.Tensor) -> MultiCategorical:
+        return MultiCategorical(list(self.logits(features).split(self.nvec, dim=-1)))
+
+    @staticmethod
+    def mode(dist: MultiCategorical) -> torch.Tensor:
+        return torch.stack([d.probs.argmax(-1) for d in dist.dists], dim=-1)
+
+
+Head = CategoricalHead | GaussianHead | MultiCategoricalHead
 
 
 def make_head(action_space: gym.Space[Any], in_dim: int) -> Head:
@@ -77,6 +111,8 @@ def make_head(action_space: gym.Space[Any], in_dim: int) -> Head:
         return CategoricalHead(in_dim, int(action_space.n))
     if isinstance(action_space, gym.spaces.Box) and len(action_space.shape) == 1:
         return GaussianHead(in_dim, int(action_space.shape[0]))
+    if isinstance(action_space, gym.spaces.MultiDiscrete) and len(action_space.shape) == 1:
+        return MultiCategoricalHead(in_dim, [int(n) for n in action_space.nvec])
     raise ValueError(f"no action head for {action_space}")
 
 
@@ -130,7 +166,7 @@ class ActorCritic(nn.Module):
             x = obs
         return self._with_id(x)
 
-    def dist(self, actor_in: torch.Tensor) -> Distribution:
+    def dist(self, actor_in: torch.Tensor) -> Distribution | MultiCategorical:
         return self.head(self.actor_body(actor_in))
 
     def value(self, critic_in: torch.Tensor) -> torch.Tensor:
@@ -139,4 +175,4 @@ class ActorCritic(nn.Module):
     @torch.no_grad()
     def act(self, obs: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
         dist = self.dist(self.actor_input(obs))
-        return self.head.mode(dist) if deterministic else dist.sample()
+        return self.head.mode(dist) if deterministic else dist.sample()  # type: ignore[arg-type]

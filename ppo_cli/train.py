@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch
 from torch.utils.tensorboard import SummaryWriter
@@ -184,8 +185,9 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
     state_buf = torch.zeros((T, E, envs.state_dim), device=device)
     alive_buf = torch.zeros((T, E, A), device=device)
     act_shape = action_shape(envs.action_space)
+    continuous = isinstance(envs.action_space, gym.spaces.Box)
     actions_buf = torch.zeros((T, E, A, *act_shape), device=device,
-                              dtype=torch.float32 if act_shape else torch.long)
+                              dtype=torch.float32 if continuous else torch.long)
     logprobs_buf = torch.zeros((T, E, A), device=device)
     values_buf = torch.zeros((T, E, A), device=device)  # in return units (denormalized)
     raw_values_buf = torch.zeros((T, E, A), device=device)  # the critic's own outputs

@@ -100,3 +100,14 @@ class ImageObsEnv(ChainEnv):
     def __init__(self) -> None:
         super().__init__()
         self.observation_space = spaces.Box(0, 255, (8, 8, 3), np.uint8)
+
+
+class MultiDiscreteChainEnv(ChainEnv):
+    """ChainEnv driven by the first of two MultiDiscrete action dimensions."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.action_space = spaces.MultiDiscrete([2, 3])
+
+    def step(self, action):  # type: ignore[override]
+        return super().step(int(action[0]))

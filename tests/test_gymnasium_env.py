@@ -59,3 +59,12 @@ def test_user_env_class_with_kwargs_trains(tmp_path, tiny) -> None:
     venv = make_vector_env(env, num_envs=1)
     obs, _, _ = venv.reset([0])
     assert obs.shape == (1, 1, 5)  # a Discrete observation, one-hot by the adapter
+
+
+def test_multidiscrete_actions_train(tmp_path, tiny) -> None:
+    from ppo_cli.train import train
+
+    env = EnvConfig(name="gym", id="tests.envs_for_tests:MultiDiscreteChainEnv",
+                    max_episode_steps=20)
+    summary = train(tiny(env=env), tmp_path / "run")
+    assert summary["final_eval"]["episodes"] == 3

@@ -57,3 +57,33 @@ def test_box_actions_are_clipped_for_the_env_only() -> None:
         check_action_space(gym.spaces.Box(-np.inf, np.inf, (2,)), "env.id='x'")
     with pytest.raises(ConfigError, match="not supported yet"):
         check_action_space(gym.spaces.MultiBinary(3), "env.id='x'")
+
+
+def test_multicategorical_head_sums_independent_categoricals() -> None:
+    from ppo_cli.networks import MultiCategoricalHead
+
+    torch.manual_seed(0)
+    head = MultiCategoricalHead(6, [2, 3, 4])
+    x = torch.randn(10, 6)
+    dist = head(x)
+    a = dist.sample()
+    assert a.shape == (10, 3)
+    assert (a[:, 0] < 2).all() and (a[:, 1] < 3).all() and (a[:, 2] < 4).all()
+    parts = head.logits(x).split([2, 3, 4], dim=-1)
+    refs = [Categorical(logits=p) for p in parts]
+    assert torch.allclose(dist.log_prob(a), sum(r.log_prob(a[:, i]) for i, r in enumerate(refs)))
+    assert torch.allclose(dist.entropy(), sum(r.entropy() for r in refs))
+    assert torch.equal(head.mode(dist)[:, 1], refs[1].probs.argmax(-1))
+
+
+def test_discrete_start_offsets_are_applied_for_the_env() -> None:
+    from ppo_cli.envs.base import sample_action
+
+    space = gym.spaces.Discrete(3, start=-1)
+    assert to_env_action(space, np.array(0)) == -1
+    md = gym.spaces.MultiDiscrete([2, 3], start=[1, 5])
+    assert to_env_action(md, np.array([1, 2])).tolist() == [2, 7]
+    md.seed(0)
+    for _ in range(20):
+        s = sample_action(md)
+        assert 0 <= s[0] < 2 and 0 <= s[1] < 3

@@ -53,7 +53,7 @@ class AgentEnv(Protocol):
 
 
 SUPPORTED_OBS = "Box, Discrete, MultiDiscrete, MultiBinary and Dict/Tuple of these"
-SUPPORTED_ACTIONS = "Discrete, Box (1-D, finite bounds)"
+SUPPORTED_ACTIONS = "Discrete, MultiDiscrete (1-D), Box (1-D, finite bounds)"
 
 
 def check_obs_space(space: gym.Space[Any], where: str) -> int:
@@ -77,6 +77,7 @@ def check_obs_space(space: gym.Space[Any], where: str) -> int:
 
 def check_action_space(space: gym.Space[Any], where: str) -> None:
     ok = isinstance(space, gym.spaces.Discrete) or (
+        isinstance(space, gym.spaces.MultiDiscrete) and len(space.shape) == 1) or (
         isinstance(space, gym.spaces.Box) and len(space.shape) == 1
         and bool(np.all(np.isfinite(space.low))) and bool(np.all(np.isfinite(space.high))))
     if not ok:
@@ -86,15 +87,31 @@ def check_action_space(space: gym.Space[Any], where: str) -> None:
 
 
 def action_shape(space: gym.Space[Any]) -> tuple[int, ...]:
-    """Shape of one agent's action in the trainer's arrays: ``()`` or ``(act_dim,)``."""
-    return tuple(space.shape) if isinstance(space, gym.spaces.Box) else ()
+    """Shape of one agent's action in the trainer's arrays: ``()`` or ``(dims,)``."""
+    if isinstance(space, gym.spaces.Box | gym.spaces.MultiDiscrete):
+        return tuple(space.shape)
+    return ()
 
 
 def to_env_action(space: gym.Space[Any], action: np.ndarray) -> Any:
-    """One agent's action as the env takes it: an int, or a float array clipped to the bounds."""
+    """One agent's action as the env takes it. The trainer's actions are 0-based indices
+    (Discrete, MultiDiscrete: the space's ``start`` is added here) or unclipped Gaussian
+    samples (Box: clipped to the bounds here)."""
     if isinstance(space, gym.spaces.Box):
         return np.clip(np.asarray(action, dtype=space.dtype), space.low, space.high)
-    return int(action)
+    if isinstance(space, gym.spaces.MultiDiscrete):
+        return (np.asarray(action, dtype=np.int64) + space.start).astype(space.dtype)
+    assert isinstance(space, gym.spaces.Discrete)
+    return int(action) + int(space.start)
+
+
+def sample_action(space: gym.Space[Any]) -> np.ndarray:
+    """A uniformly random action from the (seeded) space, in the trainer's form (see
+    :func:`to_env_action`)."""
+    sample = np.asarray(space.sample())
+    if isinstance(space, gym.spaces.Discrete | gym.spaces.MultiDiscrete):
+        return sample - space.start
+    return sample
 
 
 def flatten_obs(space: gym.Space[Any], obs: Any) -> np.ndarray:
