@@ -10,7 +10,7 @@ import re
 import shutil
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from ppo_cli.errors import ConfigError
 
@@ -44,7 +44,7 @@ def register_schema() -> None:
     ConfigStore.instance().store(name="base_config", node=node)
 
 
-def fail(message: str) -> None:
+def fail(message: str) -> NoReturn:
     print(f"ppo-train: error: {message}", file=sys.stderr)
     raise SystemExit(EXIT_BAD_INPUT)
 
@@ -173,7 +173,6 @@ def run(cfg: Any) -> float:
         if resume_from is None:
             _remove_if_empty(run_dir)
         fail(str(e))
-        raise  # unreachable
     final, rand = summary["final_eval"], summary["random_policy"]
     print(
         f"final evaluation over {final['episodes']} episodes: return "

@@ -87,9 +87,7 @@ def test_bad_input_one_line_nonzero_exit_no_run_dir(tmp_path: Path, args, needle
     assert "Traceback" not in out.stderr + out.stdout
     if needle:
         assert needle in lines[0]
-    assert not (tmp_path / "outputs").exists() or not any((tmp_path / "outputs").rglob("*.pt"))
-    assert not list((tmp_path / "outputs").glob("*/*")) if (tmp_path / "outputs").exists() \
-        else True
+    assert not list(tmp_path.glob("outputs/*/*")), "a run dir was left behind"
 
 
 def test_resume_missing_or_torn_checkpoint(tmp_path: Path) -> None:
