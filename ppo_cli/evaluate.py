@@ -14,7 +14,8 @@ import torch
 from ppo_cli.envs.base import AgentEnv, sample_action
 from ppo_cli.networks import ActorCritic
 
-Policy = Callable[[np.ndarray], np.ndarray]  # obs [P, A, D] -> actions [P, A]
+# (obs [P, A, D], legal-action mask [P, A, n] or None) -> actions [P, A, ...]
+Policy = Callable[[np.ndarray, np.ndarray | None], np.ndarray]
 
 
 @dataclass
@@ -60,7 +61,9 @@ def evaluate(policy: Policy, envs: Sequence[AgentEnv], episodes: int, seed: int)
         obs[k] = envs[k].reset(seed=seed + j)[0]
     while current:
         active = sorted(current)
-        actions = policy(obs[active])
+        masks = (np.stack([envs[k].action_mask for k in active])  # type: ignore[misc]
+                 if envs[0].has_action_mask else None)
+        actions = policy(obs[active], masks)
         for row, k in enumerate(active):
             s = envs[k].step(actions[row])
             j = current[k]
@@ -85,11 +88,12 @@ def agent_policy(agent: ActorCritic, device: torch.device, deterministic: bool,
                  preprocess: Callable[[torch.Tensor], torch.Tensor] | None = None) -> Policy:
     """The agent's actions; ``preprocess`` (observation normalization) runs first."""
 
-    def act(obs: np.ndarray) -> np.ndarray:
+    def act(obs: np.ndarray, masks: np.ndarray | None) -> np.ndarray:
         x = torch.as_tensor(obs, device=device)
         if preprocess is not None:
             x = preprocess(x)
-        return agent.act(x, deterministic=deterministic).cpu().numpy()
+        legal = None if masks is None else torch.as_tensor(masks, device=device)
+        return agent.act(x, deterministic=deterministic, action_mask=legal).cpu().numpy()
 
     return act
 
@@ -99,8 +103,8 @@ def random_policy(action_space: gym.Space[Any], num_agents: int, seed: int) -> P
     space = copy.deepcopy(action_space)
     space.seed(seed)
 
-    def act(obs: np.ndarray) -> np.ndarray:
-        return np.array([[sample_action(space) for _ in range(num_agents)]
-                         for _ in range(len(obs))])
+    def act(obs: np.ndarray, masks: np.ndarray | None) -> np.ndarray:
+        return np.array([[sample_action(space, None if masks is None else masks[p, i])
+                          for i in range(num_agents)] for p in range(len(obs))])
 
     return act

@@ -37,8 +37,12 @@ class CategoricalHead(nn.Module):
         super().__init__()
         self.logits = layer_init(nn.Linear(in_dim, n), gain=0.01)
 
-    def forward(self, features: torch.Tensor) -> Distribution:
-        return Categorical(logits=self.logits(features), validate_args=False)
+    def forward(self, features: torch.Tensor, mask: torch.Tensor | None = None) -> Distribution:
+        """``mask`` (bool, legal actions): illegal actions get probability 0."""
+        logits = self.logits(features)
+        if mask is not None:
+            logits = logits.masked_fill(~mask, torch.finfo(logits.dtype).min)
+        return Categorical(logits=logits, validate_args=False)
 
     @staticmethod
     def mode(dist: Distribution) -> torch.Tensor:
@@ -58,7 +62,7 @@ class GaussianHead(nn.Module):
         self.mean = layer_init(nn.Linear(in_dim, act_dim), gain=0.01)
         self.log_std = nn.Parameter(torch.zeros(act_dim))
 
-    def forward(self, features: torch.Tensor) -> Distribution:
+    def forward(self, features: torch.Tensor, mask: torch.Tensor | None = None) -> Distribution:
         mean = self.mean(features)
         std = self.log_std.expand_as(mean).exp()
         return Independent(Normal(mean, std, validate_args=False), 1, validate_args=False)
@@ -94,7 +98,8 @@ class MultiCategoricalHead(nn.Module):
         self.nvec = nvec
         self.logits = layer_init(nn.Linear(in_dim, sum(nvec)), gain=0.01)
 
-    def forward(self, features: torch.Tensor) -> MultiCategorical:
+    def forward(self, features: torch.Tensor,
+                mask: torch.Tensor | None = None) -> MultiCategorical:
         return MultiCategorical(list(self.logits(features).split(self.nvec, dim=-1)))
 
     @staticmethod
@@ -166,13 +171,15 @@ class ActorCritic(nn.Module):
             x = obs
         return self._with_id(x)
 
-    def dist(self, actor_in: torch.Tensor) -> Distribution | MultiCategorical:
-        return self.head(self.actor_body(actor_in))
+    def dist(self, actor_in: torch.Tensor, action_mask: torch.Tensor | None = None
+             ) -> Distribution | MultiCategorical:
+        return self.head(self.actor_body(actor_in), action_mask)
 
     def value(self, critic_in: torch.Tensor) -> torch.Tensor:
         return self.critic(critic_in).squeeze(-1)
 
     @torch.no_grad()
-    def act(self, obs: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
-        dist = self.dist(self.actor_input(obs))
+    def act(self, obs: torch.Tensor, deterministic: bool = False,
+            action_mask: torch.Tensor | None = None) -> torch.Tensor:
+        dist = self.dist(self.actor_input(obs), action_mask)
         return self.head.mode(dist) if deterministic else dist.sample()  # type: ignore[arg-type]

@@ -173,7 +173,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
         return result
 
     if progress.random_policy is None:
-        rand = random_policy(envs.action_space, A, cfg.seed)
+        rand = random_policy(envs.action_space, A, cfg.seed)  # legal actions where masked
         progress.random_policy = run_eval(cfg.eval.final_episodes, rand).summary()
 
     writer = SummaryWriter(str(run_dir), purge_step=global_step + 1 if resume_from else None)
@@ -192,6 +192,9 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
     values_buf = torch.zeros((T, E, A), device=device)  # in return units (denormalized)
     raw_values_buf = torch.zeros((T, E, A), device=device)  # the critic's own outputs
     final_values_buf = torch.zeros((T, E, A), device=device)
+    n_actions = int(getattr(envs.action_space, "n", 1))
+    masks_buf = (torch.ones((T, E, A, n_actions), dtype=torch.bool, device=device)
+                 if envs.has_action_mask else None)
     rewards_np = np.zeros((T, E, A), dtype=np.float32)
     term_np = np.zeros((T, E, A), dtype=bool)
     trunc_np = np.zeros((T, E, A), dtype=bool)
@@ -219,6 +222,12 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
     next_obs, next_state = inputs(o, s, al)
     next_alive = torch.as_tensor(al, dtype=torch.float32, device=device)
 
+    def current_mask() -> torch.Tensor | None:
+        m = envs.action_mask
+        return None if m is None else torch.as_tensor(m, device=device)
+
+    next_mask = current_mask()
+
     num_iterations = cfg.num_iterations
     bar = tqdm(total=num_iterations * cfg.batch_size, initial=global_step, unit="step",
                disable=not cfg.progress, dynamic_ncols=True, desc=f"{cfg.env.name}/{a.name}")
@@ -236,8 +245,10 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
         episodes = []
         for t in range(T):
             obs_buf[t], state_buf[t], alive_buf[t] = next_obs, next_state, next_alive
+            if masks_buf is not None and next_mask is not None:
+                masks_buf[t] = next_mask
             with torch.no_grad():
-                dist = agent.dist(agent.actor_input(next_obs))
+                dist = agent.dist(agent.actor_input(next_obs), next_mask)
                 action = dist.sample()
                 logprobs_buf[t] = dist.log_prob(action)
                 values_buf[t], raw_values_buf[t] = values_of(next_obs, next_state)
@@ -256,6 +267,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
                         *inputs(step.final_obs, step.final_state, None))[0]
             next_obs, next_state = inputs(step.obs, step.state, step.alive)
             next_alive = torch.as_tensor(step.alive, dtype=torch.float32, device=device)
+            next_mask = current_mask()
             episodes += step.episodes
 
         with torch.no_grad():
@@ -288,6 +300,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
                 returns=flat_returns,
                 values=flat_values,
                 mask=mask,
+                action_mask=None if masks_buf is None else masks_buf.reshape(T * E * A, -1),
             )
         stats = ppo_update(agent, optimizer, batch, a, clip_now, generator)
 

@@ -85,6 +85,7 @@ class Batch:
     returns: torch.Tensor
     values: torch.Tensor
     mask: torch.Tensor
+    action_mask: torch.Tensor | None = None  # [N, n] legal actions, where the env masks
 
 
 def ppo_update(
@@ -113,7 +114,8 @@ def ppo_update(
         for start in range(0, n, size):
             idx = perm[start:start + size]
             mask = batch.mask[idx]
-            dist = agent.dist(batch.actor_in[idx])
+            legal = None if batch.action_mask is None else batch.action_mask[idx]
+            dist = agent.dist(batch.actor_in[idx], legal)
             new_logprob = dist.log_prob(batch.actions[idx])
             adv = batch.advantages[idx]
             if algo.norm_adv:

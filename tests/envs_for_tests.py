@@ -111,3 +111,70 @@ class MultiDiscreteChainEnv(ChainEnv):
 
     def step(self, action):  # type: ignore[override]
         return super().step(int(action[0]))
+
+
+class MaskedChoice(ParallelEnv):
+    """2 agents, Discrete(4) actions of which 2 are legal each step (PettingZoo's Dict
+    observation with ``action_mask``); an illegal action raises. 6 steps per episode."""
+
+    metadata = {"name": "masked_choice_v0"}
+
+    def __init__(self) -> None:
+        self.possible_agents = ["player_0", "player_1"]
+        self._rng = np.random.default_rng(0)
+
+    def observation_space(self, agent: str) -> spaces.Dict:
+        return spaces.Dict({"observation": spaces.Box(0.0, 1.0, (4,), np.float32),
+                            "action_mask": spaces.MultiBinary(4)})
+
+    def action_space(self, agent: str) -> spaces.Discrete:
+        return spaces.Discrete(4)
+
+    def _obs(self) -> dict[str, dict[str, np.ndarray]]:
+        self._masks = {}
+        out = {}
+        for a in self.agents:
+            mask = np.zeros(4, np.int8)
+            mask[self._rng.choice(4, 2, replace=False)] = 1
+            self._masks[a] = mask
+            out[a] = {"observation": mask.astype(np.float32), "action_mask": mask}
+        return out
+
+    def reset(self, seed: int | None = None, options: Any = None):
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        self.agents = list(self.possible_agents)
+        self.t = 0
+        return self._obs(), {a: {} for a in self.agents}
+
+    def step(self, actions: dict[str, int]):
+        for a, act in actions.items():
+            if not self._masks[a][act]:
+                raise RuntimeError(f"illegal action {act} for {a}")
+        self.t += 1
+        rew = {a: float(actions[a] == int(np.flatnonzero(self._masks[a])[-1]))
+               for a in self.agents}
+        trunc = {a: self.t >= 6 for a in self.agents}
+        term = {a: False for a in self.agents}
+        obs = self._obs()
+        if self.t >= 6:
+            self.agents = []
+        return obs, rew, term, trunc, {a: {} for a in trunc}
+
+
+def masked_choice(**kwargs: Any) -> MaskedChoice:
+    return MaskedChoice(**kwargs)
+
+
+class InfoMaskEnv(ChainEnv):
+    """A gymnasium env that gives its action mask in ``info``; action 0 is illegal."""
+
+    def reset(self, *, seed: int | None = None, options: Any = None):
+        obs, _ = super().reset(seed=seed)
+        return obs, {"action_mask": np.array([0, 1], np.int8)}
+
+    def step(self, action: int):
+        if action == 0:
+            raise RuntimeError("illegal action 0")
+        obs, r, term, trunc, _ = super().step(action)
+        return obs, r, term, trunc, {"action_mask": np.array([0, 1], np.int8)}

@@ -42,6 +42,10 @@ class AgentEnv(Protocol):
     observation_spaces: dict[str, gym.Space[Any]]
     action_spaces: dict[str, gym.Space[Any]]
     has_env_state: bool
+    # the env supplies action masks (Discrete actions): ``action_mask`` is then the current
+    # ``[A, n]`` bool mask of legal actions, updated by reset() and step()
+    has_action_mask: bool
+    action_mask: np.ndarray | None
 
     def reset(self, seed: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return (obs [A, D], state [S], alive [A])."""
@@ -105,10 +109,13 @@ def to_env_action(space: gym.Space[Any], action: np.ndarray) -> Any:
     return int(action) + int(space.start)
 
 
-def sample_action(space: gym.Space[Any]) -> np.ndarray:
-    """A uniformly random action from the (seeded) space, in the trainer's form (see
-    :func:`to_env_action`)."""
-    sample = np.asarray(space.sample())
+def sample_action(space: gym.Space[Any], legal: np.ndarray | None = None) -> np.ndarray:
+    """A uniformly random (legal, where ``legal`` masks a Discrete space) action from the
+    seeded space, in the trainer's form (see :func:`to_env_action`)."""
+    if legal is not None and isinstance(space, gym.spaces.Discrete):
+        sample = np.asarray(space.sample(mask=legal.astype(np.int8)))
+    else:
+        sample = np.asarray(space.sample())
     if isinstance(space, gym.spaces.Discrete | gym.spaces.MultiDiscrete):
         return sample - space.start
     return sample
@@ -118,3 +125,26 @@ def flatten_obs(space: gym.Space[Any], obs: Any) -> np.ndarray:
     if isinstance(space, gym.spaces.Box):
         return np.asarray(obs, dtype=np.float32).reshape(-1)
     return np.asarray(gym.spaces.flatten(space, obs), dtype=np.float32)
+
+
+def mask_spec(space: gym.Space[Any]) -> tuple[gym.Space[Any], bool]:
+    """(the observation part of a space, whether its observations carry ``action_mask``):
+    PettingZoo's convention is a Dict with ``observation`` and ``action_mask``."""
+    if isinstance(space, gym.spaces.Dict) and {"observation", "action_mask"} <= set(space.spaces):
+        return space["observation"], True
+    return space, False
+
+
+def split_obs(raw: Any, info: Any, mask_in_obs: bool) -> tuple[Any, np.ndarray | None]:
+    """(the observation proper, the action mask from the observation or ``info``, or None)."""
+    if mask_in_obs:
+        return raw["observation"], np.asarray(raw["action_mask"], dtype=bool)
+    mask = info.get("action_mask") if isinstance(info, dict) else None
+    return raw, None if mask is None else np.asarray(mask, dtype=bool)
+
+
+def check_mask_space(action_space: gym.Space[Any], where: str) -> int:
+    if not isinstance(action_space, gym.spaces.Discrete):
+        raise ConfigError(f"{where}: action masks are supported for Discrete actions only, "
+                          f"not {action_space}")
+    return int(action_space.n)

@@ -12,8 +12,11 @@ import numpy as np
 from ppo_cli.envs.base import (
     Step,
     check_action_space,
+    check_mask_space,
     check_obs_space,
     flatten_obs,
+    mask_spec,
+    split_obs,
     to_env_action,
 )
 from ppo_cli.envs.vector import Episode, VecStep
@@ -72,26 +75,36 @@ class GymnasiumEnv:
     def __init__(self, env_id: str, kwargs: dict[str, Any], max_episode_steps: int | None = None):
         self.env = make_gymnasium(env_id, kwargs, max_episode_steps)
         where = f"env.id={env_id!r}"
-        self._obs_space = self.env.observation_space
+        self._obs_space, self._mask_in_obs = mask_spec(self.env.observation_space)
         self.obs_dim = check_obs_space(self._obs_space, where)
         check_action_space(self.env.action_space, where)
         self.state_dim = self.obs_dim
-        self.observation_spaces = {"agent_0": self._obs_space}
+        self.observation_spaces = {"agent_0": self.env.observation_space}
         self.action_spaces = {"agent_0": self.env.action_space}
         self._alive = np.ones(1, dtype=bool)
+        self.action_mask: np.ndarray | None = None
+        try:
+            self.reset(seed=0)  # masks may come in info only: look once
+        except Exception as e:
+            raise _construction_error(env_id, kwargs, e) from None
+        self.has_action_mask = self.action_mask is not None
+        if self.has_action_mask:
+            check_mask_space(self.env.action_space, where)
 
-    def _obs(self, raw: Any) -> np.ndarray:
+    def _obs(self, raw: Any, info: Any) -> np.ndarray:
+        raw, mask = split_obs(raw, info, self._mask_in_obs)
+        self.action_mask = None if mask is None else mask[None]
         return flatten_obs(self._obs_space, raw)[None]
 
     def reset(self, seed: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        raw, _ = self.env.reset(seed=seed)
-        obs = self._obs(raw)
+        raw, info = self.env.reset(seed=seed)
+        obs = self._obs(raw, info)
         return obs, obs[0], self._alive
 
     def step(self, actions: np.ndarray) -> Step:
-        raw, reward, terminated, truncated, _ = self.env.step(
+        raw, reward, terminated, truncated, info = self.env.step(
             to_env_action(self.env.action_space, actions[0]))
-        obs = self._obs(raw)
+        obs = self._obs(raw, info)
         term = bool(terminated)
         trunc = bool(truncated) and not term
         return Step(
@@ -120,6 +133,8 @@ class GymnasiumNativeVectorEnv:
 
     agents = ["agent_0"]
     num_agents = 1
+    has_action_mask = False
+    action_mask: np.ndarray | None = None
 
     def __init__(self, env_id: str, kwargs: dict[str, Any], num_envs: int,
                  max_episode_steps: int | None = None):

@@ -15,8 +15,11 @@ import numpy as np
 from ppo_cli.envs.base import (
     Step,
     check_action_space,
+    check_mask_space,
     check_obs_space,
     flatten_obs,
+    mask_spec,
+    split_obs,
     to_env_action,
 )
 from ppo_cli.envs.gymnasium_env import _construction_error, _import_attr
@@ -87,8 +90,14 @@ class PettingZooEnv:
                         f"spaces ({spaces[first]} vs {spaces[a]}); algo.parameter_sharing=all "
                         "needs one space for all agents"
                     )
-        self.obs_dim = check_obs_space(self.observation_spaces[first], env_id)
+        inner, self._mask_in_obs = mask_spec(self.observation_spaces[first])
+        self._inner_spaces = {a: mask_spec(self.observation_spaces[a])[0] for a in self.agents}
+        self.obs_dim = check_obs_space(inner, env_id)
         self.num_agents = len(self.agents)
+        self._infos: dict[str, Any] = {}
+        self.action_mask: np.ndarray | None = None
+        self.has_action_mask = False
+        self._n_actions = 1
         try:
             self.has_env_state = self._probe_state()
         except Exception as e:
@@ -104,9 +113,13 @@ class PettingZooEnv:
         else:
             self.state_dim = self.obs_dim * self.num_agents
         self._live: list[str] = []
+        self.has_action_mask = self._mask_in_obs or any(
+            isinstance(i, dict) and "action_mask" in i for i in self._infos.values())
+        if self.has_action_mask:
+            self._n_actions = check_mask_space(self.action_spaces[first], f"env.id={env_id!r}")
 
     def _probe_state(self) -> bool:
-        self.env.reset(seed=0)
+        _, self._infos = self.env.reset(seed=0)
         try:
             np.asarray(self.env.state(), dtype=np.float32)
         except (NotImplementedError, AttributeError):
@@ -121,10 +134,15 @@ class PettingZooEnv:
         alive = np.zeros(self.num_agents, dtype=bool)
         for a in self.env.agents:
             alive[self._index[a]] = True
+        mask = np.ones((self.num_agents, self._n_actions), dtype=bool)
         for a, o in raw.items():
             i = self._index[a]
             if alive[i] or a in keep:
-                obs[i] = flatten_obs(self.observation_spaces[a], o)
+                o, m = split_obs(o, self._infos.get(a), self._mask_in_obs)
+                obs[i] = flatten_obs(self._inner_spaces[a], o)
+                if m is not None and alive[i]:
+                    mask[i] = m
+        self.action_mask = mask if self.has_action_mask else None
         if self._use_env_state:
             state = np.asarray(self.env.state(), dtype=np.float32).reshape(-1)
         else:
@@ -132,13 +150,13 @@ class PettingZooEnv:
         return obs, state, alive
 
     def reset(self, seed: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        raw, _ = self.env.reset(seed=seed)
+        raw, self._infos = self.env.reset(seed=seed)
         self._live = list(self.env.agents)
         return self._arrays(raw)
 
     def step(self, actions: np.ndarray) -> Step:
         live = self._live
-        raw, rew, term, trunc, _ = self.env.step(
+        raw, rew, term, trunc, self._infos = self.env.step(
             {a: to_env_action(self.action_spaces[a], actions[self._index[a]]) for a in live}
         )
         reward = np.zeros(self.num_agents, dtype=np.float32)
@@ -160,7 +178,9 @@ class PettingZooEnv:
         # a truncated agent bootstraps from its last observation although it has left
         keep = frozenset(a for a in live if truncated[self._index[a]])
         if keep:
+            mask = self.action_mask
             step.final_obs, step.final_state, _ = self._arrays(raw, keep)
+            self.action_mask = mask
         return step
 
     def close(self) -> None:

@@ -64,6 +64,8 @@ class SyncVectorEnv:
         self.obs_dim = first.obs_dim
         self.state_dim = first.state_dim
         self.action_space: gym.Space[Any] = first.action_spaces[first.agents[0]]
+        self.has_action_mask = first.has_action_mask
+        self.action_mask: np.ndarray | None = None  # [E, A, n] after reset() / step()
         self._returns = np.zeros((self.num_envs, self.num_agents), dtype=np.float64)
         self._lengths = np.zeros(self.num_envs, dtype=np.int64)
 
@@ -72,7 +74,12 @@ class SyncVectorEnv:
         self._returns[:] = 0.0
         self._lengths[:] = 0
         obs, state, alive = zip(*out, strict=True)
+        self._gather_masks()
         return np.stack(obs), np.stack(state), np.stack(alive)
+
+    def _gather_masks(self) -> None:
+        if self.has_action_mask:
+            self.action_mask = np.stack([env.action_mask for env in self.envs])  # type: ignore[misc]
 
     def step(self, actions: np.ndarray) -> VecStep:
         E, A = self.num_envs, self.num_agents
@@ -105,6 +112,7 @@ class SyncVectorEnv:
                 obs[i], state[i], alive[i] = env.reset()
             else:
                 obs[i], state[i], alive[i] = s.obs, s.state, s.alive
+        self._gather_masks()
         return VecStep(obs, state, alive, reward, terminated, truncated,
                        final_obs, final_state, done, episodes)
 
@@ -115,14 +123,15 @@ class SyncVectorEnv:
 
 def _worker(conn: Connection, make: Callable[[], AgentEnv], n: int) -> None:
     venv = SyncVectorEnv([make() for _ in range(n)])
-    conn.send((venv.agents, venv.obs_dim, venv.state_dim, venv.action_space))
+    conn.send((venv.agents, venv.obs_dim, venv.state_dim, venv.action_space,
+               venv.has_action_mask))
     try:
         while True:
             cmd, data = conn.recv()
             if cmd == "step":
-                conn.send(venv.step(data))
+                conn.send((venv.step(data), venv.action_mask))
             elif cmd == "reset":
-                conn.send(venv.reset(data))
+                conn.send((venv.reset(data), venv.action_mask))
             elif cmd == "close":
                 venv.close()
                 break
@@ -150,7 +159,8 @@ class SubprocVectorEnv:
             self._conns.append(parent)
             self._procs.append(proc)
         info = [c.recv() for c in self._conns]
-        self.agents, self.obs_dim, self.state_dim, self.action_space = info[0]
+        self.agents, self.obs_dim, self.state_dim, self.action_space, self.has_action_mask = info[0]
+        self.action_mask: np.ndarray | None = None
         self.num_envs = num_envs
         self.num_agents = len(self.agents)
 
@@ -160,13 +170,19 @@ class SubprocVectorEnv:
     def reset(self, seeds: Sequence[int | None]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         for conn, chunk in zip(self._conns, self._chunks(list(seeds)), strict=True):
             conn.send(("reset", chunk))
-        out = [c.recv() for c in self._conns]
+        out = self._receive()
         return tuple(np.concatenate(x) for x in zip(*out, strict=True))  # type: ignore[return-value]
+
+    def _receive(self) -> list[Any]:
+        """Each worker's answer; keeps the action masks that came with them."""
+        answers, masks = zip(*[c.recv() for c in self._conns], strict=True)
+        self.action_mask = np.concatenate(masks) if self.has_action_mask else None
+        return list(answers)
 
     def step(self, actions: np.ndarray) -> VecStep:
         for conn, chunk in zip(self._conns, self._chunks(list(actions)), strict=True):
             conn.send(("step", chunk))
-        return concat_steps([c.recv() for c in self._conns])
+        return concat_steps(self._receive())
 
     def close(self) -> None:
         for conn in self._conns:
@@ -189,6 +205,8 @@ class VectorEnv(Protocol):
     obs_dim: int
     state_dim: int
     action_space: gym.Space[Any]
+    has_action_mask: bool
+    action_mask: np.ndarray | None  # [E, A, n] legal actions, after reset() / step()
 
     def reset(self, seeds: Sequence[int | None]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return (obs [E, A, D], state [E, S], alive [E, A])."""
