@@ -98,8 +98,10 @@ class RewardScaler:
         return scaled
 
     def state_dict(self) -> dict[str, Any]:
-        return {"rms": self.rms.state_dict(), "returns": self.returns.clone()}
+        """The return statistics; the running returns belong to episodes a resumed run does
+        not continue, so they are not saved."""
+        return {"rms": self.rms.state_dict()}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.rms.load_state_dict(state["rms"])
-        self.returns = state["returns"].clone()
+        self.returns.zero_()

@@ -83,6 +83,7 @@ class GymnasiumEnv:
         self.action_spaces = {"agent_0": self.env.action_space}
         self._alive = np.ones(1, dtype=bool)
         self.action_mask: np.ndarray | None = None
+        self.has_action_mask = False
         try:
             self.reset(seed=0)  # masks may come in info only: look once
         except Exception as e:
@@ -93,6 +94,8 @@ class GymnasiumEnv:
 
     def _obs(self, raw: Any, info: Any) -> np.ndarray:
         raw, mask = split_obs(raw, info, self._mask_in_obs)
+        if mask is None and self.has_action_mask:  # this step's info carries none: all legal
+            mask = np.ones(int(getattr(self.env.action_space, "n", 1)), dtype=bool)
         self.action_mask = None if mask is None else mask[None]
         return flatten_obs(self._obs_space, raw)[None]
 
@@ -167,6 +170,10 @@ class GymnasiumNativeVectorEnv:
         self.action_space = self.env.single_action_space
         check_action_space(self.action_space, where)
         self.num_envs = num_envs
+        _, info = self.env.reset(seed=0)
+        if isinstance(info, dict) and "action_mask" in info:
+            raise ConfigError(f"env.vectorization='native': {env_id!r} gives action masks, which "
+                              "only env.vectorization=sync or subprocess pass on")
         self._prev_done = np.zeros(num_envs, dtype=bool)
         self._returns = np.zeros(num_envs)
         self._lengths = np.zeros(num_envs, dtype=np.int64)
@@ -183,6 +190,8 @@ class GymnasiumNativeVectorEnv:
         act = actions[:, 0]
         if isinstance(self.action_space, gym.spaces.Box):
             act = np.clip(act, self.action_space.low, self.action_space.high)
+        elif isinstance(self.action_space, gym.spaces.Discrete | gym.spaces.MultiDiscrete):
+            act = act + self.action_space.start  # the trainer's actions are 0-based
         raw, reward, terminated, truncated, _ = self.env.step(act)
         obs = np.asarray(raw, dtype=np.float32).reshape(self.num_envs, 1, -1)
         valid = ~self._prev_done  # rows that were real steps, not the autoreset step
