@@ -271,9 +271,9 @@ def _check_keys(data: Any, schema: type, prefix: str = "") -> None:
         name = f"{prefix}{key}"
         if key not in known:
             raise ConfigError(f"{name}: unknown key (see ppo_cli/config.py for the schema)")
-        sub = getattr(schema, "__dataclass_fields__", {})[key].default_factory
+        sub = known[key].default_factory
         if is_dataclass(sub):
-            _check_keys(value, sub, f"{name}.")  # type: ignore[arg-type]
+            _check_keys(value, sub, f"{name}.")
 
 
 def from_omegaconf(cfg: DictConfig | dict[str, Any]) -> TrainConfig:

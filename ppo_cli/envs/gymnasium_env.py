@@ -84,18 +84,19 @@ class GymnasiumEnv:
         self._alive = np.ones(1, dtype=bool)
         self.action_mask: np.ndarray | None = None
         self.has_action_mask = False
+        self._n_actions = 1
         try:
             self.reset(seed=0)  # masks may come in info only: look once
         except Exception as e:
             raise _construction_error(env_id, kwargs, e) from None
         self.has_action_mask = self.action_mask is not None
         if self.has_action_mask:
-            check_mask_space(self.env.action_space, where)
+            self._n_actions = check_mask_space(self.env.action_space, where)
 
     def _obs(self, raw: Any, info: Any) -> np.ndarray:
         raw, mask = split_obs(raw, info, self._mask_in_obs)
         if mask is None and self.has_action_mask:  # this step's info carries none: all legal
-            mask = np.ones(int(getattr(self.env.action_space, "n", 1)), dtype=bool)
+            mask = np.ones(self._n_actions, dtype=bool)
         self.action_mask = None if mask is None else mask[None]
         return flatten_obs(self._obs_space, raw)[None]
 
