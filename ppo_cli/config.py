@@ -95,8 +95,13 @@ class AlgoConfig:
     # (training rewards only: logged and evaluated returns stay raw)
     norm_reward: bool = False
     clip_reward: float = 10.0
-    # one network for all agents; per-group and per-agent networks are not supported yet
-    parameter_sharing: str = "all"
+    # which agents share a network (actor, critic, optimizer, value normalization): "all" (one
+    # for all agents, the seed paper), "group" (one per group: agents with the same spaces and
+    # name prefix, or algo.groups) or "none" (one per agent)
+    parameter_sharing: str = "group"
+    # explicit groups for parameter_sharing=group, {name: [agent, ...]}, covering every agent
+    # once; null = by spaces and name prefix
+    groups: dict[str, list[str]] | None = None
 
 
 @dataclass
@@ -176,7 +181,7 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "env.state": ("auto", "env", "concat"),
     "algo.critic": ("local", "global"),
     "algo.reward": ("individual", "sum", "mean"),
-    "algo.parameter_sharing": ("all",),
+    "algo.parameter_sharing": ("all", "group", "none"),
     "model.activation": ("tanh", "relu"),
     "device": ("auto", "cpu", "cuda"),
 }

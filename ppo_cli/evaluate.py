@@ -9,13 +9,12 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import torch
 
 from ppo_cli.envs.base import AgentEnv, sample_action
-from ppo_cli.networks import ActorCritic
+from ppo_cli.groups import Group
 
-# (obs [P, A, D], legal-action mask [P, A, n] or None) -> actions [P, A, ...]
-Policy = Callable[[np.ndarray, np.ndarray | None], np.ndarray]
+# (obs [P, A, D], legal-action mask [P, A, n] or None) -> one array [P, ...] per agent
+Policy = Callable[[np.ndarray, np.ndarray | None], Sequence[np.ndarray]]
 
 
 @dataclass
@@ -23,17 +22,24 @@ class EvalResult:
     return_sum: list[float] = field(default_factory=list)  # per episode, sum over agents
     return_mean: list[float] = field(default_factory=list)  # per episode, mean over agents
     length: list[int] = field(default_factory=list)
+    agent_returns: list[list[float]] = field(default_factory=list)  # per episode, per agent
 
     @property
     def mean(self) -> float:
         """The headline figure: mean over episodes of the return summed over agents."""
         return float(np.mean(self.return_sum))
 
-    def summary(self) -> dict[str, Any]:
+    def group_returns(self, group: Group) -> dict[str, float]:
+        """A group's return per episode summed over its agents (``return_sum``) and averaged
+        over them (``return_mean``), both averaged over episodes."""
+        r = np.asarray(self.agent_returns)[:, list(group.indices)]
+        return {"return_sum": float(r.sum(1).mean()), "return_mean": float(r.mean(1).mean())}
+
+    def summary(self, groups: Sequence[Group] = ()) -> dict[str, Any]:
         def stats(x: Sequence[float]) -> dict[str, float]:
             return {"mean": float(np.mean(x)), "std": float(np.std(x))}
 
-        return {
+        out = {
             "episodes": len(self.return_sum),
             "return_mean": self.mean,
             "return_std": float(np.std(self.return_sum)),
@@ -41,6 +47,9 @@ class EvalResult:
             "episode_return_mean": stats(self.return_mean),
             "episode_length_mean": float(np.mean(self.length)),
         }
+        if groups:
+            out["groups"] = {g.name: self.group_returns(g) for g in groups}
+        return out
 
 
 def evaluate(policy: Policy, envs: Sequence[AgentEnv], episodes: int, seed: int) -> EvalResult:
@@ -65,7 +74,7 @@ def evaluate(policy: Policy, envs: Sequence[AgentEnv], episodes: int, seed: int)
                  if envs[0].has_action_mask else None)
         actions = policy(obs[active], masks)
         for row, k in enumerate(active):
-            s = envs[k].step(actions[row])
+            s = envs[k].step([x[row] for x in actions])
             j = current[k]
             returns[j] += s.reward
             lengths[j] += 1
@@ -81,30 +90,23 @@ def evaluate(policy: Policy, envs: Sequence[AgentEnv], episodes: int, seed: int)
         return_sum=returns.sum(axis=1).tolist(),
         return_mean=returns.mean(axis=1).tolist(),
         length=lengths.tolist(),
+        agent_returns=returns.tolist(),
     )
 
 
-def agent_policy(agent: ActorCritic, device: torch.device, deterministic: bool,
-                 preprocess: Callable[[torch.Tensor], torch.Tensor] | None = None) -> Policy:
-    """The agent's actions; ``preprocess`` (observation normalization) runs first."""
+def random_policy(action_spaces: Sequence[gym.Space[Any]], seed: int) -> Policy:
+    """Uniformly random (legal, where masked) actions for every agent, from copies of the
+    agents' spaces seeded with ``seed + i``."""
+    spaces = [copy.deepcopy(space) for space in action_spaces]
+    for i, space in enumerate(spaces):
+        space.seed(seed + i)
 
-    def act(obs: np.ndarray, masks: np.ndarray | None) -> np.ndarray:
-        x = torch.as_tensor(obs, device=device)
-        if preprocess is not None:
-            x = preprocess(x)
-        legal = None if masks is None else torch.as_tensor(masks, device=device)
-        return agent.act(x, deterministic=deterministic, action_mask=legal).cpu().numpy()
-
-    return act
-
-
-def random_policy(action_space: gym.Space[Any], num_agents: int, seed: int) -> Policy:
-    """Uniformly random actions for every agent, from a copy of the space seeded with ``seed``."""
-    space = copy.deepcopy(action_space)
-    space.seed(seed)
-
-    def act(obs: np.ndarray, masks: np.ndarray | None) -> np.ndarray:
-        return np.array([[sample_action(space, None if masks is None else masks[p, i])
-                          for i in range(num_agents)] for p in range(len(obs))])
+    def act(obs: np.ndarray, masks: np.ndarray | None) -> list[np.ndarray]:
+        out = []
+        for i, space in enumerate(spaces):
+            n = int(getattr(space, "n", 0))
+            out.append(np.array([sample_action(space, None if masks is None else masks[p, i, :n])
+                                 for p in range(len(obs))]))
+        return out
 
     return act

@@ -15,30 +15,27 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 import torch
 from torch.utils.tensorboard import SummaryWriter
 from tqdm import tqdm
 
 from ppo_cli import checkpoint
-from ppo_cli.advantages import compute_gae
 from ppo_cli.config import TrainConfig
 from ppo_cli.envs import make_env, make_vector_env
-from ppo_cli.envs.base import action_shape
 from ppo_cli.errors import ConfigError
-from ppo_cli.evaluate import EvalResult, agent_policy, evaluate, random_policy
-from ppo_cli.networks import ActorCritic
-from ppo_cli.normalization import ObsNormalizer, RewardScaler, RunningMeanStd
-from ppo_cli.update import Batch, explained_variance, ppo_update
+from ppo_cli.evaluate import EvalResult, Policy, evaluate, random_policy
+from ppo_cli.groups import make_groups
+from ppo_cli.learner import GroupLearner, joint_actions, learners_policy
+from ppo_cli.normalization import RewardScaler
 
 
 @dataclass
 class Progress:
     """What a run has seen so far; saved in every checkpoint."""
 
-    evals: list[dict[str, float]] = field(default_factory=list)  # {step, return_mean, ...}
-    best: dict[str, float] | None = None
+    evals: list[dict[str, Any]] = field(default_factory=list)  # {step, return_mean, ...}
+    best: dict[str, Any] | None = None
     reached: int | None = None
     reached_time_s: float | None = None
     random_policy: dict[str, Any] | None = None
@@ -81,17 +78,7 @@ def hparams_markdown(cfg: TrainConfig) -> str:
     return "\n".join(rows)
 
 
-def team_reward(reward: torch.Tensor, alive: torch.Tensor, mode: str) -> torch.Tensor:
-    """Per-agent rewards ``[E, A]`` -> what each agent trains on (``individual|sum|mean``)."""
-    if mode == "individual":
-        return reward
-    team = reward.sum(-1, keepdim=True)
-    if mode == "mean":
-        team = team / alive.sum(-1, keepdim=True).clamp(min=1)
-    return team.expand_as(reward)
-
-
-def _best_on_disk(path: Path, best: dict[str, float] | None) -> dict[str, float] | None:
+def _best_on_disk(path: Path, best: dict[str, Any] | None) -> dict[str, Any] | None:
     """The best record that ``best.pt`` holds, where it is better than ``best``: a killed run
     may have written a better best.pt after its last.pt."""
     if not path.is_file():
@@ -123,24 +110,23 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
     eval_envs = [make_env(cfg.env) for _ in range(
         min(cfg.eval.num_envs, max(cfg.eval.episodes, cfg.eval.final_episodes)))]
     A = envs.num_agents
-    agent = ActorCritic(envs.obs_dim, envs.state_dim, A, envs.action_space, cfg.model,
-                        critic=a.critic, agent_id=a.agent_id).to(device)
-    # fused Adam: one kernel for all parameters (CPU and CUDA, torch >= 2.4)
-    optimizer = torch.optim.Adam(agent.parameters(), lr=a.lr, eps=a.adam_eps, fused=True)
-    value_norm = RunningMeanStd() if a.value_norm else None
-    obs_norm = ObsNormalizer(envs.obs_dim, envs.state_dim, a.clip_obs) if a.norm_obs else None
+    groups = make_groups(envs.agents, envs.observation_spaces, envs.action_spaces,
+                         a.parameter_sharing, a.groups)
+    learners = [
+        GroupLearner(g, envs.obs_dims[g.indices[0]], envs.state_dim,
+                     envs.action_spaces[g.agents[0]], envs.has_action_mask, cfg, device)
+        for g in groups
+    ]
     reward_scaler = RewardScaler((E, A), a.gamma, a.clip_reward) if a.norm_reward else None
     generator = torch.Generator().manual_seed(cfg.seed)
     progress = Progress()
     start_iteration, global_step = 0, 0
 
     if resume_from is not None:
-        agent.load_state_dict(resume_from["model"])
-        optimizer.load_state_dict(resume_from["optimizer"])
-        for part, key in ((value_norm, "value_norm"), (obs_norm, "obs_norm"),
-                          (reward_scaler, "reward_scaler")):
-            if part is not None and resume_from.get(key) is not None:
-                part.load_state_dict(resume_from[key])
+        for learner in learners:
+            learner.load_state_dict(resume_from["groups"][learner.group.name])
+        if reward_scaler is not None and resume_from.get("reward_scaler") is not None:
+            reward_scaler.load_state_dict(resume_from["reward_scaler"])
         checkpoint.set_rng_state(resume_from["rng"])
         generator.set_state(resume_from["rng"]["generator"])
         progress = Progress(**resume_from["progress"])
@@ -152,10 +138,8 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
     def payload(iteration: int) -> dict[str, Any]:
         return {
             "config": cfg.to_dict(),
-            "model": agent.state_dict(),
-            "optimizer": optimizer.state_dict(),
-            "value_norm": value_norm.state_dict() if value_norm is not None else None,
-            "obs_norm": obs_norm.state_dict() if obs_norm is not None else None,
+            # per group: its agents, model, optimizer, value_norm and obs_norm state
+            "groups": {g.group.name: g.state_dict() for g in learners},
             "reward_scaler": reward_scaler.state_dict() if reward_scaler is not None else None,
             "iteration": iteration,
             "global_step": global_step,
@@ -164,69 +148,37 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
             "agents": list(envs.agents),
         }
 
-    def run_eval(episodes: int, policy: Any = None) -> EvalResult:
-        agent.eval()
-        pol = policy or agent_policy(agent, device, cfg.eval.deterministic,
-                                     obs_norm.obs if obs_norm is not None else None)
+    def run_eval(episodes: int, policy: Policy | None = None) -> EvalResult:
+        for learner in learners:
+            learner.train(False)
+        pol = policy or learners_policy(learners, A, cfg.eval.deterministic)
         result = evaluate(pol, eval_envs, episodes, cfg.eval.seed)
-        agent.train()
+        for learner in learners:
+            learner.train(True)
         return result
 
     if progress.random_policy is None:
-        rand = random_policy(envs.action_space, A, cfg.seed)  # legal actions where masked
-        progress.random_policy = run_eval(cfg.eval.final_episodes, rand).summary()
+        rand = random_policy([envs.action_spaces[name] for name in envs.agents], cfg.seed)
+        progress.random_policy = run_eval(cfg.eval.final_episodes, rand).summary(groups)
 
     writer = SummaryWriter(str(run_dir), purge_step=global_step + 1 if resume_from else None)
     if resume_from is None:
         writer.add_text("hyperparameters", hparams_markdown(cfg))
 
-    # rollout storage [T, E, A, ...]: model inputs and outputs as tensors, env outputs in numpy
-    obs_buf = torch.zeros((T, E, A, envs.obs_dim), device=device)
-    state_buf = torch.zeros((T, E, envs.state_dim), device=device)
-    alive_buf = torch.zeros((T, E, A), device=device)
-    act_shape = action_shape(envs.action_space)
-    continuous = isinstance(envs.action_space, gym.spaces.Box)
-    actions_buf = torch.zeros((T, E, A, *act_shape), device=device,
-                              dtype=torch.float32 if continuous else torch.long)
-    logprobs_buf = torch.zeros((T, E, A), device=device)
-    values_buf = torch.zeros((T, E, A), device=device)  # in return units (denormalized)
-    raw_values_buf = torch.zeros((T, E, A), device=device)  # the critic's own outputs
-    final_values_buf = torch.zeros((T, E, A), device=device)
-    n_actions = int(getattr(envs.action_space, "n", 1))
-    masks_buf = (torch.ones((T, E, A, n_actions), dtype=torch.bool, device=device)
-                 if envs.has_action_mask else None)
+    # env outputs of one rollout [T, E, A]; each learner keeps its own model inputs/outputs
     rewards_np = np.zeros((T, E, A), dtype=np.float32)
     term_np = np.zeros((T, E, A), dtype=bool)
     trunc_np = np.zeros((T, E, A), dtype=bool)
     done_np = np.zeros((T, E), dtype=bool)
 
-    def values_of(obs: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(value in return units, the critic's raw output)."""
-        v = agent.value(agent.critic_input(obs, state))
-        return (value_norm.denormalize(v) if value_norm is not None else v), v
-
-    def inputs(obs: np.ndarray, state: np.ndarray, alive: np.ndarray | None
-               ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Env arrays as network inputs: normalized (statistics updated when ``alive`` is
-        given: training data) where ``algo.norm_obs`` is on."""
-        o = torch.as_tensor(obs, device=device)
-        st = torch.as_tensor(state, device=device)
-        if obs_norm is None:
-            return o, st
-        update = alive is not None
-        mask = torch.as_tensor(alive, device=device) if update else None
-        return obs_norm.obs(o, mask, update), obs_norm.state(st, update)
-
     reset_seeds = [cfg.seed + i + 7919 * start_iteration for i in range(E)]
-    o, s, al = envs.reset(reset_seeds)
-    next_obs, next_state = inputs(o, s, al)
-    next_alive = torch.as_tensor(al, dtype=torch.float32, device=device)
+    obs, state, alive = envs.reset(reset_seeds)
+    for learner in learners:
+        learner.receive(obs, state, alive, envs.action_mask)
 
-    def current_mask() -> torch.Tensor | None:
-        m = envs.action_mask
-        return None if m is None else torch.as_tensor(m, device=device)
-
-    next_mask = current_mask()
+    def tag(section: str, name: str, group: str) -> str:
+        """``section/name``, or ``section/<group>/name`` where there are several groups."""
+        return f"{section}/{group}/{name}" if len(learners) > 1 else f"{section}/{name}"
 
     num_iterations = cfg.num_iterations
     bar = tqdm(total=num_iterations * cfg.batch_size, initial=global_step, unit="step",
@@ -238,78 +190,38 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
     for iteration in range(start_iteration + 1, num_iterations + 1):
         frac = 1.0 - (iteration - 1.0) / num_iterations
         lr_now = a.lr * frac if a.anneal_lr else a.lr
-        for group in optimizer.param_groups:
-            group["lr"] = lr_now
         clip_now = a.clip_coef * frac if (a.anneal_clip and a.clip_coef) else a.clip_coef
 
         episodes = []
         for t in range(T):
-            obs_buf[t], state_buf[t], alive_buf[t] = next_obs, next_state, next_alive
-            if masks_buf is not None and next_mask is not None:
-                masks_buf[t] = next_mask
-            with torch.no_grad():
-                dist = agent.dist(agent.actor_input(next_obs), next_mask)
-                action = dist.sample()
-                logprobs_buf[t] = dist.log_prob(action)
-                values_buf[t], raw_values_buf[t] = values_of(next_obs, next_state)
-            actions_buf[t] = action
-            step = envs.step(action.cpu().numpy())
+            actions = joint_actions(learners, [g.act(t) for g in learners], A)
+            step = envs.step(actions)
             global_step += E
             rewards_np[t], term_np[t], trunc_np[t], done_np[t] = (
                 step.reward, step.terminated, step.truncated, step.done)
             if reward_scaler is not None:
                 ended = step.terminated | step.truncated | step.done[:, None]
-                rewards_np[t] = reward_scaler(torch.as_tensor(step.reward), alive_buf[t],
+                rewards_np[t] = reward_scaler(torch.as_tensor(step.reward),
+                                              torch.as_tensor(alive, dtype=torch.float32),
                                               torch.as_tensor(ended)).numpy()
-            if step.truncated.any():
-                with torch.no_grad():
-                    final_values_buf[t] = values_of(
-                        *inputs(step.final_obs, step.final_state, None))[0]
-            next_obs, next_state = inputs(step.obs, step.state, step.alive)
-            next_alive = torch.as_tensor(step.alive, dtype=torch.float32, device=device)
-            next_mask = current_mask()
+            for learner in learners:
+                if step.truncated[:, learner.rows].any():
+                    learner.bootstrap(t, step.final_obs, step.final_state)
+                learner.receive(step.obs, step.state, step.alive, envs.action_mask)
+            alive = step.alive
             episodes += step.episodes
 
-        with torch.no_grad():
-            rewards = team_reward(torch.as_tensor(rewards_np, device=device), alive_buf, a.reward)
-            terminated = torch.as_tensor(term_np, device=device)
-            truncated = torch.as_tensor(trunc_np, device=device)
-            done = torch.as_tensor(done_np, device=device)
-            episode_end = terminated | truncated | done[..., None]
-            last_values = values_of(next_obs, next_state)[0]
-            next_values = torch.cat([values_buf[1:], last_values[None]])
-            next_values = torch.where(truncated, final_values_buf, next_values)
-            advantages, returns = compute_gae(rewards, values_buf, next_values, terminated,
-                                              episode_end, a.gamma, a.gae_lambda)
-            mask = alive_buf.reshape(-1)
-            flat_returns = returns.reshape(-1)
-            flat_values = values_buf.reshape(-1)
-            ev = explained_variance(flat_values, flat_returns, mask)
-            if value_norm is not None:
-                # the critic learns normalized targets; value clipping is centred on its own
-                # old outputs, as in the official MAPPO code
-                value_norm.update(flat_returns[mask > 0])
-                flat_returns = value_norm.normalize(flat_returns)
-                flat_values = raw_values_buf.reshape(-1)
-            batch = Batch(
-                actor_in=agent.actor_input(obs_buf).reshape(T * E * A, -1),
-                critic_in=agent.critic_input(obs_buf, state_buf).reshape(T * E * A, -1),
-                actions=actions_buf.reshape(T * E * A, *act_shape),
-                logprobs=logprobs_buf.reshape(-1),
-                advantages=advantages.reshape(-1),
-                returns=flat_returns,
-                values=flat_values,
-                mask=mask,
-                action_mask=None if masks_buf is None else masks_buf.reshape(T * E * A, -1),
-            )
-        stats = ppo_update(agent, optimizer, batch, a, clip_now, generator)
+        for learner in learners:
+            stats = learner.update(rewards_np, term_np, trunc_np, done_np, lr_now, clip_now,
+                                   generator)
+            name = learner.group.name
+            for k in ("policy_loss", "value_loss", "entropy", "approx_kl", "clipfrac",
+                      "explained_variance"):
+                writer.add_scalar(tag("losses", k, name), stats[k], global_step)
+            writer.add_scalar(tag("losses", "update_epochs", name), stats["epochs"], global_step)
 
         elapsed = time.time() - loop_start - (progress.eval_time_s - eval_before)
         sps = (global_step - steps_before) / max(elapsed, 1e-9)
-        for k in ("policy_loss", "value_loss", "entropy", "approx_kl", "clipfrac"):
-            writer.add_scalar(f"losses/{k}", stats[k], global_step)
-        writer.add_scalar("losses/explained_variance", ev, global_step)
-        writer.add_scalar("losses/update_epochs", stats["epochs"], global_step)
         writer.add_scalar("charts/learning_rate", lr_now, global_step)
         writer.add_scalar("perf/sps", sps, global_step)
         if episodes:
@@ -319,12 +231,20 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
                               float(np.mean([e.return_mean for e in episodes])), global_step)
             writer.add_scalar("charts/episode_length",
                               float(np.mean([e.length for e in episodes])), global_step)
+            if len(learners) > 1:
+                per_agent = np.stack([e.returns for e in episodes])
+                for g in groups:
+                    r = per_agent[:, list(g.indices)]
+                    writer.add_scalar(f"charts/{g.name}/episode_return_sum",
+                                      float(r.sum(1).mean()), global_step)
+                    writer.add_scalar(f"charts/{g.name}/episode_return_mean",
+                                      float(r.mean(1).mean()), global_step)
 
         if cfg.eval.every and iteration % cfg.eval.every == 0:
             eval_start = time.time()
             result = run_eval(cfg.eval.episodes)
             progress.eval_time_s += time.time() - eval_start
-            record = {"step": global_step, "return_mean": result.mean,
+            record: dict[str, Any] = {"step": global_step, "return_mean": result.mean,
                       "return_std": float(np.std(result.return_sum)),
                       "episode_return_mean": float(np.mean(result.return_mean))}
             progress.evals.append(record)
@@ -332,6 +252,11 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
             writer.add_scalar("eval/episode_return_mean", record["episode_return_mean"],
                               global_step)
             writer.add_scalar("eval/episode_length", float(np.mean(result.length)), global_step)
+            if len(learners) > 1:
+                record["groups"] = {g.name: result.group_returns(g) for g in groups}
+                for g in groups:
+                    for k, v in record["groups"][g.name].items():
+                        writer.add_scalar(f"eval/{g.name}/episode_{k}", v, global_step)
             target = cfg.eval.target_return
             if target is not None and progress.reached is None and result.mean >= target:
                 progress.reached = global_step
@@ -359,6 +284,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
 
     final = run_eval(cfg.eval.final_episodes)
     writer.add_scalar("eval/final_episode_return_sum", final.mean, global_step)
+    final_summary = final.summary(groups)
     writer.close()
     envs.close()
     for env in eval_envs:
@@ -370,6 +296,15 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
         "algo": a.name,
         "seed": cfg.seed,
         "agents": list(envs.agents),
+        "parameter_sharing": a.parameter_sharing,
+        # per group of agents sharing a network: its agents and final-evaluation returns
+        # (return_sum: summed over the group's agents; return_mean: averaged over them)
+        "groups": {g.name: {"agents": list(g.agents), **final_summary["groups"][g.name],
+                            "random_return_sum":
+                                progress.random_policy["groups"][g.name]["return_sum"],
+                            "random_return_mean":
+                                progress.random_policy["groups"][g.name]["return_mean"]}
+                   for g in groups},
         "total_timesteps": global_step,
         "num_iterations": num_iterations,
         "wall_time_s": wall,
@@ -377,7 +312,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
         "sps": (global_step - steps_before)
         / max(train_time - (progress.eval_time_s - eval_before), 1e-9),
         "eval_time_s": progress.eval_time_s,
-        "final_eval": final.summary(),
+        "final_eval": final_summary,
         "random_policy": progress.random_policy,
         "best_eval": progress.best,
         "target_return": cfg.eval.target_return,

@@ -39,7 +39,10 @@ def test_run_writes_events_checkpoints_and_summary(tmp_path: Path) -> None:
     ckpt = torch.load(run / "checkpoints" / "last.pt", weights_only=False)
     assert ckpt["global_step"] == 1024 and ckpt["iteration"] == 4
     assert ckpt["config"]["algo"]["lr"] == 2.5e-4 or "lr" in ckpt["config"]["algo"]
-    assert {"model", "optimizer", "rng", "progress"} <= set(ckpt)
+    assert {"groups", "rng", "progress"} <= set(ckpt)
+    assert {"agents", "model", "optimizer", "value_norm", "obs_norm"} <= set(
+        ckpt["groups"]["agent"])
+    assert summary["groups"]["agent"]["agents"] == ["agent_0"]
     scalars = read_scalars(run)
     for tag in ("charts/episode_return_sum", "charts/episode_length", "losses/policy_loss",
                 "losses/value_loss", "losses/entropy", "losses/approx_kl", "losses/clipfrac",

@@ -13,7 +13,7 @@ def test_sync_truncation_bootstraps_and_resets_same_step() -> None:
     obs, state, alive = venv.reset([0, 1])
     assert obs.shape == (2, 1, 4) and state.shape == (2, 4) and alive.all()
     for t in range(5):
-        step = venv.step(np.array([[t % 2], [t % 2]]))
+        step = venv.step([np.array([t % 2, t % 2])])  # one array per agent: [E]
     assert step.done.all()
     assert step.truncated.all() and not step.terminated.any()
     assert not np.allclose(step.final_obs, step.obs)  # obs is already the next episode's
@@ -25,7 +25,7 @@ def test_sync_termination_is_not_truncation() -> None:
     venv = make_vector_env(EnvConfig(id="CartPole-v1", num_envs=1))
     venv.reset([0])
     for _ in range(200):
-        step = venv.step(np.array([[1]]))  # always push right: falls within ~10 steps
+        step = venv.step([np.array([1])])  # always push right: falls within ~10 steps
         if step.done.any():
             break
     assert step.terminated.all() and not step.truncated.any()
@@ -37,7 +37,7 @@ def test_native_next_step_autoreset_is_masked() -> None:
                                      max_episode_steps=4))
     obs, _, alive = venv.reset([0, None, None])
     assert obs.shape == (3, 1, 4) and alive.all()
-    steps = [venv.step(np.ones((3, 1), dtype=np.int64) * (t % 2)) for t in range(9)]
+    steps = [venv.step([np.full(3, t % 2)]) for t in range(9)]
     # steps 0-3: an episode truncated at 4; step 4: the autoreset step, masked; 5-8: the next
     assert steps[3].truncated.all() and steps[3].done.all()
     assert not steps[3].alive.any()

@@ -81,7 +81,7 @@ def test_vector_episode_stats_with_leaving_agents() -> None:
     venv.reset([0, 1])
     episodes = []
     for _ in range(5):
-        episodes += venv.step(np.ones((2, 3), dtype=np.int64)).episodes
+        episodes += venv.step([np.ones(2, dtype=np.int64)] * 3).episodes
     assert [e.length for e in episodes] == [5, 5]
     for e in episodes:
         assert e.return_mean == pytest.approx(e.return_sum / 3)
@@ -99,7 +99,6 @@ def test_training_with_leaving_agents_runs_and_masks(tmp_path: Path, tiny) -> No
     ("json", {}, "not a PettingZoo env"),
     ("tests.envs_for_tests:not_an_env", {}, "not a PettingZoo env"),
     ("mpe2.simple_spread_v3", {"no_such_kwarg": 1}, "env.kwargs"),
-    ("mpe2.simple_speaker_listener_v4", {}, "different observation spaces"),
 ])
 def test_bad_pettingzoo_envs(env_id: str, kwargs: dict, needle: str) -> None:
     with pytest.raises(ConfigError, match=needle):

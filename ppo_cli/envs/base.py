@@ -7,6 +7,7 @@ A single-agent env is the one-agent case: every adapter returns per-agent arrays
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -20,7 +21,8 @@ from ppo_cli.errors import ConfigError
 class Step:
     """What one env copy returns from :meth:`AgentEnv.step`."""
 
-    obs: np.ndarray  # [A, D] float32, observation after the step (zeros for absent agents)
+    obs: np.ndarray  # [A, D] float32, observation after the step (zeros for absent agents;
+    # an agent whose own observation is narrower than D is zero-padded on the right)
     state: np.ndarray  # [S] float32
     alive: np.ndarray  # [A] bool, agent present in the next observation
     reward: np.ndarray  # [A] float32 (0 for agents that were not present)
@@ -37,13 +39,15 @@ class AgentEnv(Protocol):
     """One env copy in array form."""
 
     agents: list[str]
-    obs_dim: int
+    obs_dim: int  # width of the observation rows: the widest agent's flattened observation
+    obs_dims: list[int]  # each agent's own flattened observation width, in ``agents`` order
     state_dim: int
     observation_spaces: dict[str, gym.Space[Any]]
     action_spaces: dict[str, gym.Space[Any]]
     has_env_state: bool
     # the env supplies action masks (Discrete actions): ``action_mask`` is then the current
-    # ``[A, n]`` bool mask of legal actions, updated by reset() and step()
+    # ``[A, n]`` bool mask of legal actions (n: the largest Discrete action count; an agent's
+    # columns past its own count are False), updated by reset() and step()
     has_action_mask: bool
     action_mask: np.ndarray | None
 
@@ -51,7 +55,9 @@ class AgentEnv(Protocol):
         """Return (obs [A, D], state [S], alive [A])."""
         ...
 
-    def step(self, actions: np.ndarray) -> Step: ...
+    def step(self, actions: Sequence[np.ndarray]) -> Step:
+        """``actions[i]``: agent ``i``'s action in the trainer's form (see to_env_action)."""
+        ...
 
     def close(self) -> None: ...
 

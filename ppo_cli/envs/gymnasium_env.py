@@ -77,6 +77,7 @@ class GymnasiumEnv:
         where = f"env.id={env_id!r}"
         self._obs_space, self._mask_in_obs = mask_spec(self.env.observation_space)
         self.obs_dim = check_obs_space(self._obs_space, where)
+        self.obs_dims = [self.obs_dim]
         check_action_space(self.env.action_space, where)
         self.state_dim = self.obs_dim
         self.observation_spaces = {"agent_0": self.env.observation_space}
@@ -105,7 +106,7 @@ class GymnasiumEnv:
         obs = self._obs(raw, info)
         return obs, obs[0], self._alive
 
-    def step(self, actions: np.ndarray) -> Step:
+    def step(self, actions: Sequence[np.ndarray]) -> Step:
         raw, reward, terminated, truncated, info = self.env.step(
             to_env_action(self.env.action_space, actions[0]))
         obs = self._obs(raw, info)
@@ -167,9 +168,12 @@ class GymnasiumNativeVectorEnv:
         if not isinstance(self._obs_space, gym.spaces.Box):
             raise ConfigError(f"env.vectorization='native': {where} needs a Box observation")
         self.obs_dim = check_obs_space(self._obs_space, where)
+        self.obs_dims = [self.obs_dim]
         self.state_dim = self.obs_dim
         self.action_space = self.env.single_action_space
         check_action_space(self.action_space, where)
+        self.observation_spaces: dict[str, gym.Space[Any]] = {"agent_0": self._obs_space}
+        self.action_spaces: dict[str, gym.Space[Any]] = {"agent_0": self.action_space}
         self.num_envs = num_envs
         _, info = self.env.reset(seed=0)
         if isinstance(info, dict) and "action_mask" in info:
@@ -187,8 +191,8 @@ class GymnasiumNativeVectorEnv:
         self._lengths[:] = 0
         return obs, obs[:, 0], np.ones((self.num_envs, 1), dtype=bool)
 
-    def step(self, actions: np.ndarray) -> VecStep:
-        act = actions[:, 0]
+    def step(self, actions: Sequence[np.ndarray]) -> VecStep:
+        act = actions[0]
         if isinstance(self.action_space, gym.spaces.Box):
             act = np.clip(act, self.action_space.low, self.action_space.high)
         elif isinstance(self.action_space, gym.spaces.Discrete | gym.spaces.MultiDiscrete):
@@ -203,7 +207,8 @@ class GymnasiumNativeVectorEnv:
         self._returns += reward
         self._lengths += valid
         episodes = [Episode(float(self._returns[i]), float(self._returns[i]),
-                                  int(self._lengths[i])) for i in np.flatnonzero(done)]
+                            int(self._lengths[i]), self._returns[i:i + 1].copy())
+                    for i in np.flatnonzero(done)]
         self._returns[done] = 0.0
         self._lengths[done] = 0
         self._prev_done = done

@@ -8,6 +8,7 @@ Agents are ``env.possible_agents`` in a fixed order. An agent that is not in ``e
 from __future__ import annotations
 
 import importlib
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -67,7 +68,8 @@ def make_parallel(env_id: str, kwargs: dict[str, Any]) -> Any:
 
 
 class PettingZooEnv:
-    """One PettingZoo env copy; all agents share observation and action spaces."""
+    """One PettingZoo env copy. Agents may have different spaces: observation rows are padded
+    to the widest agent's, and the trainer gives each group of agents its own networks."""
 
     def __init__(self, env_id: str, kwargs: dict[str, Any], state: str = "auto"):
         self.env = make_parallel(env_id, kwargs)
@@ -77,22 +79,15 @@ class PettingZooEnv:
         self._index = {a: i for i, a in enumerate(self.agents)}
         self.observation_spaces = {a: self.env.observation_space(a) for a in self.agents}
         self.action_spaces = {a: self.env.action_space(a) for a in self.agents}
-        first = self.agents[0]
+        self._inner_spaces: dict[str, Any] = {}
+        self._mask_in_obs: dict[str, bool] = {}
+        self.obs_dims = []
         for a in self.agents:
             where = f"env.id={env_id!r} agent {a!r}"
-            check_obs_space(self.observation_spaces[a], where)
+            self._inner_spaces[a], self._mask_in_obs[a] = mask_spec(self.observation_spaces[a])
+            self.obs_dims.append(check_obs_space(self._inner_spaces[a], where))
             check_action_space(self.action_spaces[a], where)
-            for kind, spaces in (("observation", self.observation_spaces),
-                                 ("action", self.action_spaces)):
-                if spaces[a] != spaces[first]:
-                    raise ConfigError(
-                        f"env.id={env_id!r}: agents {first!r} and {a!r} have different {kind} "
-                        f"spaces ({spaces[first]} vs {spaces[a]}); algo.parameter_sharing=all "
-                        "needs one space for all agents"
-                    )
-        inner, self._mask_in_obs = mask_spec(self.observation_spaces[first])
-        self._inner_spaces = {a: mask_spec(self.observation_spaces[a])[0] for a in self.agents}
-        self.obs_dim = check_obs_space(inner, env_id)
+        self.obs_dim = max(self.obs_dims)
         self.num_agents = len(self.agents)
         self._infos: dict[str, Any] = {}
         self.action_mask: np.ndarray | None = None
@@ -111,12 +106,15 @@ class PettingZooEnv:
         if self._use_env_state:
             self.state_dim = int(np.asarray(self.env.state()).size)
         else:
-            self.state_dim = self.obs_dim * self.num_agents
+            self.state_dim = sum(self.obs_dims)
         self._live: list[str] = []
-        self.has_action_mask = self._mask_in_obs or any(
-            isinstance(i, dict) and "action_mask" in i for i in self._infos.values())
+        masked = [a for a in self.agents if self._mask_in_obs[a] or (
+            isinstance(self._infos.get(a), dict) and "action_mask" in self._infos[a])]
+        self.has_action_mask = bool(masked)
         if self.has_action_mask:
-            self._n_actions = check_mask_space(self.action_spaces[first], f"env.id={env_id!r}")
+            self._n_actions = max(
+                check_mask_space(self.action_spaces[a], f"env.id={env_id!r} agent {a!r}")
+                for a in masked)
 
     def _probe_state(self) -> bool:
         _, self._infos = self.env.reset(seed=0)
@@ -138,15 +136,18 @@ class PettingZooEnv:
         for a, o in raw.items():
             i = self._index[a]
             if alive[i] or a in keep:
-                o, m = split_obs(o, self._infos.get(a), self._mask_in_obs)
-                obs[i] = flatten_obs(self._inner_spaces[a], o)
+                o, m = split_obs(o, self._infos.get(a), self._mask_in_obs[a])
+                obs[i, :self.obs_dims[i]] = flatten_obs(self._inner_spaces[a], o)
                 if m is not None and alive[i]:
-                    mask[i] = m
+                    mask[i] = False
+                    mask[i, :m.size] = m
         self.action_mask = mask if self.has_action_mask else None
         if self._use_env_state:
             state = np.asarray(self.env.state(), dtype=np.float32).reshape(-1)
-        else:
+        elif self.obs_dim * self.num_agents == self.state_dim:
             state = obs.reshape(-1)
+        else:  # each agent's own observation, without the padding
+            state = np.concatenate([obs[i, :d] for i, d in enumerate(self.obs_dims)])
         return obs, state, alive
 
     def reset(self, seed: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -154,7 +155,7 @@ class PettingZooEnv:
         self._live = list(self.env.agents)
         return self._arrays(raw)
 
-    def step(self, actions: np.ndarray) -> Step:
+    def step(self, actions: Sequence[np.ndarray]) -> Step:
         live = self._live
         raw, rew, term, trunc, self._infos = self.env.step(
             {a: to_env_action(self.action_spaces[a], actions[self._index[a]]) for a in live}

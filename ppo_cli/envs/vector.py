@@ -27,6 +27,7 @@ class Episode:
     return_sum: float  # sum over agents and steps
     return_mean: float  # per-agent return, averaged over agents
     length: int  # env steps
+    returns: np.ndarray  # [A] each agent's return
 
 
 @dataclass
@@ -62,8 +63,10 @@ class SyncVectorEnv:
         self.agents = first.agents
         self.num_agents = len(first.agents)
         self.obs_dim = first.obs_dim
+        self.obs_dims = first.obs_dims
         self.state_dim = first.state_dim
-        self.action_space: gym.Space[Any] = first.action_spaces[first.agents[0]]
+        self.observation_spaces = first.observation_spaces
+        self.action_spaces = first.action_spaces
         self.has_action_mask = first.has_action_mask
         self.action_mask: np.ndarray | None = None  # [E, A, n] after reset() / step()
         self._returns = np.zeros((self.num_envs, self.num_agents), dtype=np.float64)
@@ -81,7 +84,8 @@ class SyncVectorEnv:
         if self.has_action_mask:
             self.action_mask = np.stack([env.action_mask for env in self.envs])  # type: ignore[misc]
 
-    def step(self, actions: np.ndarray) -> VecStep:
+    def step(self, actions: Sequence[np.ndarray]) -> VecStep:
+        """``actions[i]``: agent ``i``'s actions ``[E, ...]``."""
         E, A = self.num_envs, self.num_agents
         obs = np.empty((E, A, self.obs_dim), dtype=np.float32)
         state = np.empty((E, self.state_dim), dtype=np.float32)
@@ -94,7 +98,7 @@ class SyncVectorEnv:
         final_state = state.copy()
         episodes: list[Episode] = []
         for i, env in enumerate(self.envs):
-            s = env.step(actions[i])
+            s = env.step([x[i] for x in actions])
             reward[i], terminated[i], truncated[i] = s.reward, s.terminated, s.truncated
             final_obs[i] = s.obs if s.final_obs is None else s.final_obs
             final_state[i] = s.state if s.final_state is None else s.final_state
@@ -106,6 +110,7 @@ class SyncVectorEnv:
                     return_sum=float(self._returns[i].sum()),
                     return_mean=float(self._returns[i].mean()),
                     length=int(self._lengths[i]),
+                    returns=self._returns[i].copy(),
                 ))
                 self._returns[i] = 0.0
                 self._lengths[i] = 0
@@ -123,8 +128,8 @@ class SyncVectorEnv:
 
 def _worker(conn: Connection, make: Callable[[], AgentEnv], n: int) -> None:
     venv = SyncVectorEnv([make() for _ in range(n)])
-    conn.send((venv.agents, venv.obs_dim, venv.state_dim, venv.action_space,
-               venv.has_action_mask))
+    conn.send((venv.agents, venv.obs_dim, venv.obs_dims, venv.state_dim,
+               venv.observation_spaces, venv.action_spaces, venv.has_action_mask))
     try:
         while True:
             cmd, data = conn.recv()
@@ -159,7 +164,8 @@ class SubprocVectorEnv:
             self._conns.append(parent)
             self._procs.append(proc)
         info = [c.recv() for c in self._conns]
-        self.agents, self.obs_dim, self.state_dim, self.action_space, self.has_action_mask = info[0]
+        (self.agents, self.obs_dim, self.obs_dims, self.state_dim, self.observation_spaces,
+         self.action_spaces, self.has_action_mask) = info[0]
         self.action_mask: np.ndarray | None = None
         self.num_envs = num_envs
         self.num_agents = len(self.agents)
@@ -179,9 +185,9 @@ class SubprocVectorEnv:
         self.action_mask = np.concatenate(masks) if self.has_action_mask else None
         return list(answers)
 
-    def step(self, actions: np.ndarray) -> VecStep:
-        for conn, chunk in zip(self._conns, self._chunks(list(actions)), strict=True):
-            conn.send(("step", chunk))
+    def step(self, actions: Sequence[np.ndarray]) -> VecStep:
+        for conn, lo, hi in zip(self._conns, self._bounds[:-1], self._bounds[1:], strict=True):
+            conn.send(("step", [x[lo:hi] for x in actions]))
         return concat_steps(self._receive())
 
     def close(self) -> None:
@@ -202,9 +208,11 @@ class VectorEnv(Protocol):
     num_envs: int
     agents: list[str]
     num_agents: int
-    obs_dim: int
+    obs_dim: int  # width of the observation rows (the widest agent's; narrower ones padded)
+    obs_dims: list[int]  # each agent's own observation width
     state_dim: int
-    action_space: gym.Space[Any]
+    observation_spaces: dict[str, gym.Space[Any]]
+    action_spaces: dict[str, gym.Space[Any]]
     has_action_mask: bool
     action_mask: np.ndarray | None  # [E, A, n] legal actions, after reset() / step()
 
@@ -212,6 +220,8 @@ class VectorEnv(Protocol):
         """Return (obs [E, A, D], state [E, S], alive [E, A])."""
         ...
 
-    def step(self, actions: np.ndarray) -> VecStep: ...
+    def step(self, actions: Sequence[np.ndarray]) -> VecStep:
+        """``actions[i]``: agent ``i``'s actions ``[E, ...]`` in the trainer's form."""
+        ...
 
     def close(self) -> None: ...

@@ -1,0 +1,237 @@
+"""One group of agents' learner: its networks, optimizer, normalizers and rollout storage.
+
+The trainer holds one :class:`GroupLearner` per group of agents (see :mod:`ppo_cli.groups`);
+with ``algo.parameter_sharing=all`` (or on an env whose agents are alike) there is one. Each
+reads its agents' rows ``[:, indices, :obs_dim]`` of the env arrays, and the global state.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from ppo_cli.advantages import compute_gae
+from ppo_cli.config import TrainConfig
+from ppo_cli.envs.base import action_shape
+from ppo_cli.groups import Group
+from ppo_cli.networks import ActorCritic
+from ppo_cli.normalization import ObsNormalizer, RunningMeanStd
+from ppo_cli.update import Batch, explained_variance, ppo_update
+
+
+def team_reward(reward: torch.Tensor, alive: torch.Tensor, mode: str) -> torch.Tensor:
+    """A group's per-agent rewards ``[..., A]`` -> what each agent trains on: ``individual``,
+    or the team reward ``sum`` / ``mean`` over the group's (present) agents."""
+    if mode == "individual":
+        return reward
+    team = reward.sum(-1, keepdim=True)
+    if mode == "mean":
+        team = team / alive.sum(-1, keepdim=True).clamp(min=1)
+    return team.expand_as(reward)
+
+
+class GroupLearner:
+    """Actor, critic, optimizer, value / observation normalization and the ``[T, E, A_g, ...]``
+    rollout storage of one group of agents."""
+
+    def __init__(self, group: Group, obs_dim: int, state_dim: int,
+                 action_space: gym.Space[Any], has_action_mask: bool, cfg: TrainConfig,
+                 device: torch.device):
+        a = cfg.algo
+        T, E, A = a.num_steps, cfg.env.num_envs, len(group.indices)
+        self.group, self.algo, self.device = group, a, device
+        self.rows = np.asarray(group.indices)
+        self.obs_dim = obs_dim
+        self.agent = ActorCritic(obs_dim, state_dim, A, action_space, cfg.model,
+                                 critic=a.critic, agent_id=a.agent_id).to(device)
+        # fused Adam: one kernel for all parameters (CPU and CUDA, torch >= 2.4)
+        self.optimizer = torch.optim.Adam(self.agent.parameters(), lr=a.lr, eps=a.adam_eps,
+                                          fused=True)
+        self.value_norm = RunningMeanStd() if a.value_norm else None
+        self.obs_norm = ObsNormalizer(obs_dim, state_dim, a.clip_obs) if a.norm_obs else None
+        discrete = isinstance(action_space, gym.spaces.Discrete)
+        self.n_actions = int(action_space.n) if discrete else 0  # type: ignore[attr-defined]
+
+        def zeros(*shape: int, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+            return torch.zeros(shape, dtype=dtype, device=device)
+
+        self.act_shape = action_shape(action_space)
+        continuous = isinstance(action_space, gym.spaces.Box)
+        self.obs = zeros(T, E, A, obs_dim)
+        self.state = zeros(T, E, state_dim)
+        self.alive = zeros(T, E, A)
+        self.actions = zeros(T, E, A, *self.act_shape,
+                             dtype=torch.float32 if continuous else torch.long)
+        self.logprobs = zeros(T, E, A)
+        self.values = zeros(T, E, A)  # in return units (denormalized)
+        self.raw_values = zeros(T, E, A)  # the critic's own outputs
+        self.final_values = zeros(T, E, A)  # bootstrap values of truncated agents
+        self.masks = (zeros(T, E, A, self.n_actions, dtype=torch.bool)
+                      if has_action_mask and discrete else None)
+        self.next_obs, self.next_state = self.obs[0], self.state[0]
+        self.next_alive = self.alive[0]
+        self.next_mask: torch.Tensor | None = None
+
+    # -- env arrays -> this group's network inputs -------------------------------------------
+
+    def rows_of(self, obs: np.ndarray) -> torch.Tensor:
+        """This group's rows of ``obs [..., A_all, D]``, without the padding: ``[..., A_g, d]``."""
+        return torch.as_tensor(obs[..., self.rows, :self.obs_dim], device=self.device)
+
+    def inputs(self, obs: np.ndarray, state: np.ndarray, alive: np.ndarray | None
+               ) -> tuple[torch.Tensor, torch.Tensor]:
+        """This group's rows of ``obs`` and the state ``[..., S]``, normalized
+        where ``algo.norm_obs`` is on (statistics updated when ``alive`` is given: training
+        data)."""
+        o = self.rows_of(obs)
+        st = torch.as_tensor(state, device=self.device)
+        if self.obs_norm is None:
+            return o, st
+        update = alive is not None
+        mask = (torch.as_tensor(alive[..., self.rows], device=self.device)  # type: ignore[index]
+                if update else None)
+        return self.obs_norm.obs(o, mask, update), self.obs_norm.state(st, update)
+
+    def legal(self, mask: np.ndarray | None) -> torch.Tensor | None:
+        """This group's columns of the env's ``[..., A_all, n]`` action mask."""
+        if mask is None or not self.n_actions:
+            return None
+        return torch.as_tensor(mask[..., self.rows, :self.n_actions], device=self.device)
+
+    def receive(self, obs: np.ndarray, state: np.ndarray, alive: np.ndarray,
+                mask: np.ndarray | None) -> None:
+        """The env's next observation (training data: normalizer statistics are updated)."""
+        self.next_obs, self.next_state = self.inputs(obs, state, alive)
+        self.next_alive = torch.as_tensor(alive[:, self.rows], dtype=torch.float32,
+                                          device=self.device)
+        self.next_mask = self.legal(mask)
+
+    def values_of(self, obs: torch.Tensor, state: torch.Tensor
+                  ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(value in return units, the critic's raw output)."""
+        v = self.agent.value(self.agent.critic_input(obs, state))
+        return (self.value_norm.denormalize(v) if self.value_norm is not None else v), v
+
+    # -- rollout --------------------------------------------------------------------------------
+
+    @torch.no_grad()
+    def act(self, t: int) -> np.ndarray:
+        """Store the current observation at step ``t``, sample actions ``[E, A_g, ...]``."""
+        self.obs[t], self.state[t], self.alive[t] = self.next_obs, self.next_state, self.next_alive
+        if self.masks is not None and self.next_mask is not None:
+            self.masks[t] = self.next_mask
+        dist = self.agent.dist(self.agent.actor_input(self.next_obs), self.next_mask)
+        action = dist.sample()
+        self.actions[t] = action
+        self.logprobs[t] = dist.log_prob(action)
+        self.values[t], self.raw_values[t] = self.values_of(self.next_obs, self.next_state)
+        return action.cpu().numpy()
+
+    @torch.no_grad()
+    def bootstrap(self, t: int, final_obs: np.ndarray, final_state: np.ndarray) -> None:
+        """Values of the observation that truncated step ``t``'s trajectories."""
+        self.final_values[t] = self.values_of(*self.inputs(final_obs, final_state, None))[0]
+
+    # -- update ---------------------------------------------------------------------------------
+
+    def update(self, rewards: np.ndarray, terminated: np.ndarray, truncated: np.ndarray,
+               done: np.ndarray, lr: float, clip_coef: float | None,
+               generator: torch.Generator) -> dict[str, float]:
+        """GAE and the PPO epochs on this group's rows of the rollout's ``[T, E, A_all]``
+        rewards and flags (``done [T, E]``). Returns the update's statistics."""
+        a, dev = self.algo, self.device
+        for param_group in self.optimizer.param_groups:
+            param_group["lr"] = lr
+        with torch.no_grad():
+            rew = team_reward(torch.as_tensor(rewards[:, :, self.rows], device=dev),
+                              self.alive, a.reward)
+            term = torch.as_tensor(terminated[:, :, self.rows], device=dev)
+            trunc = torch.as_tensor(truncated[:, :, self.rows], device=dev)
+            episode_end = term | trunc | torch.as_tensor(done, device=dev)[..., None]
+            last_values = self.values_of(self.next_obs, self.next_state)[0]
+            next_values = torch.cat([self.values[1:], last_values[None]])
+            next_values = torch.where(trunc, self.final_values, next_values)
+            advantages, returns = compute_gae(rew, self.values, next_values, term,
+                                              episode_end, a.gamma, a.gae_lambda)
+            mask = self.alive.reshape(-1)
+            flat_returns = returns.reshape(-1)
+            flat_values = self.values.reshape(-1)
+            ev = explained_variance(flat_values, flat_returns, mask)
+            if self.value_norm is not None:
+                # the critic learns normalized targets; value clipping is centred on its own
+                # old outputs, as in the official MAPPO code
+                self.value_norm.update(flat_returns[mask > 0])
+                flat_returns = self.value_norm.normalize(flat_returns)
+                flat_values = self.raw_values.reshape(-1)
+            n = mask.shape[0]
+            batch = Batch(
+                actor_in=self.agent.actor_input(self.obs).reshape(n, -1),
+                critic_in=self.agent.critic_input(self.obs, self.state).reshape(n, -1),
+                actions=self.actions.reshape(n, *self.act_shape),
+                logprobs=self.logprobs.reshape(-1),
+                advantages=advantages.reshape(-1),
+                returns=flat_returns,
+                values=flat_values,
+                mask=mask,
+                action_mask=None if self.masks is None else self.masks.reshape(n, -1),
+            )
+        stats = ppo_update(self.agent, self.optimizer, batch, a, clip_coef, generator)
+        stats["explained_variance"] = ev
+        return stats
+
+    # -- evaluation and checkpoints -------------------------------------------------------------
+
+    @torch.no_grad()
+    def policy_actions(self, obs: np.ndarray, mask: np.ndarray | None,
+                       deterministic: bool) -> np.ndarray:
+        """Actions ``[P, A_g, ...]`` for ``obs [P, A_all, D]`` (no statistics updated)."""
+        o = self.rows_of(obs)
+        if self.obs_norm is not None:
+            o = self.obs_norm.obs(o)
+        return self.agent.act(o, deterministic, self.legal(mask)).cpu().numpy()
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "agents": list(self.group.agents),
+            "model": self.agent.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "value_norm": self.value_norm.state_dict() if self.value_norm is not None else None,
+            "obs_norm": self.obs_norm.state_dict() if self.obs_norm is not None else None,
+        }
+
+    def load_state_dict(self, data: dict[str, Any]) -> None:
+        self.agent.load_state_dict(data["model"])
+        self.optimizer.load_state_dict(data["optimizer"])
+        for part, key in ((self.value_norm, "value_norm"), (self.obs_norm, "obs_norm")):
+            if part is not None and data.get(key) is not None:
+                part.load_state_dict(data[key])
+
+    def train(self, mode: bool = True) -> None:
+        self.agent.train(mode)
+
+
+def joint_actions(learners: Sequence[GroupLearner], per_group: Sequence[np.ndarray],
+                  num_agents: int) -> list[np.ndarray]:
+    """Each group's actions ``[E, A_g, ...]`` -> one array per agent ``[E, ...]``, in the
+    env's agent order (what the env adapters take)."""
+    out: list[np.ndarray] = [np.empty(0)] * num_agents
+    for learner, actions in zip(learners, per_group, strict=True):
+        for j, i in enumerate(learner.group.indices):
+            out[i] = actions[:, j]
+    return out
+
+
+def learners_policy(learners: Sequence[GroupLearner], num_agents: int, deterministic: bool
+                    ) -> Any:
+    """An evaluation policy (see :data:`ppo_cli.evaluate.Policy`) from the groups' actors."""
+
+    def act(obs: np.ndarray, masks: np.ndarray | None) -> list[np.ndarray]:
+        return joint_actions(
+            learners, [g.policy_actions(obs, masks, deterministic) for g in learners],
+            num_agents)
+
+    return act
