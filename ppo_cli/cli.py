@@ -32,8 +32,9 @@ def presets(group: str) -> list[str]:
 
 
 def register_schema() -> None:
-    """The typed schema as Hydra's base config; ``env.kwargs`` stays open to new keys, so
-    ``env.kwargs.max_cycles=25`` works without a ``+``."""
+    """The typed schema as Hydra's base config; ``env.kwargs`` and ``algo.groups`` stay open
+    to new keys, so ``env.kwargs.max_cycles=25`` and ``algo.groups={a:[x],b:[y]}`` work
+    without a ``+``."""
     from hydra.core.config_store import ConfigStore
     from omegaconf import OmegaConf
 
@@ -41,6 +42,7 @@ def register_schema() -> None:
 
     node = OmegaConf.structured(TrainConfig)
     OmegaConf.set_struct(node.env.kwargs, False)
+    OmegaConf.set_struct(node.algo.groups, False)
     ConfigStore.instance().store(name="base_config", node=node)
 
 
@@ -179,6 +181,10 @@ def run(cfg: Any) -> float:
         f"{final['return_mean']:.2f} ± {final['return_std']:.2f} (random policy "
         f"{rand['return_mean']:.2f} ± {rand['return_std']:.2f}); run dir: {run_dir}"
     )
+    if len(summary["groups"]) > 1:
+        for name, g in summary["groups"].items():
+            print(f"  group {name} ({', '.join(g['agents'])}): return {g['return_sum']:.2f} "
+                  f"summed over its agents (random policy {g['random_return_sum']:.2f})")
     return float(final["return_mean"])
 
 

@@ -100,8 +100,8 @@ class AlgoConfig:
     # name prefix, or algo.groups) or "none" (one per agent)
     parameter_sharing: str = "group"
     # explicit groups for parameter_sharing=group, {name: [agent, ...]}, covering every agent
-    # once; null = by spaces and name prefix
-    groups: dict[str, list[str]] | None = None
+    # once; {} = by spaces and name prefix
+    groups: dict[str, list[str]] = field(default_factory=dict)
 
 
 @dataclass

@@ -42,20 +42,21 @@ def make_groups(
     sharing: str,
     explicit: Mapping[str, Sequence[str]] | None = None,
 ) -> list[Group]:
-    """The groups for ``sharing`` (``all|group|none``), in order of their first agent.
+    """The groups for ``sharing`` (``all|group|none``; ``explicit`` groups, where given, for
+    ``group``), in order of their first agent.
 
     Raises :class:`ConfigError` for explicit groups that name an unknown agent, leave one out
     or name one twice, and for any group whose agents' spaces differ.
     """
     index = {a: i for i, a in enumerate(agents)}
-    if explicit is not None and sharing != "group":
+    if explicit and sharing != "group":
         raise ConfigError(f"algo.groups={dict(explicit)!r}: only used with "
                           f"algo.parameter_sharing=group, not {sharing!r}")
     if sharing == "all":
         members: dict[str, list[str]] = {"all": list(agents)}
     elif sharing == "none":
         members = {a: [a] for a in agents}
-    elif explicit is not None:
+    elif explicit:
         members = _explicit(agents, explicit)
     else:
         members = {}

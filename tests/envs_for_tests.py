@@ -178,3 +178,66 @@ class InfoMaskEnv(ChainEnv):
             raise RuntimeError("illegal action 0")
         obs, r, term, trunc, _ = super().step(action)
         return obs, r, term, trunc, {"action_mask": np.array([0, 1], np.int8)}
+
+
+class MixedTeams(ParallelEnv):
+    """Agents of two kinds, 6 steps per episode. ``scout_0`` sees a one-hot target of 3 and is
+    rewarded for naming it (Discrete(3)); ``carrier_0`` and ``carrier_1`` see a point in
+    [-1, 1]^2 (plus a step counter) and are rewarded ``-|action - point|^2`` (Box(-1, 1, (2,)))."""
+
+    metadata = {"name": "mixed_teams_v0"}
+
+    def __init__(self, scout_space: gym.Space[Any] | None = None):
+        self.possible_agents = ["scout_0", "carrier_0", "carrier_1"]
+        self._scout_space = scout_space or spaces.Box(0.0, 1.0, (3,), np.float32)
+        self._rng = np.random.default_rng(0)
+
+    def observation_space(self, agent: str) -> gym.Space[Any]:
+        if agent == "scout_0":
+            return self._scout_space
+        return spaces.Box(-1.0, 1.0, (3,), np.float32)
+
+    def action_space(self, agent: str) -> gym.Space[Any]:
+        if agent == "scout_0":
+            return spaces.Discrete(3)
+        return spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        self._target = int(self._rng.integers(3))
+        self._points = self._rng.uniform(-1, 1, (2, 2)).astype(np.float32)
+        obs = {"scout_0": np.eye(3, dtype=np.float32)[self._target]}
+        for i in range(2):
+            obs[f"carrier_{i}"] = np.append(self._points[i], self.t / 6).astype(np.float32)
+        return obs
+
+    def reset(self, seed: int | None = None, options: Any = None):
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        self.agents = list(self.possible_agents)
+        self.t = 0
+        return self._obs(), {a: {} for a in self.agents}
+
+    def step(self, actions: dict[str, Any]):
+        self.t += 1
+        rew = {"scout_0": float(int(actions["scout_0"]) == self._target)}
+        for i in range(2):
+            a = np.asarray(actions[f"carrier_{i}"])
+            rew[f"carrier_{i}"] = -float(((a - self._points[i]) ** 2).sum())
+        trunc = {a: self.t >= 6 for a in self.agents}
+        term = {a: False for a in self.agents}
+        if self.t >= 6:
+            self.agents = []
+        return self._obs(), rew, term, trunc, {a: {} for a in term}
+
+    def state(self) -> np.ndarray:
+        return np.concatenate([np.eye(3)[self._target], self._points.reshape(-1)]).astype(
+            np.float32)
+
+
+def mixed_teams(**kwargs: Any) -> MixedTeams:
+    return MixedTeams(**kwargs)
+
+
+def graph_scout() -> MixedTeams:
+    """MixedTeams whose scout observes a Graph, a space the adapters do not flatten."""
+    return MixedTeams(scout_space=spaces.Graph(spaces.Box(0, 1, (2,)), None))

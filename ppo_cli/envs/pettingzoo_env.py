@@ -103,6 +103,7 @@ class PettingZooEnv:
                 "concatenation of all agents' observations) or auto"
             )
         self._use_env_state = self.has_env_state and state != "concat"
+        self._env_id, self._state_key = env_id, state
         if self._use_env_state:
             self.state_dim = int(np.asarray(self.env.state()).size)
         else:
@@ -143,12 +144,22 @@ class PettingZooEnv:
                     mask[i, :m.size] = m
         self.action_mask = mask if self.has_action_mask else None
         if self._use_env_state:
-            state = np.asarray(self.env.state(), dtype=np.float32).reshape(-1)
+            state = self._env_state()
         elif self.obs_dim * self.num_agents == self.state_dim:
             state = obs.reshape(-1)
         else:  # each agent's own observation, without the padding
             state = np.concatenate([obs[i, :d] for i, d in enumerate(self.obs_dims)])
         return obs, state, alive
+
+    def _env_state(self) -> np.ndarray:
+        try:
+            return np.asarray(self.env.state(), dtype=np.float32).reshape(-1)
+        except Exception as e:
+            if not self.env.agents:  # the episode is over: nothing reads this state
+                return np.zeros(self.state_dim, dtype=np.float32)
+            what = f"{type(e).__name__}: {e}".splitlines()[0]
+            raise ConfigError(f"env.state={self._state_key!r}: {self._env_id}'s state() failed "
+                              f"during an episode ({what}); use env.state=concat") from None
 
     def reset(self, seed: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         raw, self._infos = self.env.reset(seed=seed)
