@@ -4,6 +4,8 @@
     python benchmarks/mpe.py paper             # the paper's budgets: simple 25k, spread 150k
     python benchmarks/mpe.py compare           # MAPPO vs IPPO on simple_spread, 3 seeds
     python benchmarks/mpe.py long --steps N    # MAPPO on simple_spread with a larger budget
+    python benchmarks/mpe.py envs [--envs ...] # MAPPO on the heterogeneous / competitive /
+                                               # continuous envs, per group, at their presets
 
 Returns are the final 100-episode evaluation, summed over agents and the 25 steps (the
 paper's metric), beside the uniformly random policy over the same seeded episodes. The
@@ -46,6 +48,27 @@ def run(overrides: list[str], out: Path) -> dict[str, Any]:
     return s
 
 
+ENVS = ("simple_speaker_listener", "simple_adversary", "simple_tag", "simple_spread_continuous",
+        "multiwalker")
+
+
+def envs_table(tmp: Path, names: list[str], seeds: list[int], steps: int | None) -> None:
+    """One Markdown row per env, seed and group: trained vs random return summed over the
+    group's agents (final 100-episode evaluation), budget and wall time."""
+    rows = []
+    for name in names:
+        for seed in seeds:
+            extra = [f"total_timesteps={steps}"] if steps else []
+            s = run([f"env={name}", "algo=mappo", f"seed={seed}", *extra], tmp / f"{name}{seed}")
+            for group, g in s["groups"].items():
+                rows.append(f"| {name} | {seed} | {group} ({len(g['agents'])}) | "
+                            f"{g['return_sum']:.2f} | {g['random_return_sum']:.2f} | "
+                            f"{s['total_timesteps'] // 1000}k | {s['wall_time_s']:.0f} s |")
+    print("| env | seed | group (agents) | trained | random | env steps | wall time |")
+    print("|---|---|---|---|---|---|---|")
+    print("\n".join(rows))
+
+
 def raw_env_sps(steps: int = 20_000) -> float:
     from mpe2 import simple_spread_v3
 
@@ -72,7 +95,8 @@ def throughput(tmp: Path, steps: int) -> None:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("what", choices=["throughput", "paper", "compare", "long"])
+    p.add_argument("what", choices=["throughput", "paper", "compare", "long", "envs"])
+    p.add_argument("--envs", nargs="+", default=list(ENVS), help="env presets (envs)")
     p.add_argument("--steps", type=int, default=None, help="env steps (throughput, long)")
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     args = p.parse_args()
@@ -101,6 +125,8 @@ def main() -> None:
             for algo, xs in finals.items():
                 print(f"{algo}: mean {statistics.mean(xs):.2f}, seeds "
                       f"{', '.join(f'{x:.2f}' for x in xs)}")
+        elif args.what == "envs":
+            envs_table(tmp, args.envs, args.seeds, args.steps)
         else:
             steps = args.steps or 1_000_000
             for s in args.seeds:

@@ -1,9 +1,10 @@
 """Checkpoints: everything needed to continue a run, written atomically.
 
 A checkpoint is a ``torch.save`` dict with ``format``, ``config`` (the resolved config as plain
-data), ``model``, ``optimizer``, ``value_norm``, ``iteration``, ``global_step``, ``rng`` and
-``progress`` (evaluation history, best and reached), so a tool can read it without knowing how
-the run was made.
+data), ``groups`` (per group of agents sharing a network: ``agents``, ``model``,
+``optimizer``, ``value_norm``, ``obs_norm``), ``reward_scaler``, ``iteration``,
+``global_step``, ``rng``, ``progress`` (evaluation history, best and reached) and ``agents``,
+so a tool can read it without knowing how the run was made. Format 2 added ``groups``.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import torch
 
 from ppo_cli.errors import ConfigError
 
-FORMAT = "ppo_cli.checkpoint/1"
+FORMAT = "ppo_cli.checkpoint/2"
 
 
 def rng_state() -> dict[str, Any]:
@@ -59,6 +60,9 @@ def load(path: Path) -> dict[str, Any]:
         data = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as e:  # a torn or foreign file: any unpickling error
         raise ConfigError(f"resume: cannot read checkpoint {path} ({type(e).__name__})") from None
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
+    if not isinstance(data, dict) or not str(data.get("format", "")).startswith("ppo_cli."):
         raise ConfigError(f"resume: {path} is not a ppo_cli checkpoint")
+    if data["format"] != FORMAT:
+        raise ConfigError(f"resume: {path} is a {data['format']} checkpoint; this version "
+                          f"reads {FORMAT}")
     return data

@@ -184,7 +184,8 @@ def run(cfg: Any) -> float:
     if len(summary["groups"]) > 1:
         for name, g in summary["groups"].items():
             print(f"  group {name} ({', '.join(g['agents'])}): return {g['return_sum']:.2f} "
-                  f"summed over its agents (random policy {g['random_return_sum']:.2f})")
+                  f"summed over its agents; {g['vs_random_return_sum']:.2f} with the others "
+                  f"acting at random (random policy {g['random_return_sum']:.2f})")
     return float(final["return_mean"])
 
 

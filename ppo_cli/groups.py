@@ -4,7 +4,8 @@ A group is a set of agents with one actor, one critic, one optimizer and one val
 normalization between them. ``all`` puts every agent in one group (the seed paper), ``none``
 gives each agent its own, and ``group`` (the default) groups agents that share observation
 and action spaces and a name prefix (``adversary_0, adversary_1`` vs ``agent_0``), or takes
-the groups given in ``algo.groups``. On an env whose agents are alike, ``group`` is ``all``.
+the groups given in ``algo.groups``. On an env whose agents share their spaces and name prefix
+(simple_spread's ``agent_0..2``, a single-agent env), ``group`` is ``all``.
 """
 
 from __future__ import annotations

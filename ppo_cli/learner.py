@@ -17,6 +17,7 @@ import torch
 from ppo_cli.advantages import compute_gae
 from ppo_cli.config import TrainConfig
 from ppo_cli.envs.base import action_shape
+from ppo_cli.evaluate import Policy
 from ppo_cli.groups import Group
 from ppo_cli.networks import ActorCritic
 from ppo_cli.normalization import ObsNormalizer, RunningMeanStd
@@ -215,23 +216,26 @@ class GroupLearner:
 
 
 def joint_actions(learners: Sequence[GroupLearner], per_group: Sequence[np.ndarray],
-                  num_agents: int) -> list[np.ndarray]:
+                  num_agents: int, base: list[np.ndarray] | None = None) -> list[np.ndarray]:
     """Each group's actions ``[E, A_g, ...]`` -> one array per agent ``[E, ...]``, in the
-    env's agent order (what the env adapters take)."""
-    out: list[np.ndarray] = [np.empty(0)] * num_agents
+    env's agent order (what the env adapters take); agents outside ``learners`` keep their
+    actions from ``base``."""
+    out: list[np.ndarray] = base if base is not None else [np.empty(0)] * num_agents
     for learner, actions in zip(learners, per_group, strict=True):
         for j, i in enumerate(learner.group.indices):
             out[i] = actions[:, j]
     return out
 
 
-def learners_policy(learners: Sequence[GroupLearner], num_agents: int, deterministic: bool
-                    ) -> Any:
-    """An evaluation policy (see :data:`ppo_cli.evaluate.Policy`) from the groups' actors."""
+def learners_policy(learners: Sequence[GroupLearner], num_agents: int, deterministic: bool,
+                    others: Policy | None = None) -> Policy:
+    """An evaluation policy from the groups' actors; agents of groups not in ``learners`` act
+    by ``others`` (the random policy, to evaluate one group against random opponents)."""
 
     def act(obs: np.ndarray, masks: np.ndarray | None) -> list[np.ndarray]:
+        base = list(others(obs, masks)) if others is not None else None
         return joint_actions(
             learners, [g.policy_actions(obs, masks, deterministic) for g in learners],
-            num_agents)
+            num_agents, base)
 
     return act

@@ -285,6 +285,12 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
     final = run_eval(cfg.eval.final_episodes)
     writer.add_scalar("eval/final_episode_return_sum", final.mean, global_step)
     final_summary = final.summary(groups)
+    vs_random: dict[str, dict[str, float]] = {}
+    if len(learners) > 1:  # each group's own policy, the other agents acting at random
+        for g, learner in zip(groups, learners, strict=True):
+            others = random_policy([envs.action_spaces[name] for name in envs.agents], cfg.seed)
+            mixed = learners_policy([learner], A, cfg.eval.deterministic, others)
+            vs_random[g.name] = run_eval(cfg.eval.final_episodes, mixed).group_returns(g)
     writer.close()
     envs.close()
     for env in eval_envs:
@@ -303,7 +309,8 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
                             "random_return_sum":
                                 progress.random_policy["groups"][g.name]["return_sum"],
                             "random_return_mean":
-                                progress.random_policy["groups"][g.name]["return_mean"]}
+                                progress.random_policy["groups"][g.name]["return_mean"],
+                            **{f"vs_random_{k}": v for k, v in vs_random.get(g.name, {}).items()}}
                    for g in groups},
         "total_timesteps": global_step,
         "num_iterations": num_iterations,

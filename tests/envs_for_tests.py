@@ -181,15 +181,16 @@ class InfoMaskEnv(ChainEnv):
 
 
 class MixedTeams(ParallelEnv):
-    """Agents of two kinds, 6 steps per episode. ``scout_0`` sees a one-hot target of 3 and is
-    rewarded for naming it (Discrete(3)); ``carrier_0`` and ``carrier_1`` see a point in
-    [-1, 1]^2 (plus a step counter) and are rewarded ``-|action - point|^2`` (Box(-1, 1, (2,)))."""
+    """Agents of two kinds, 6 steps per episode. ``scout_0`` sees a one-hot target of 3 (and a
+    constant 1) and is rewarded for naming it (Discrete(3)); ``carrier_0`` and ``carrier_1``
+    see a point in [-1, 1]^2 and a step counter and are rewarded ``-|action - point|^2``
+    (Box(-1, 1, (2,)))."""
 
     metadata = {"name": "mixed_teams_v0"}
 
     def __init__(self, scout_space: gym.Space[Any] | None = None):
         self.possible_agents = ["scout_0", "carrier_0", "carrier_1"]
-        self._scout_space = scout_space or spaces.Box(0.0, 1.0, (3,), np.float32)
+        self._scout_space = scout_space or spaces.Box(0.0, 1.0, (4,), np.float32)
         self._rng = np.random.default_rng(0)
 
     def observation_space(self, agent: str) -> gym.Space[Any]:
@@ -205,7 +206,8 @@ class MixedTeams(ParallelEnv):
     def _obs(self) -> dict[str, np.ndarray]:
         self._target = int(self._rng.integers(3))
         self._points = self._rng.uniform(-1, 1, (2, 2)).astype(np.float32)
-        obs = {"scout_0": np.eye(3, dtype=np.float32)[self._target]}
+        obs = {"scout_0": np.append(np.eye(3, dtype=np.float32)[self._target], 1.0).astype(
+            np.float32)}
         for i in range(2):
             obs[f"carrier_{i}"] = np.append(self._points[i], self.t / 6).astype(np.float32)
         return obs

@@ -10,8 +10,9 @@ import pytest
 import torch
 from gymnasium import spaces
 
+from ppo_cli import checkpoint
 from ppo_cli.config import EnvConfig
-from ppo_cli.envs import make_env
+from ppo_cli.envs import make_env, make_vector_env
 from ppo_cli.errors import ConfigError
 from ppo_cli.groups import make_groups, name_prefix
 from ppo_cli.runs import read_scalars
@@ -43,6 +44,9 @@ def test_default_groups_split_by_spaces_and_prefix() -> None:
     groups = make_groups(ADVERSARY, ADV_OBS, ADV_ACT, "group")
     assert names(groups) == {"adversary": ["adversary_0"], "agent": ["agent_0", "agent_1"]}
     assert [g.indices for g in groups] == [(0,), (1, 2)]
+    # same spaces, different prefixes: a group per prefix
+    assert names(make_groups(ADVERSARY, dict.fromkeys(ADVERSARY, BOX10), ADV_ACT, "group")) == {
+        "adversary": ["adversary_0"], "agent": ["agent_0", "agent_1"]}
     # same prefix, different spaces: two groups with distinct names
     obs = {"a_0": BOX8, "a_1": BOX10}
     assert names(make_groups(["a_0", "a_1"], obs, dict.fromkeys(obs, MOVE), "group")) == {
@@ -114,15 +118,27 @@ def test_training_with_mixed_groups(tmp_path: Path, tiny) -> None:
     assert set(summary["groups"]) == {"scout", "carrier"}
     assert summary["groups"]["carrier"]["agents"] == ["carrier_0", "carrier_1"]
     for g in summary["groups"].values():
-        assert {"return_sum", "return_mean", "random_return_sum"} <= set(g)
-    final = summary["final_eval"]
-    assert final["return_mean"] == pytest.approx(
-        sum(g["return_sum"] for g in final["groups"].values()))
+        assert {"return_sum", "return_mean", "random_return_sum", "vs_random_return_sum"} <= set(g)
+    # the groups' figures come from their own agents' rewards: the scout's lie in [0, 6], the
+    # carriers' are never positive
+    # MixedTeams' tasks are independent: a group's greedy return is the same whether the
+    # others act by their policy or at random
+    for g in summary["groups"].values():
+        assert g["vs_random_return_sum"] == pytest.approx(g["return_sum"])
+    for part in (summary["final_eval"], summary["random_policy"]):
+        assert 0.0 <= part["groups"]["scout"]["return_sum"] <= 6.0
+        assert part["groups"]["carrier"]["return_sum"] <= 0.0
     ckpt = torch.load(tmp_path / "checkpoints" / "last.pt", weights_only=False)
     scout, carrier = ckpt["groups"]["scout"], ckpt["groups"]["carrier"]
     assert scout["model"]["head.logits.weight"].shape == (3, 64)  # Discrete(3)
     assert carrier["model"]["head.mean.weight"].shape == (2, 64)  # Box (2,)
     assert carrier["obs_norm"] is not None and scout["value_norm"] is not None
+    # each group reads its own observation width (scout 4, carriers 3; rows padded to 4)
+    assert scout["model"]["actor_body.0.weight"].shape == (64, 4)
+    assert carrier["model"]["actor_body.0.weight"].shape == (64, 3)
+    assert carrier["obs_norm"]["obs"]["mean"].shape == (3,)
+    # the global critic reads the env's state (one-hot target and both points: 7)
+    assert carrier["model"]["critic.0.0.weight"].shape == (64, 7)
     tags = read_scalars(tmp_path)
     assert {"losses/scout/policy_loss", "losses/carrier/policy_loss",
             "eval/scout/episode_return_sum", "charts/carrier/episode_return_sum"} <= set(tags)
@@ -157,7 +173,7 @@ def test_cli_rejects_bad_groups(tmp_path: Path) -> None:
     assert not [p for p in tmp_path.rglob("*") if p.is_file()]
     out = run_cli([*common, "algo.groups={s:[speaker_0],l:[listener_0]}"], cwd=tmp_path)
     assert out.returncode == 0, out.stderr
-    assert "group s (speaker_0)" in out.stdout
+    assert "group s (speaker_0): return" in out.stdout and "acting at random" in out.stdout
     summary = json.loads(next((tmp_path / "outputs").rglob("summary.json")).read_text())
     assert summary["groups"]["l"]["agents"] == ["listener_0"]
 
@@ -173,3 +189,40 @@ def test_multiwalker_trains_a_few_steps(tmp_path: Path, tiny) -> None:
     assert summary["agents"] == ["walker_0", "walker_1", "walker_2"]
     assert list(summary["groups"]) == ["walker"]
     assert summary["final_eval"]["episode_length_mean"] <= 40
+
+
+def test_resume_with_several_groups(tmp_path: Path, tiny) -> None:
+    cfg = tiny(**{"env": MIXED, "algo.critic": "global", "algo.value_norm": True,
+                  "algo.num_steps": 24, "total_timesteps": 192})
+    train(cfg, tmp_path)
+    data = checkpoint.load(tmp_path / "checkpoints" / "last.pt")
+    longer = tiny(**{"env": MIXED, "algo.critic": "global", "algo.value_norm": True,
+                     "algo.num_steps": 24, "total_timesteps": 384})
+    summary = train(longer, tmp_path, data)
+    assert summary["total_timesteps"] == 384
+    after = checkpoint.load(tmp_path / "checkpoints" / "last.pt")
+    for name in ("scout", "carrier"):
+        before_w = data["groups"][name]["model"]["actor_body.0.weight"]
+        assert not torch.equal(before_w, after["groups"][name]["model"]["actor_body.0.weight"])
+        assert after["groups"][name]["value_norm"]["count"] > data["groups"][name][
+            "value_norm"]["count"]
+
+
+def test_subprocess_matches_sync_with_per_agent_actions() -> None:
+    cfg = EnvConfig(family="pettingzoo", id="tests.envs_for_tests:mixed_teams", num_envs=3)
+    sync = make_vector_env(cfg)
+    sub = make_vector_env(EnvConfig(**{**cfg.__dict__, "vectorization": "subprocess",
+                                       "num_workers": 2}))
+    try:
+        for venv in (sync, sub):
+            venv.reset([0, 1, 2])
+        rng = np.random.default_rng(0)
+        for _ in range(8):  # across an episode boundary (6 steps)
+            actions = [rng.integers(3, size=3), rng.uniform(-1, 1, (3, 2)),
+                       rng.uniform(-1, 1, (3, 2))]
+            a, b = sync.step(actions), sub.step(actions)
+            for name in ("obs", "state", "reward", "truncated", "done"):
+                assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    finally:
+        sync.close()
+        sub.close()

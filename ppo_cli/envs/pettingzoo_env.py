@@ -11,6 +11,7 @@ import importlib
 from collections.abc import Sequence
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 from ppo_cli.envs.base import (
@@ -113,9 +114,11 @@ class PettingZooEnv:
             isinstance(self._infos.get(a), dict) and "action_mask" in self._infos[a])]
         self.has_action_mask = bool(masked)
         if self.has_action_mask:
-            self._n_actions = max(
+            for a in masked:
                 check_mask_space(self.action_spaces[a], f"env.id={env_id!r} agent {a!r}")
-                for a in masked)
+            # as wide as the largest Discrete space: unmasked agents' rows are all legal
+            self._n_actions = max(int(sp.n) for sp in self.action_spaces.values()
+                                  if isinstance(sp, gym.spaces.Discrete))
 
     def _probe_state(self) -> bool:
         _, self._infos = self.env.reset(seed=0)
@@ -144,18 +147,18 @@ class PettingZooEnv:
                     mask[i, :m.size] = m
         self.action_mask = mask if self.has_action_mask else None
         if self._use_env_state:
-            state = self._env_state()
+            state = self._env_state(bootstrap=bool(keep))
         elif self.obs_dim * self.num_agents == self.state_dim:
             state = obs.reshape(-1)
         else:  # each agent's own observation, without the padding
             state = np.concatenate([obs[i, :d] for i, d in enumerate(self.obs_dims)])
         return obs, state, alive
 
-    def _env_state(self) -> np.ndarray:
+    def _env_state(self, bootstrap: bool) -> np.ndarray:
         try:
             return np.asarray(self.env.state(), dtype=np.float32).reshape(-1)
         except Exception as e:
-            if not self.env.agents:  # the episode is over: nothing reads this state
+            if not self.env.agents and not bootstrap:  # the episode is over: nothing reads it
                 return np.zeros(self.state_dim, dtype=np.float32)
             what = f"{type(e).__name__}: {e}".splitlines()[0]
             raise ConfigError(f"env.state={self._state_key!r}: {self._env_id}'s state() failed "
