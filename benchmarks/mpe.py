@@ -53,19 +53,23 @@ ENVS = ("simple_speaker_listener", "simple_adversary", "simple_tag", "simple_spr
 
 
 def envs_table(tmp: Path, names: list[str], seeds: list[int], steps: int | None) -> None:
-    """One Markdown row per env, seed and group: trained vs random return summed over the
-    group's agents (final 100-episode evaluation), budget and wall time."""
+    """One Markdown row per env, seed and group: the group's return summed over its agents
+    (final 100-episode evaluation) with every group trained, with only this group trained and
+    the other agents random, and with all random; budget and wall time."""
     rows = []
     for name in names:
         for seed in seeds:
             extra = [f"total_timesteps={steps}"] if steps else []
             s = run([f"env={name}", "algo=mappo", f"seed={seed}", *extra], tmp / f"{name}{seed}")
             for group, g in s["groups"].items():
+                vs = g.get("vs_random_return_sum")
                 rows.append(f"| {name} | {seed} | {group} ({len(g['agents'])}) | "
-                            f"{g['return_sum']:.2f} | {g['random_return_sum']:.2f} | "
+                            f"{g['return_sum']:.2f} | {'-' if vs is None else f'{vs:.2f}'} | "
+                            f"{g['random_return_sum']:.2f} | "
                             f"{s['total_timesteps'] // 1000}k | {s['wall_time_s']:.0f} s |")
-    print("| env | seed | group (agents) | trained | random | env steps | wall time |")
-    print("|---|---|---|---|---|---|---|")
+    print("| env | seed | group (agents) | trained | trained, others random | random | "
+          "env steps | wall time |")
+    print("|---|---|---|---|---|---|---|---|")
     print("\n".join(rows))
 
 

@@ -119,21 +119,27 @@ class MaskedChoice(ParallelEnv):
 
     metadata = {"name": "masked_choice_v0"}
 
-    def __init__(self) -> None:
-        self.possible_agents = ["player_0", "player_1"]
+    def __init__(self, free_agent: bool = False) -> None:
+        # free_agent: add ``free_0``, unmasked, with more actions (Discrete(6), rewarded for 5)
+        self.possible_agents = ["player_0", "player_1"] + (["free_0"] if free_agent else [])
         self._rng = np.random.default_rng(0)
 
-    def observation_space(self, agent: str) -> spaces.Dict:
+    def observation_space(self, agent: str) -> gym.Space[Any]:
+        if agent == "free_0":
+            return spaces.Box(0.0, 1.0, (2,), np.float32)
         return spaces.Dict({"observation": spaces.Box(0.0, 1.0, (4,), np.float32),
                             "action_mask": spaces.MultiBinary(4)})
 
     def action_space(self, agent: str) -> spaces.Discrete:
-        return spaces.Discrete(4)
+        return spaces.Discrete(6 if agent == "free_0" else 4)
 
     def _obs(self) -> dict[str, dict[str, np.ndarray]]:
         self._masks = {}
         out = {}
         for a in self.agents:
+            if a == "free_0":
+                out[a] = np.array([self.t / 6, 1.0], np.float32)
+                continue
             mask = np.zeros(4, np.int8)
             mask[self._rng.choice(4, 2, replace=False)] = 1
             self._masks[a] = mask
@@ -149,10 +155,11 @@ class MaskedChoice(ParallelEnv):
 
     def step(self, actions: dict[str, int]):
         for a, act in actions.items():
-            if not self._masks[a][act]:
+            if a in self._masks and not self._masks[a][act]:
                 raise RuntimeError(f"illegal action {act} for {a}")
         self.t += 1
-        rew = {a: float(actions[a] == int(np.flatnonzero(self._masks[a])[-1]))
+        rew = {a: float(actions[a] == (5 if a == "free_0" else
+                                       int(np.flatnonzero(self._masks[a])[-1])))
                for a in self.agents}
         trunc = {a: self.t >= 6 for a in self.agents}
         term = {a: False for a in self.agents}

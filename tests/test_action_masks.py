@@ -54,3 +54,17 @@ def test_training_and_evaluation_only_take_legal_actions(tmp_path: Path, tiny) -
     assert summary["random_policy"]["episode_length_mean"] == 6
     env = EnvConfig(name="gym", id="tests.envs_for_tests:InfoMaskEnv", max_episode_steps=20)
     train(tiny(env=env), tmp_path / "info")
+
+
+def test_masked_and_unmasked_groups_with_different_action_counts(tmp_path: Path, tiny) -> None:
+    """A masked Discrete(4) group beside an unmasked Discrete(6) agent: the mask array is as
+    wide as the larger space, the unmasked agent's row is all legal."""
+    env_cfg = EnvConfig(name="masked", family="pettingzoo",
+                        id="tests.envs_for_tests:masked_choice", kwargs={"free_agent": True})
+    env = make_env(env_cfg)
+    env.reset(seed=0)
+    assert env.action_mask is not None and env.action_mask.shape == (3, 6)
+    assert not env.action_mask[:2, 4:].any() and env.action_mask[2].all()
+    summary = train(tiny(env=env_cfg), tmp_path)
+    assert set(summary["groups"]) == {"player", "free"}
+    assert summary["random_policy"]["episode_length_mean"] == 6
