@@ -10,7 +10,23 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 
-class LeavingAgents(ParallelEnv):
+class Episodic(ParallelEnv):
+    """A test env's reset: reseed its rng, all agents back, step 0, then its ``_obs()``."""
+
+    _rng: np.random.Generator
+
+    def _obs(self) -> dict[str, Any]:
+        raise NotImplementedError
+
+    def reset(self, seed: int | None = None, options: Any = None):
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        self.agents = list(self.possible_agents)
+        self.t = 0
+        return self._obs(), {a: {} for a in self.agents}
+
+
+class LeavingAgents(Episodic):
     """3 agents; agent i terminates after 2 * (i + 1) steps unless the episode is truncated at
     ``max_steps`` first. Reward 1 when the action equals the observation's sign bit, else 0.
     There is no ``state()``."""
@@ -32,13 +48,6 @@ class LeavingAgents(ParallelEnv):
         self._signs = {a: int(self._rng.integers(2)) for a in self.agents}
         return {a: np.array([2.0 * self._signs[a] - 1.0, self.t / 10, i / 3], np.float32)
                 for i, a in enumerate(self.possible_agents) if a in self.agents}
-
-    def reset(self, seed: int | None = None, options: Any = None):
-        if seed is not None:
-            self._rng = np.random.default_rng(seed)
-        self.agents = list(self.possible_agents)
-        self.t = 0
-        return self._obs(), {a: {} for a in self.agents}
 
     def step(self, actions: dict[str, int]):
         self.t += 1
@@ -113,7 +122,7 @@ class MultiDiscreteChainEnv(ChainEnv):
         return super().step(int(action[0]))
 
 
-class MaskedChoice(ParallelEnv):
+class MaskedChoice(Episodic):
     """2 agents, Discrete(4) actions of which 2 are legal each step (PettingZoo's Dict
     observation with ``action_mask``); an illegal action raises. 6 steps per episode."""
 
@@ -145,13 +154,6 @@ class MaskedChoice(ParallelEnv):
             self._masks[a] = mask
             out[a] = {"observation": mask.astype(np.float32), "action_mask": mask}
         return out
-
-    def reset(self, seed: int | None = None, options: Any = None):
-        if seed is not None:
-            self._rng = np.random.default_rng(seed)
-        self.agents = list(self.possible_agents)
-        self.t = 0
-        return self._obs(), {a: {} for a in self.agents}
 
     def step(self, actions: dict[str, int]):
         for a, act in actions.items():
@@ -187,7 +189,7 @@ class InfoMaskEnv(ChainEnv):
         return obs, r, term, trunc, {"action_mask": np.array([0, 1], np.int8)}
 
 
-class MixedTeams(ParallelEnv):
+class MixedTeams(Episodic):
     """Agents of two kinds, 6 steps per episode. ``scout_0`` sees a one-hot target of 3 (and a
     constant 1) and is rewarded for naming it (Discrete(3)); ``carrier_0`` and ``carrier_1``
     see a point in [-1, 1]^2 and a step counter and are rewarded ``-|action - point|^2``
@@ -218,13 +220,6 @@ class MixedTeams(ParallelEnv):
         for i in range(2):
             obs[f"carrier_{i}"] = np.append(self._points[i], self.t / 6).astype(np.float32)
         return obs
-
-    def reset(self, seed: int | None = None, options: Any = None):
-        if seed is not None:
-            self._rng = np.random.default_rng(seed)
-        self.agents = list(self.possible_agents)
-        self.t = 0
-        return self._obs(), {a: {} for a in self.agents}
 
     def step(self, actions: dict[str, Any]):
         self.t += 1
