@@ -37,3 +37,15 @@ def test_pendulum_improves_over_random(tmp_path: Path) -> None:
     # random is about -1200; the default preset is near -250 after 40k steps
     assert final["return_mean"] > rand["return_mean"] + 500, (final, rand)
     assert final["return_mean"] > -700
+
+
+def test_mappo_speaker_listener_groups_improve_over_random(tmp_path: Path) -> None:
+    """Two agents with different spaces, one network each, a shared reward."""
+    cfg = compose_cfg(["env=simple_speaker_listener", "algo=mappo", "total_timesteps=20000",
+                       "progress=false", "eval.every=0", "eval.final_episodes=50"])
+    summary = train(cfg, tmp_path / "run")
+    groups = summary["groups"]
+    assert list(groups) == ["speaker", "listener"]
+    # random is about -42 per agent; 30k steps gave about -18
+    for g in groups.values():
+        assert g["return_sum"] > g["random_return_sum"] + 12, groups
