@@ -44,7 +44,9 @@ def make_parallel(env_id: str, kwargs: dict[str, Any]) -> Any:
         try:
             module = importlib.import_module(env_id)
         except ImportError as e:
-            raise ConfigError(f"env.id={env_id!r}: cannot import module ({e})") from None
+            hint = ("; install the extra: pip install 'ppo_cli[sisl]'"
+                    if env_id.startswith("pettingzoo.sisl") else "")
+            raise ConfigError(f"env.id={env_id!r}: cannot import module ({e}){hint}") from None
         factory = getattr(module, "parallel_env", None) or getattr(module, "env", None)
         if factory is None:
             raise ConfigError(
