@@ -17,6 +17,14 @@ from ppo_cli.groups import Group
 Policy = Callable[[np.ndarray, np.ndarray | None], Sequence[np.ndarray]]
 
 
+def group_returns(agent_returns: np.ndarray, group: Group) -> dict[str, float]:
+    """From per-episode, per-agent returns ``[N, A]``: a group's return per episode summed over
+    its agents (``return_sum``) and averaged over them (``return_mean``), each averaged over
+    the episodes."""
+    r = agent_returns[:, list(group.indices)]
+    return {"return_sum": float(r.sum(1).mean()), "return_mean": float(r.mean(1).mean())}
+
+
 @dataclass
 class EvalResult:
     return_sum: list[float] = field(default_factory=list)  # per episode, sum over agents
@@ -30,10 +38,7 @@ class EvalResult:
         return float(np.mean(self.return_sum))
 
     def group_returns(self, group: Group) -> dict[str, float]:
-        """A group's return per episode summed over its agents (``return_sum``) and averaged
-        over them (``return_mean``), both averaged over episodes."""
-        r = np.asarray(self.agent_returns)[:, list(group.indices)]
-        return {"return_sum": float(r.sum(1).mean()), "return_mean": float(r.mean(1).mean())}
+        return group_returns(np.asarray(self.agent_returns), group)
 
     def summary(self, groups: Sequence[Group] = ()) -> dict[str, Any]:
         def stats(x: Sequence[float]) -> dict[str, float]:

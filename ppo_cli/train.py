@@ -24,7 +24,7 @@ from ppo_cli import checkpoint
 from ppo_cli.config import TrainConfig
 from ppo_cli.envs import make_env, make_vector_env
 from ppo_cli.errors import ConfigError
-from ppo_cli.evaluate import EvalResult, Policy, evaluate, random_policy
+from ppo_cli.evaluate import EvalResult, Policy, evaluate, group_returns, random_policy
 from ppo_cli.groups import make_groups
 from ppo_cli.learner import GroupLearner, joint_actions, learners_policy
 from ppo_cli.normalization import RewardScaler
@@ -117,6 +117,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
                      envs.action_spaces[g.agents[0]], envs.has_action_mask, cfg, device)
         for g in groups
     ]
+    agent_spaces = [envs.action_spaces[name] for name in envs.agents]  # in agent order
     reward_scaler = RewardScaler((E, A), a.gamma, a.clip_reward) if a.norm_reward else None
     generator = torch.Generator().manual_seed(cfg.seed)
     progress = Progress()
@@ -158,7 +159,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
         return result
 
     if progress.random_policy is None:
-        rand = random_policy([envs.action_spaces[name] for name in envs.agents], cfg.seed)
+        rand = random_policy(agent_spaces, cfg.seed)
         progress.random_policy = run_eval(cfg.eval.final_episodes, rand).summary(groups)
 
     writer = SummaryWriter(str(run_dir), purge_step=global_step + 1 if resume_from else None)
@@ -234,11 +235,8 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
             if len(learners) > 1:
                 per_agent = np.stack([e.returns for e in episodes])
                 for g in groups:
-                    r = per_agent[:, list(g.indices)]
-                    writer.add_scalar(f"charts/{g.name}/episode_return_sum",
-                                      float(r.sum(1).mean()), global_step)
-                    writer.add_scalar(f"charts/{g.name}/episode_return_mean",
-                                      float(r.mean(1).mean()), global_step)
+                    for k, v in group_returns(per_agent, g).items():
+                        writer.add_scalar(f"charts/{g.name}/episode_{k}", v, global_step)
 
         if cfg.eval.every and iteration % cfg.eval.every == 0:
             eval_start = time.time()
@@ -288,7 +286,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
     vs_random: dict[str, dict[str, float]] = {}
     if len(learners) > 1:  # each group's own policy, the other agents acting at random
         for g, learner in zip(groups, learners, strict=True):
-            others = random_policy([envs.action_spaces[name] for name in envs.agents], cfg.seed)
+            others = random_policy(agent_spaces, cfg.seed)  # the same stream for each group
             mixed = learners_policy([learner], A, cfg.eval.deterministic, others)
             vs_random[g.name] = run_eval(cfg.eval.final_episodes, mixed).group_returns(g)
     writer.close()

@@ -150,8 +150,6 @@ class PettingZooEnv:
         self.action_mask = mask if self.has_action_mask else None
         if self._use_env_state:
             state = self._env_state(bootstrap=bool(keep))
-        elif self.obs_dim * self.num_agents == self.state_dim:
-            state = obs.reshape(-1)
         else:  # each agent's own observation, without the padding
             state = np.concatenate([obs[i, :d] for i, d in enumerate(self.obs_dims)])
         return obs, state, alive
