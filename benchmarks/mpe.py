@@ -74,9 +74,9 @@ def envs_table(tmp: Path, names: list[str], seeds: list[int], steps: int | None)
 
 
 def raw_env_sps(steps: int = 20_000) -> float:
-    from mpe2 import simple_spread_v3
+    from mpe2 import simple_spread_v4
 
-    env = simple_spread_v3.parallel_env(N=3, max_cycles=25, continuous_actions=False)
+    env = simple_spread_v4.parallel_env(N=3, max_cycles=25, continuous_actions=False)
     rng = np.random.default_rng(0)
     env.reset(seed=0)
     t0 = time.time()

@@ -23,7 +23,7 @@ class EnvConfig:
     # "gymnasium" or "pettingzoo"
     family: str = "gymnasium"
     # gymnasium: a registered id ("CartPole-v1") or a class path ("pkg.module:MyEnv");
-    # pettingzoo: a module with parallel_env()/env() ("mpe2.simple_spread_v3") or a
+    # pettingzoo: a module with parallel_env()/env() ("mpe2.simple_spread_v4") or a
     # "pkg.module:factory" returning a ParallelEnv
     id: str = "CartPole-v1"
     # passed to the env constructor

@@ -181,7 +181,7 @@ def test_cli_rejects_bad_groups(tmp_path: Path) -> None:
 def test_multiwalker_trains_a_few_steps(tmp_path: Path, tiny) -> None:
     """SISL multiwalker (continuous actions, state from the walkers' observations) runs."""
     pytest.importorskip("Box2D")
-    env = EnvConfig(name="multiwalker", family="pettingzoo", id="pettingzoo.sisl.multiwalker_v9",
+    env = EnvConfig(name="multiwalker", family="pettingzoo", id="pettingzoo.sisl.multiwalker_v10",
                     kwargs={"n_walkers": 3, "max_cycles": 40}, num_envs=2, state="concat")
     cfg = tiny(**{"env": env, "algo.critic": "global", "algo.num_steps": 40,
                   "total_timesteps": 160, "eval.final_episodes": 2})

@@ -6,14 +6,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from mpe2 import simple_spread_v3
+from mpe2 import simple_spread_v4
 
 from ppo_cli.config import EnvConfig
 from ppo_cli.envs import make_env, make_vector_env
 from ppo_cli.errors import ConfigError
 from ppo_cli.train import train
 
-SPREAD = EnvConfig(name="simple_spread", family="pettingzoo", id="mpe2.simple_spread_v3",
+SPREAD = EnvConfig(name="simple_spread", family="pettingzoo", id="mpe2.simple_spread_v4",
                    kwargs={"N": 3, "max_cycles": 25, "continuous_actions": False})
 LEAVING = EnvConfig(name="leaving", family="pettingzoo", id="tests.envs_for_tests",
                     kwargs={"max_steps": 5})
@@ -21,7 +21,7 @@ LEAVING = EnvConfig(name="leaving", family="pettingzoo", id="tests.envs_for_test
 
 def test_arrays_match_direct_pettingzoo_rollout() -> None:
     env = make_env(SPREAD)
-    direct = simple_spread_v3.parallel_env(N=3, max_cycles=25, continuous_actions=False)
+    direct = simple_spread_v4.parallel_env(N=3, max_cycles=25, continuous_actions=False)
     obs, state, alive = env.reset(seed=3)
     ref, _ = direct.reset(seed=3)
     agents = direct.possible_agents
@@ -98,7 +98,7 @@ def test_training_with_leaving_agents_runs_and_masks(tmp_path: Path, tiny) -> No
     ("no_such_module_xyz", {}, "cannot import"),
     ("json", {}, "not a PettingZoo env"),
     ("tests.envs_for_tests:not_an_env", {}, "not a PettingZoo env"),
-    ("mpe2.simple_spread_v3", {"no_such_kwarg": 1}, "env.kwargs"),
+    ("mpe2.simple_spread_v4", {"no_such_kwarg": 1}, "env.kwargs"),
 ])
 def test_bad_pettingzoo_envs(env_id: str, kwargs: dict, needle: str) -> None:
     with pytest.raises(ConfigError, match=needle):

@@ -3,7 +3,7 @@
 # Needs the extra: pip install 'ppo_cli[sisl]' (Box2D).
 name: multiwalker
 family: pettingzoo
-id: pettingzoo.sisl.multiwalker_v9
+id: pettingzoo.sisl.multiwalker_v10
 kwargs:
   n_walkers: 3
   max_cycles: 500

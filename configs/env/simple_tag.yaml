@@ -3,7 +3,7 @@
 # one shared network) and agent.
 name: simple_tag
 family: pettingzoo
-id: mpe2.simple_tag_v3
+id: mpe2.simple_tag_v4
 kwargs:
   num_good: 1
   num_adversaries: 3

@@ -29,7 +29,7 @@ from ppo_cli.errors import ConfigError
 
 
 def make_parallel(env_id: str, kwargs: dict[str, Any]) -> Any:
-    """Build a ParallelEnv from a module path (``mpe2.simple_spread_v3``) or a factory path."""
+    """Build a ParallelEnv from a module path (``mpe2.simple_spread_v4``) or a factory path."""
     try:
         from pettingzoo import AECEnv, ParallelEnv
         from pettingzoo.utils.conversions import aec_to_parallel
