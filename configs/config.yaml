@@ -16,6 +16,26 @@ hydra:
   sweep:
     dir: outputs/multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
     subdir: ${hydra.job.num}_${hydra.job.override_dirname}
+  # ppo-train's messages: on the console as they are (stdout; errors on stderr), and with times
+  # in the run dir's ppo_train.log, which also gets the traceback of an error that ended a run
+  job_logging:
+    formatters:
+      message:
+        (): ppo_cli.logs.MessageOnly
+    filters:
+      below_warning:
+        (): ppo_cli.logs.BelowWarning
+    handlers:
+      console:
+        formatter: message
+        filters: [below_warning]
+      errors:
+        class: logging.StreamHandler
+        formatter: message
+        stream: ext://sys.stderr
+        level: WARNING
+    root:
+      handlers: [console, errors, file]
   job:
     name: ppo_train
     config:

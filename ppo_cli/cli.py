@@ -10,12 +10,16 @@ import re
 import shutil
 import sys
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
-from ppo_cli.errors import ConfigError
+from ppo_cli.errors import ConfigError, EnvError
+
+if TYPE_CHECKING:
+    from ppo_cli.config import TrainConfig
 
 GROUPS = ("env", "algo", "model", "experiment", "tuned")
-EXIT_BAD_INPUT = 2
+EXIT_BAD_INPUT = 2  # bad input: nothing was trained
+EXIT_FAILED = 1  # a run that started and failed (an env raised): see the run dir's log
 
 
 def config_dir() -> Path:
@@ -34,13 +38,15 @@ def presets(group: str) -> list[str]:
 def register_schema() -> None:
     """The typed schema as Hydra's base config; ``env.kwargs`` and ``algo.groups`` stay open
     to new keys, so ``env.kwargs.max_cycles=25`` and ``algo.groups={a:[x],b:[y]}`` work
-    without a ``+``."""
+    without a ``+``. ``env.id`` has no default there, so a preset that leaves it out
+    (``id: ???``) makes it required on the command line."""
     from hydra.core.config_store import ConfigStore
     from omegaconf import OmegaConf
 
     from ppo_cli.config import TrainConfig
 
     node = OmegaConf.structured(TrainConfig)
+    node.env.id = "???"  # every env preset names its id; env=gym and env=pettingzoo leave it
     OmegaConf.set_struct(node.env.kwargs, False)
     OmegaConf.set_struct(node.algo.groups, False)
     ConfigStore.instance().store(name="base_config", node=node)
@@ -80,13 +86,41 @@ def _compose(overrides: list[str]) -> Any:
         raise ConfigError(": ".join(lines[:2])) from None
 
 
+# Hydra's flags that take the next argument as their value (``--cfg job``)
+FLAGS_WITH_VALUE = ("--cfg", "-c", "--package", "-p", "--config-path", "-cp", "--config-name",
+                    "-cn", "--config-dir", "-cd", "--experimental-rerun")
+INFO_TOPICS = ("all", "config", "defaults", "defaults-tree", "plugins", "searchpath")
+
+
+def override_positions(argv: list[str]) -> list[int]:
+    """Indices of the overrides in ``argv``: not Hydra's flags, nor the values they take."""
+    positions, skip = [], False
+    for i, arg in enumerate(argv):
+        if skip:
+            skip = False
+        elif arg.startswith("-"):
+            skip = arg in FLAGS_WITH_VALUE or (
+                arg in ("--info", "-i") and i + 1 < len(argv) and argv[i + 1] in INFO_TOPICS)
+        else:
+            positions.append(i)
+    return positions
+
+
 def preflight(argv: list[str]) -> list[str]:
-    """Check the command line; returns the argv to hand to Hydra (resume adds its run dir)."""
-    overrides = [a for a in argv if not a.startswith("-") and not a.startswith("hydra")]
+    """Check the command line; returns the argv to hand to Hydra (overrides in the schema's
+    types; resume adds its run dir)."""
+    from ppo_cli.overrides import check_overrides
+
+    argv = list(argv)
+    positions = override_positions(argv)
+    for i, checked in zip(positions, check_overrides([argv[i] for i in positions]),
+                          strict=True):
+        argv[i] = checked
+    overrides = [argv[i] for i in positions if not argv[i].startswith("hydra")]
     _check_presets(overrides)
     resume = next((a.split("=", 1)[1] for a in overrides if a.startswith("resume=")), None)
-    if resume is not None:
-        return _preflight_resume(resume, argv, overrides)
+    if resume is not None and resume != "null":
+        return _preflight_resume(resume.strip("'\""), argv, overrides)
     run_dir = next((a.split("=", 1)[1] for a in argv if a.startswith("hydra.run.dir=")), None)
     if run_dir is not None and _holds_run(Path(run_dir).expanduser()):
         raise ConfigError(f"hydra.run.dir={run_dir!r}: already holds a run; continue it with "
@@ -148,8 +182,23 @@ def _preflight_resume(resume: str, argv: list[str], overrides: list[str]) -> lis
             "hydra.output_subdir=null"]
 
 
+def plan_line(cfg: TrainConfig, run_dir: Path, resume_at: int | None) -> str:
+    """The first line of a run: what it trains, how many env steps, and where it writes."""
+    steps = cfg.num_iterations * cfg.batch_size
+    what = (f"{cfg.env.id} (env={cfg.env.name}), algo={cfg.algo.name}, seed {cfg.seed}: "
+            f"{steps} env steps, {cfg.num_iterations} iterations of {cfg.batch_size} "
+            f"(env.num_envs={cfg.env.num_envs} x algo.num_steps={cfg.algo.num_steps})")
+    if steps != cfg.total_timesteps:
+        what += f"; total_timesteps={cfg.total_timesteps} rounded down to whole iterations"
+    if resume_at is not None:
+        what += f"; resuming at env step {resume_at}"
+    return f"ppo-train: {what}; run dir: {run_dir}"
+
+
 def run(cfg: Any) -> float:
     """The Hydra task: returns the final evaluation return (the objective for a sweeper)."""
+    import logging
+
     from hydra.core.hydra_config import HydraConfig
     from omegaconf import OmegaConf
 
@@ -157,6 +206,7 @@ def run(cfg: Any) -> float:
     from ppo_cli.config import from_omegaconf
     from ppo_cli.train import train
 
+    log = logging.getLogger("ppo_cli")
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     resume_from = None
     try:
@@ -170,22 +220,32 @@ def run(cfg: Any) -> float:
                 raise ConfigError(f"{run_dir}: already holds a run (same name in the same "
                                   "second?); continue it with resume= or start again")
             tcfg = from_omegaconf(cfg)
-        summary = train(tcfg, run_dir, resume_from)
+        plan = plan_line(tcfg, run_dir, resume_from["global_step"] if resume_from else None)
+        summary = train(tcfg, run_dir, resume_from, on_start=lambda: log.info(plan))
     except ConfigError as e:
         if resume_from is None:
             _remove_if_empty(run_dir)
         fail(str(e))
+    except Exception as e:  # an env that raised, or a fault of ours: one line, the rest logged
+        logfile = run_dir / f"{HydraConfig.get().job.name}.log"
+        kept = getattr(e, "checkpoint", None)
+        where = (f"; last checkpoint {kept} (continue with resume={run_dir})" if kept
+                 else "; no checkpoint was written")
+        first = str(e).strip().splitlines()[0] if str(e).strip() else ""
+        what = first if isinstance(e, EnvError) else f"{type(e).__name__}: {first}"
+        log.error(f"ppo-train: error: {what}; traceback in {logfile}{where}", exc_info=e)
+        raise SystemExit(EXIT_FAILED) from None
     final, rand = summary["final_eval"], summary["random_policy"]
-    print(
+    log.info(
         f"final evaluation over {final['episodes']} episodes: return "
         f"{final['return_mean']:.2f} ± {final['return_std']:.2f} (random policy "
         f"{rand['return_mean']:.2f} ± {rand['return_std']:.2f}); run dir: {run_dir}"
     )
     if len(summary["groups"]) > 1:
         for name, g in summary["groups"].items():
-            print(f"  group {name} ({', '.join(g['agents'])}): return {g['return_sum']:.2f} "
-                  f"summed over its agents; {g['vs_random_return_sum']:.2f} with the others "
-                  f"acting at random (random policy {g['random_return_sum']:.2f})")
+            log.info(f"  group {name} ({', '.join(g['agents'])}): return {g['return_sum']:.2f} "
+                     f"summed over its agents; {g['vs_random_return_sum']:.2f} with the others "
+                     f"acting at random (random policy {g['random_return_sum']:.2f})")
     return float(final["return_mean"])
 
 

@@ -275,15 +275,38 @@ def _check_keys(data: Any, schema: type, prefix: str = "") -> None:
     for key, value in data.items():
         name = f"{prefix}{key}"
         if key not in known:
-            raise ConfigError(f"{name}: unknown key (see ppo_cli/config.py for the schema)")
+            from ppo_cli.overrides import unknown_key
+
+            raise unknown_key(name)
         sub = known[key].default_factory
         if is_dataclass(sub):
             _check_keys(value, sub, f"{name}.")
 
 
+# what a required value (``???`` in a preset) looks like, per env family
+REQUIRED_FORMS = {
+    ("env.id", "gymnasium"): "a Gymnasium id (env.id=Acrobot-v1) or a class path "
+                             "(env.id=your_pkg.your_module:YourEnv)",
+    ("env.id", "pettingzoo"): "a PettingZoo env module (env.id=mpe2.simple_reference_v3) or a "
+                              "factory path (env.id=your_pkg.your_module:make_env)",
+}
+
+
+def _missing(data: Any, prefix: str = "") -> list[str]:
+    """Keys whose value is still Hydra's ``???`` (a preset leaves them to the command line)."""
+    if isinstance(data, dict):
+        return [k for key, v in data.items() for k in _missing(v, f"{prefix}{key}.")]
+    return [prefix[:-1]] if data == "???" else []
+
+
 def from_omegaconf(cfg: DictConfig | dict[str, Any]) -> TrainConfig:
     """Check a composed config against the schema and turn it into a :class:`TrainConfig`."""
     raw = OmegaConf.to_container(cfg) if isinstance(cfg, DictConfig) else cfg
+    for key in _missing(raw):
+        env = raw.get("env", {}) if isinstance(raw, dict) else {}
+        form = REQUIRED_FORMS.get((key, str(env.get("family"))), f"{key}=<value>")
+        where = f" with env={env['name']}" if key.startswith("env.") and "name" in env else ""
+        raise ConfigError(f"{key}: required{where}; give {form}")
     _check_keys(raw, TrainConfig)
     try:
         merged = OmegaConf.merge(OmegaConf.structured(TrainConfig), cfg)

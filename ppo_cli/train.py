@@ -11,6 +11,7 @@ import os
 import random
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -23,7 +24,7 @@ from tqdm import tqdm
 from ppo_cli import checkpoint
 from ppo_cli.config import TrainConfig
 from ppo_cli.envs import make_env, make_vector_env
-from ppo_cli.errors import ConfigError
+from ppo_cli.errors import ConfigError, EnvError, RemoteError
 from ppo_cli.evaluate import EvalResult, Policy, evaluate, group_returns, random_policy
 from ppo_cli.groups import make_groups
 from ppo_cli.learner import GroupLearner, joint_actions, learners_policy
@@ -92,11 +93,13 @@ def _best_on_disk(path: Path, best: dict[str, Any] | None) -> dict[str, Any] | N
     return best
 
 
-def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = None
-          ) -> dict[str, Any]:
+def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = None,
+          on_start: Callable[[], None] | None = None) -> dict[str, Any]:
     """Train per ``cfg``, writing TensorBoard events, checkpoints and summary.json in ``run_dir``.
 
-    ``resume_from`` is a loaded checkpoint of this run to continue from. Returns the summary.
+    ``resume_from`` is a loaded checkpoint of this run to continue from; ``on_start`` is
+    called once the envs and networks are built, before the first env step. Returns the
+    summary.
     """
     run_dir.mkdir(parents=True, exist_ok=True)
     ckpt_dir = run_dir / "checkpoints"
@@ -149,15 +152,35 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
             "agents": list(envs.agents),
         }
 
+    completed = (start_iteration, global_step)  # the last iteration done, and its env steps
+
+    def env_failed(e: Exception, call: str, at_step: int) -> EnvError:
+        """An env raised: keep the last completed iteration in last.pt, and say what failed."""
+        nonlocal global_step
+        iteration, steps = completed
+        if iteration > start_iteration:
+            global_step = steps
+            checkpoint.save(ckpt_dir / "last.pt", payload(iteration))
+        last = ckpt_dir / "last.pt"
+        what = (str(e) if isinstance(e, RemoteError) else f"{type(e).__name__}: {e}")
+        what = what.strip().splitlines()[0]
+        return EnvError(f"env.id={cfg.env.id!r}: {call} raised {what} (at env step {at_step})",
+                        last if last.is_file() else None)
+
     def run_eval(episodes: int, policy: Policy | None = None) -> EvalResult:
         for learner in learners:
             learner.train(False)
         pol = policy or learners_policy(learners, A, cfg.eval.deterministic)
-        result = evaluate(pol, eval_envs, episodes, cfg.eval.seed)
+        try:
+            result = evaluate(pol, eval_envs, episodes, cfg.eval.seed)
+        except Exception as e:
+            raise env_failed(e, "an evaluation env", global_step) from e
         for learner in learners:
             learner.train(True)
         return result
 
+    if on_start is not None:
+        on_start()
     if progress.random_policy is None:
         rand = random_policy(agent_spaces, cfg.seed)
         progress.random_policy = run_eval(cfg.eval.final_episodes, rand).summary(groups)
@@ -173,7 +196,10 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
     done_np = np.zeros((T, E), dtype=bool)
 
     reset_seeds = [cfg.seed + i + 7919 * start_iteration for i in range(E)]
-    obs, state, alive = envs.reset(reset_seeds)
+    try:
+        obs, state, alive = envs.reset(reset_seeds)
+    except Exception as e:
+        raise env_failed(e, "reset()", global_step) from e
     for learner in learners:
         learner.receive(obs, state, alive, envs.action_mask)
 
@@ -196,7 +222,10 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
         episodes = []
         for t in range(T):
             actions = joint_actions(learners, [g.act(t) for g in learners], A)
-            step = envs.step(actions)
+            try:
+                step = envs.step(actions)
+            except Exception as e:
+                raise env_failed(e, "step()", global_step) from e
             global_step += E
             rewards_np[t], term_np[t], trunc_np[t], done_np[t] = (
                 step.reward, step.terminated, step.truncated, step.done)
@@ -274,6 +303,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
             data = payload(iteration)
             checkpoint.save(ckpt_dir / f"iter_{iteration:06d}.pt", data)
             checkpoint.save(ckpt_dir / "last.pt", data)
+        completed = (iteration, global_step)
 
     bar.close()
     train_time = time.time() - loop_start

@@ -95,6 +95,21 @@ class ChainEnv(gym.Env):
         return self.pos, float(done), done, False, {}
 
 
+class FailingChainEnv(ChainEnv):
+    """ChainEnv whose ``fail_at``-th step (counted over all episodes of this copy) raises, as
+    a user's own env with a bug would."""
+
+    def __init__(self, fail_at: int = 100) -> None:
+        super().__init__()
+        self.fail_at, self.steps = fail_at, 0
+
+    def step(self, action: int):
+        self.steps += 1
+        if self.steps == self.fail_at:
+            raise ValueError(f"chain broke at its step {self.steps}")
+        return super().step(action)
+
+
 class MultiBinaryActionEnv(ChainEnv):
     """Actions the trainer does not support yet."""
 

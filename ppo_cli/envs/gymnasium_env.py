@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -20,6 +21,7 @@ from ppo_cli.envs.base import (
     to_env_action,
 )
 from ppo_cli.envs.vector import Episode, VecStep
+from ppo_cli.envs.versions import sibling_ids, sibling_modules
 from ppo_cli.errors import ConfigError
 
 
@@ -29,6 +31,9 @@ def _import_attr(path: str, key: str) -> Any:
     try:
         module = importlib.import_module(module_name)
     except ImportError as e:
+        other = sibling_modules(module_name)
+        if other:
+            raise ConfigError(f"{key}={path!r}: {other}") from None
         raise ConfigError(f"{key}={path!r}: cannot import module {module_name!r} ({e})") from None
     if not hasattr(module, attr):
         raise ConfigError(f"{key}={path!r}: module {module_name!r} has no attribute {attr!r}")
@@ -50,8 +55,15 @@ def make_gymnasium(env_id: str, kwargs: dict[str, Any], max_episode_steps: int |
             env = gym.wrappers.TimeLimit(env, max_episode_steps)
         return env
     try:
-        return gym.make(env_id, max_episode_steps=max_episode_steps, **kwargs)
+        with warnings.catch_warnings(record=True) as caught:  # shown only if the env builds
+            env = gym.make(env_id, max_episode_steps=max_episode_steps, **kwargs)
+        for w in caught:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+        return env
     except gym.error.Error as e:
+        other = sibling_ids(env_id)
+        if other:
+            raise ConfigError(f"env.id={env_id!r}: {other}") from None
         raise ConfigError(f"env.id={env_id!r}: not a registered Gymnasium env ({e})") from None
     except ModuleNotFoundError as e:
         raise ConfigError(f"env.id={env_id!r}: cannot import its module ({e})") from None

@@ -25,6 +25,7 @@ from ppo_cli.envs.base import (
     to_env_action,
 )
 from ppo_cli.envs.gymnasium_env import _construction_error, _import_attr
+from ppo_cli.envs.versions import sibling_modules
 from ppo_cli.errors import ConfigError
 
 
@@ -44,6 +45,9 @@ def make_parallel(env_id: str, kwargs: dict[str, Any]) -> Any:
         try:
             module = importlib.import_module(env_id)
         except ImportError as e:
+            other = sibling_modules(env_id)
+            if other:
+                raise ConfigError(f"env.id={env_id!r}: {other}") from None
             hint = ("; install the extra: pip install 'ppo_cli[sisl]'"
                     if env_id.startswith("pettingzoo.sisl") else "")
             raise ConfigError(f"env.id={env_id!r}: cannot import module ({e}){hint}") from None

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
@@ -18,6 +19,7 @@ import gymnasium as gym
 import numpy as np
 
 from ppo_cli.envs.base import AgentEnv
+from ppo_cli.errors import RemoteError
 
 
 @dataclass
@@ -126,6 +128,9 @@ class SyncVectorEnv:
             env.close()
 
 
+_ERROR = "ppo_cli.worker-error"
+
+
 def _worker(conn: Connection, make: Callable[[], AgentEnv], n: int) -> None:
     venv = SyncVectorEnv([make() for _ in range(n)])
     conn.send((venv.agents, venv.obs_dim, venv.obs_dims, venv.state_dim,
@@ -133,13 +138,15 @@ def _worker(conn: Connection, make: Callable[[], AgentEnv], n: int) -> None:
     try:
         while True:
             cmd, data = conn.recv()
-            if cmd == "step":
-                conn.send((venv.step(data), venv.action_mask))
-            elif cmd == "reset":
-                conn.send((venv.reset(data), venv.action_mask))
-            elif cmd == "close":
+            if cmd == "close":
                 venv.close()
                 break
+            try:
+                answer = venv.step(data) if cmd == "step" else venv.reset(data)
+            except Exception as e:  # the parent raises it, with this traceback
+                conn.send((_ERROR, (f"{type(e).__name__}: {e}", traceback.format_exc())))
+            else:
+                conn.send((answer, venv.action_mask))
     except (EOFError, KeyboardInterrupt):
         pass
     finally:
@@ -180,8 +187,12 @@ class SubprocVectorEnv:
         return tuple(np.concatenate(x) for x in zip(*out, strict=True))  # type: ignore[return-value]
 
     def _receive(self) -> list[Any]:
-        """Each worker's answer; keeps the action masks that came with them."""
+        """Each worker's answer; keeps the action masks that came with them. An exception in
+        a worker is raised here as a RemoteError with the worker's traceback."""
         answers, masks = zip(*[c.recv() for c in self._conns], strict=True)
+        for answer, detail in zip(answers, masks, strict=True):
+            if isinstance(answer, str) and answer == _ERROR:
+                raise RemoteError(*detail)
         self.action_mask = np.concatenate(masks) if self.has_action_mask else None
         return list(answers)
 

@@ -1,0 +1,60 @@
+"""What an installed package has instead of an env version it lacks.
+
+Env modules and ids carry a version (``mpe2.simple_spread_v3``, ``CartPole-v0``) that upstream
+bumps in minor releases; when the one a user asked for is gone, the error names the installed
+package version and the versions it does have.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.metadata
+import pkgutil
+import re
+
+
+def package_version(module_name: str) -> str:
+    """``"mpe2 1.2.0"`` for any module of the installed distribution (its top-level name)."""
+    top = module_name.split(".")[0]
+    dists = importlib.metadata.packages_distributions().get(top, [top])
+    try:
+        return f"{dists[0]} {importlib.metadata.version(dists[0])}"
+    except importlib.metadata.PackageNotFoundError:
+        return top
+
+
+def sibling_modules(module_path: str) -> str | None:
+    """For ``pkg.name_vN`` that does not exist: ``"pkg 1.2.0 has name_v4, not v3"`` where the
+    package has other versions of ``name``; else None."""
+    parent, _, leaf = module_path.rpartition(".")
+    m = re.fullmatch(r"(\w+)_v(\d+)", leaf)
+    if not parent or not m:
+        return None
+    try:
+        package = importlib.import_module(parent)
+    except ImportError:
+        return None
+    found = sorted((n for _, n, _ in pkgutil.iter_modules(getattr(package, "__path__", []))
+                    if re.fullmatch(rf"{re.escape(m[1])}_v\d+", n) and n != leaf),
+                   key=lambda n: int(n.rsplit("_v", 1)[1]))
+    if not found:
+        return None
+    return f"{package_version(parent)} has {', '.join(found)}, not v{m[2]}"
+
+
+def sibling_ids(env_id: str) -> str | None:
+    """For a Gymnasium id ``Name-vN`` that is not registered: ``"gymnasium 1.4.0 has Name-v0,
+    Name-v1, not v2"`` where other versions of ``Name`` are registered; else None."""
+    import gymnasium as gym
+
+    try:
+        namespace, name, version = gym.envs.registration.parse_env_id(env_id)
+    except gym.error.Error:
+        return None
+    found = sorted((spec for spec in gym.registry.values()
+                    if spec.name == name and spec.namespace == namespace and spec.id != env_id),
+                   key=lambda spec: spec.version or -1)
+    if version is None or not found:
+        return None
+    return (f"{package_version('gymnasium')} has {', '.join(s.id for s in found)}, "
+            f"not v{version}")
