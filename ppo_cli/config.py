@@ -7,6 +7,7 @@ values. Below the CLI, code sees only these dataclasses, never a ``DictConfig``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from typing import Any
 
@@ -211,8 +212,22 @@ def _get(cfg: TrainConfig, key: str) -> Any:
     return value
 
 
+def _floats(obj: Any, prefix: str = "") -> list[tuple[str, float]]:
+    out: list[tuple[str, float]] = []
+    for f in fields(obj):
+        value = getattr(obj, f.name)
+        if is_dataclass(value):
+            out += _floats(value, f"{prefix}{f.name}.")
+        elif isinstance(value, float):
+            out.append((f"{prefix}{f.name}", value))
+    return out
+
+
 def validate(cfg: TrainConfig) -> TrainConfig:
     """Raise :class:`ConfigError` naming the first bad key and value."""
+    for key, value in _floats(cfg):
+        if not math.isfinite(value):
+            raise ConfigError(f"{key}={value!r}: must be a finite number")
     for key, allowed in CHOICES.items():
         value = _get(cfg, key)
         if value not in allowed:
