@@ -83,7 +83,7 @@ BAD = [
 @pytest.mark.parametrize("args,needle", BAD, ids=[" ".join(a) for a, _ in BAD])
 def test_bad_input_one_line_nonzero_exit_no_run_dir(tmp_path: Path, args, needle) -> None:
     out = run_cli([*args, "progress=false"], cwd=tmp_path, timeout=120)
-    assert out.returncode != 0
+    assert out.returncode == 2
     lines = [line for line in out.stderr.splitlines() if line.strip()]
     assert len(lines) == 1, out.stderr
     assert lines[0].startswith("ppo-train: error: ")
@@ -95,15 +95,15 @@ def test_bad_input_one_line_nonzero_exit_no_run_dir(tmp_path: Path, args, needle
 
 def test_resume_missing_or_torn_checkpoint(tmp_path: Path) -> None:
     out = run_cli(["resume=" + str(tmp_path / "nope")], cwd=tmp_path)
-    assert out.returncode != 0 and "resume=" in out.stderr and "Traceback" not in out.stderr
+    assert out.returncode == 2 and "resume=" in out.stderr and "Traceback" not in out.stderr
     run = tmp_path / "torn"
     (run / "checkpoints").mkdir(parents=True)
     out = run_cli([f"resume={run}"], cwd=tmp_path)
-    assert out.returncode != 0 and "no checkpoint" in out.stderr
+    assert out.returncode == 2 and "no checkpoint" in out.stderr
     torn = run / "checkpoints" / "last.pt"
     torn.write_bytes(b"PK\x03\x04 half a file")
     out = run_cli([f"resume={run}"], cwd=tmp_path)
-    assert out.returncode != 0 and "cannot read checkpoint" in out.stderr
+    assert out.returncode == 2 and "cannot read checkpoint" in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
     assert torn.read_bytes() == b"PK\x03\x04 half a file"  # nothing overwritten
 
