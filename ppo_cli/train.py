@@ -6,6 +6,7 @@ reads, clipping, epochs). A single-agent env is the one-agent case.
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 import random
@@ -59,10 +60,14 @@ def seed_everything(seed: int) -> None:
 def write_json(path: Path, data: dict[str, Any]) -> None:
     """Atomic JSON write (temp file + rename)."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump(data, f, indent=2)
-        f.write("\n")
-    os.replace(tmp, path)
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(data, f, indent=2)
+            f.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 def hparams_markdown(cfg: TrainConfig) -> str:
@@ -133,7 +138,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
             reward_scaler.load_state_dict(resume_from["reward_scaler"])
         checkpoint.set_rng_state(resume_from["rng"])
         generator.set_state(resume_from["rng"]["generator"])
-        progress = Progress(**resume_from["progress"])
+        progress = Progress(**copy.deepcopy(resume_from["progress"]))
         start_iteration, global_step = resume_from["iteration"], resume_from["global_step"]
         for stale in ckpt_dir.glob(".*.tmp"):  # a save the kill interrupted
             stale.unlink()

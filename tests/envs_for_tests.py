@@ -260,3 +260,17 @@ def mixed_teams(**kwargs: Any) -> MixedTeams:
 def graph_scout() -> MixedTeams:
     """MixedTeams whose scout observes a Graph, a space the adapters do not flatten."""
     return MixedTeams(scout_space=spaces.Graph(spaces.Box(0, 1, (2,)), None))
+
+
+def aec_simple(**kwargs: Any) -> Any:
+    """mpe2's simple_v3 as its AEC env (``env()``), which declares itself parallelizable."""
+    from mpe2 import simple_v3
+
+    return simple_v3.env(**kwargs)
+
+
+def aec_not_parallelizable(**kwargs: Any) -> Any:
+    """The same AEC env, declaring that it cannot be run through the parallel API."""
+    env = aec_simple(**kwargs)
+    env.metadata = {**env.metadata, "is_parallelizable": False}
+    return env

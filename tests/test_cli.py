@@ -1,48 +1,141 @@
-"""ppo-train as a subprocess: run outputs, bad input, resume after a kill."""
+"""ppo-train as a subprocess: run outputs, a sweep, bad input, resume after a kill; and in
+process: atomic checkpoints, what a resume keeps, the update's schedule and early stop, and
+eval.target_return."""
 
 from __future__ import annotations
 
+import copy
+import io
 import json
 import signal
 import subprocess
 import time
 from pathlib import Path
 
+import gymnasium as gym
+import numpy as np
 import pytest
 import torch
+from omegaconf import OmegaConf
 
-from ppo_cli.runs import read_scalars
+from ppo_cli import checkpoint
+from ppo_cli import learner as learner_module
+from ppo_cli.config import AlgoConfig, EnvConfig, ModelConfig, from_omegaconf
+from ppo_cli.envs import make_env
+from ppo_cli.evaluate import Policy, evaluate
+from ppo_cli.networks import ActorCritic
+from ppo_cli.runs import read_scalars, read_summary
+from ppo_cli.train import _best_on_disk, train
+from ppo_cli.update import Batch, ppo_update
 from tests.conftest import ppo_train_cmd, run_cli
 
 TINY = ["total_timesteps=1024", "env.num_envs=4", "algo.num_steps=64", "eval.every=2",
         "eval.episodes=2", "eval.final_episodes=3", "checkpoint.every=2", "progress=false"]
 
 
+def with_args(base: list[str], *extra: str) -> list[str]:
+    """``base`` with the keys of ``extra`` replaced (Hydra takes each key once)."""
+    keys = {e.split("=", 1)[0] for e in extra}
+    return [a for a in base if a.split("=", 1)[0] not in keys] + list(extra)
+
+
+def checkpoint_policy(ckpt: dict) -> Policy:
+    """The greedy policy of a single-agent CartPole checkpoint, rebuilt from its own data."""
+    cfg = ckpt["config"]
+    agent = ActorCritic(4, 4, 1, gym.spaces.Discrete(2), ModelConfig(**cfg["model"]),
+                        critic=cfg["algo"]["critic"])
+    agent.load_state_dict(ckpt["groups"]["agent"]["model"])
+
+    def act(obs: np.ndarray, masks: np.ndarray | None) -> list[np.ndarray]:
+        return [agent.act(torch.as_tensor(obs), deterministic=True)[:, 0].numpy()]
+
+    return act
+
+
+EVAL_KEYS = {"episodes", "return_mean", "return_std", "episode_return_sum",
+             "episode_return_mean", "episode_length_mean", "groups"}
+# every key README.md's "Run outputs" lists for summary.json (num_iterations is extra)
+SUMMARY_KEYS = {"env", "env_preset", "algo", "seed", "agents", "parameter_sharing", "groups",
+                "total_timesteps", "wall_time_s", "sps", "eval_time_s", "final_eval",
+                "random_policy", "best_eval", "target_return", "reached", "reached_time_s",
+                "evals", "checkpoints"}
+
+
 def test_run_writes_events_checkpoints_and_summary(tmp_path: Path) -> None:
     run = tmp_path / "run"
-    out = run_cli([*TINY, f"hydra.run.dir={run}"], cwd=tmp_path)
+    out = run_cli([*with_args(TINY, "eval.every=1"), f"hydra.run.dir={run}"], cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     assert "final evaluation over 3 episodes" in out.stdout
-    summary = json.loads((run / "summary.json").read_text())
-    for key in ("env", "algo", "seed", "total_timesteps", "wall_time_s", "sps", "final_eval",
-                "random_policy", "best_eval", "reached"):
-        assert key in summary
-    assert summary["env"] == "CartPole-v1" and summary["algo"] == "ppo"
+    summary = read_summary(run)
+    assert json.loads((run / "summary.json").read_text()) == summary
+    assert SUMMARY_KEYS <= set(summary) <= SUMMARY_KEYS | {"num_iterations"}
+    assert summary["env"] == "CartPole-v1" and summary["env_preset"] == "cartpole"
+    assert summary["algo"] == "ppo" and summary["seed"] == 1
+    assert summary["agents"] == ["agent_0"] and summary["parameter_sharing"] == "group"
     assert summary["total_timesteps"] == 1024
-    assert summary["final_eval"]["episodes"] == 3
-    assert summary["random_policy"]["episodes"] == 3
-    assert set(summary["final_eval"]) >= {"return_mean", "return_std"}
+    assert summary["wall_time_s"] > summary["eval_time_s"] > 0.0 and summary["sps"] > 0.0
+
+    final, rand = summary["final_eval"], summary["random_policy"]
+    for part in (final, rand):
+        assert set(part) == EVAL_KEYS
+        assert part["episodes"] == 3
+        assert part["episode_return_sum"] == {"mean": part["return_mean"],
+                                              "std": part["return_std"]}
+        # one agent: the per-agent mean is the sum; CartPole pays 1 per step
+        assert part["episode_return_mean"] == part["episode_return_sum"]
+        assert part["return_mean"] == pytest.approx(part["episode_length_mean"])
+        assert part["groups"] == {"agent": {"return_sum": part["return_mean"],
+                                            "return_mean": part["return_mean"]}}
+    assert summary["groups"] == {"agent": {
+        "agents": ["agent_0"], "return_sum": final["return_mean"],
+        "return_mean": final["return_mean"], "random_return_sum": rand["return_mean"],
+        "random_return_mean": rand["return_mean"]}}
+
+    evals = summary["evals"]
+    assert [e["step"] for e in evals] == [256, 512, 768, 1024]  # eval.every=1
+    assert all(set(e) == {"step", "return_mean", "return_std", "episode_return_mean"}
+               for e in evals)
+    best = summary["best_eval"]
+    assert best == max(evals, key=lambda e: e["return_mean"])  # the first of the best
+    # configs/tuned/ppo_cartpole.yaml sets the target; 475 is out of reach in 1024 steps
+    assert summary["target_return"] == 475.0
+    assert summary["reached"] is None and summary["reached_time_s"] is None
+    assert summary["checkpoints"] == {"last": "checkpoints/last.pt",
+                                      "best": "checkpoints/best.pt"}
+
     assert (run / ".hydra" / "config.yaml").is_file()
     names = {p.name for p in (run / "checkpoints").iterdir()}
-    assert {"last.pt", "best.pt", "iter_000002.pt", "iter_000004.pt"} <= names
-    assert not [n for n in names if n.endswith(".tmp")]
-    ckpt = torch.load(run / "checkpoints" / "last.pt", weights_only=False)
-    assert ckpt["global_step"] == 1024 and ckpt["iteration"] == 4
-    assert ckpt["config"]["algo"]["lr"] == 2.5e-4 or "lr" in ckpt["config"]["algo"]
-    assert {"groups", "rng", "progress"} <= set(ckpt)
-    assert {"agents", "model", "optimizer", "value_norm", "obs_norm"} <= set(
-        ckpt["groups"]["agent"])
-    assert summary["groups"]["agent"]["agents"] == ["agent_0"]
+    assert names == {"last.pt", "best.pt", "iter_000002.pt", "iter_000004.pt"}
+    last = torch.load(run / "checkpoints" / "last.pt", weights_only=False)
+    assert set(last) == {"format", "config", "groups", "reward_scaler", "iteration",
+                         "global_step", "rng", "progress", "agents"}
+    assert last["global_step"] == 1024 and last["iteration"] == 4
+    assert last["agents"] == ["agent_0"] and last["reward_scaler"] is None
+    # the checkpoint's config is the run's config: the command line and the tuned values
+    run_cfg = from_omegaconf(OmegaConf.load(run / ".hydra" / "config.yaml")).to_dict()
+    assert last["config"] == run_cfg
+    assert last["config"]["env"]["num_envs"] == 4  # from the command line
+    assert last["config"]["algo"]["lr"] == 1e-3  # from configs/tuned/ppo_cartpole.yaml
+    assert {"python", "numpy", "torch", "generator"} <= set(last["rng"])
+    group = last["groups"]["agent"]
+    assert set(group) == {"agents", "model", "optimizer", "value_norm", "obs_norm"}
+    assert group["agents"] == ["agent_0"]
+    assert group["value_norm"] is None and group["obs_norm"] is None  # off in this run
+    assert last["progress"]["evals"] == evals and last["progress"]["best"] == best
+
+    # best.pt is the policy of the best periodic evaluation: its iteration, its progress,
+    # and its weights give that evaluation's return again (greedy, seeded episodes)
+    best_ckpt = torch.load(run / "checkpoints" / "best.pt", weights_only=False)
+    assert best_ckpt["global_step"] == best["step"]
+    assert best_ckpt["iteration"] == best["step"] // 256
+    assert best_ckpt["progress"]["best"] == best
+    assert best_ckpt["progress"]["evals"][-1] == best
+    envs = [make_env(EnvConfig()) for _ in range(3)]  # CartPole-v1, as the run's eval envs
+    again = evaluate(checkpoint_policy(best_ckpt), envs, 2, 0)  # eval.episodes, eval.seed
+    assert again.mean == best["return_mean"]
+    # and last.pt's weights are those of the final evaluation
+    assert evaluate(checkpoint_policy(last), envs, 3, 0).mean == final["return_mean"]
+
     scalars = read_scalars(run)
     for tag in ("charts/episode_return_sum", "charts/episode_length", "losses/policy_loss",
                 "losses/value_loss", "losses/entropy", "losses/approx_kl", "losses/clipfrac",
@@ -50,6 +143,32 @@ def test_run_writes_events_checkpoints_and_summary(tmp_path: Path) -> None:
                 "eval/episode_return_sum"):
         assert tag in scalars, tag
     assert [s for s, _ in scalars["perf/sps"]] == [256, 512, 768, 1024]
+    assert [(s, pytest.approx(v)) for s, v in scalars["eval/episode_return_sum"]] == [
+        (e["step"], e["return_mean"]) for e in evals]
+
+
+def test_multirun_sweep_writes_a_run_dir_per_job(tmp_path: Path) -> None:
+    """``ppo-train -m``: a 2-job sweep, each job a complete run in its own dir."""
+    sweep = tmp_path / "sweep"
+    out = run_cli(["-m", "seed=1,2", *with_args(TINY, "checkpoint.every=0", "eval.every=0"),
+                   f"hydra.sweep.dir={sweep}"], cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.count("final evaluation over 3 episodes") == 2
+    dirs = sorted(p for p in sweep.iterdir() if p.is_dir())
+    assert [d.name.split("_", 1)[0] for d in dirs] == ["0", "1"]
+    summaries = [read_summary(d) for d in dirs]
+    assert [s["seed"] for s in summaries] == [1, 2]
+    assert "seed=1" in dirs[0].name and "seed=2" in dirs[1].name
+    for d, s in zip(dirs, summaries, strict=True):
+        assert s["total_timesteps"] == 1024
+        assert (d / "checkpoints" / "last.pt").is_file()
+        # eval.every=0: no periodic evaluation, so no best.pt and no best_eval
+        assert s["best_eval"] is None and s["evals"] == []
+        assert s["checkpoints"] == {"last": "checkpoints/last.pt", "best": None}
+        assert not (d / "checkpoints" / "best.pt").exists()
+        assert torch.load(d / "checkpoints" / "last.pt", weights_only=False)["config"][
+            "seed"] == s["seed"]
+    assert not (tmp_path / "outputs").exists()  # the sweep dir, not the single-run default
 
 
 def test_runs_from_any_directory_with_default_output_dir(tmp_path: Path) -> None:
@@ -158,3 +277,181 @@ def test_existing_run_dir_is_not_overwritten_and_finished_run_needs_more_steps(
     longer = run_cli([f"resume={run}", "total_timesteps=2048"], cwd=tmp_path)
     assert longer.returncode == 0, longer.stderr
     assert json.loads((run / "summary.json").read_text())["total_timesteps"] == 2048
+
+
+# -- in-process: checkpoints, resume, the update's schedule and early stop, target_return ----
+
+def test_checkpoint_save_is_atomic_when_writing_fails(tmp_path: Path, monkeypatch) -> None:
+    """A save that fails midway leaves the previous checkpoint intact and no temp file."""
+    path = tmp_path / "checkpoints" / "last.pt"
+    checkpoint.save(path, {"iteration": 1, "weights": torch.ones(3)})
+    before = path.read_bytes()
+    real_save = torch.save
+
+    def torn_save(obj, f, *args, **kwargs) -> None:  # half of a real save, then the disk is full
+        buf = io.BytesIO()
+        real_save(obj, buf, *args, **kwargs)
+        f.write(buf.getvalue()[: len(buf.getvalue()) // 2])
+        f.flush()
+        raise OSError("No space left on device")
+
+    monkeypatch.setattr(torch, "save", torn_save)
+    with pytest.raises(OSError, match="No space left"):
+        checkpoint.save(path, {"iteration": 2, "weights": torch.zeros(3)})
+    with pytest.raises(OSError):
+        checkpoint.save(tmp_path / "checkpoints" / "best.pt", {"iteration": 2})
+    assert path.read_bytes() == before
+    assert [p.name for p in path.parent.iterdir()] == ["last.pt"]  # no temp file, no best.pt
+    monkeypatch.setattr(torch, "save", real_save)
+    data = checkpoint.load(path)
+    assert data["iteration"] == 1 and torch.equal(data["weights"], torch.ones(3))
+    assert data["format"] == checkpoint.FORMAT
+
+
+def test_summary_write_is_atomic_when_writing_fails(tmp_path: Path) -> None:
+    """summary.json is written like a checkpoint: a failed dump keeps the old file and leaves
+    no temp file behind."""
+    from ppo_cli.train import write_json
+
+    path = tmp_path / "summary.json"
+    write_json(path, {"x": 1})
+    with pytest.raises(TypeError):
+        write_json(path, {"x": object()})
+    assert json.loads(path.read_text()) == {"x": 1}
+    assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]
+
+
+def test_best_on_disk(tmp_path: Path) -> None:
+    """Resume keeps the better of last.pt's best record and the one best.pt holds."""
+    best = tmp_path / "best.pt"
+    mine = {"step": 512, "return_mean": 20.0}
+    assert _best_on_disk(best, mine) is mine  # no best.pt
+    assert _best_on_disk(best, None) is None
+    checkpoint.save(best, {"progress": {"best": {"step": 768, "return_mean": 30.0}}})
+    assert _best_on_disk(best, mine) == {"step": 768, "return_mean": 30.0}
+    assert _best_on_disk(best, None) == {"step": 768, "return_mean": 30.0}
+    assert _best_on_disk(best, {"step": 1024, "return_mean": 31.0})["step"] == 1024
+    assert _best_on_disk(best, {"step": 1024, "return_mean": 30.0})["step"] == 1024  # a tie
+    checkpoint.save(best, {"progress": {"best": None}})
+    assert _best_on_disk(best, mine) is mine
+    best.write_bytes(b"PK\x03\x04 torn")  # unreadable (copied half, say): ignored
+    assert _best_on_disk(best, mine) is mine
+
+
+def test_resume_removes_stale_temp_files_and_keeps_a_better_best(tmp_path: Path,
+                                                                 tiny) -> None:
+    """A killed run may leave a save's temp file, and a best.pt newer (and better) than its
+    last.pt: resume removes the first and keeps the second."""
+    run = tmp_path / "run"
+    train(tiny(), run)
+    ckpts = run / "checkpoints"
+    stale = [ckpts / ".last.pt.k1ll3d.tmp", ckpts / ".iter_000006.pt.x.tmp"]
+    for p in stale:
+        p.write_bytes(b"half a checkpoint")
+    (ckpts / "notes.tmp").write_text("not ours")
+    better = checkpoint.load(ckpts / "best.pt")
+    better["progress"]["best"] = {**better["progress"]["best"], "return_mean": 1e6}
+    checkpoint.save(ckpts / "best.pt", {k: v for k, v in better.items() if k != "format"})
+    summary = train(tiny(total_timesteps=2048), run, checkpoint.load(ckpts / "last.pt"))
+    assert summary["total_timesteps"] == 2048
+    assert not any(p.exists() for p in stale) and (ckpts / "notes.tmp").exists()
+    assert not list(ckpts.glob(".*.tmp"))
+    assert summary["best_eval"]["return_mean"] == 1e6
+    assert checkpoint.load(ckpts / "best.pt")["progress"]["best"]["return_mean"] == 1e6
+
+
+def test_target_kl_stops_the_epochs_early() -> None:
+    """algo.target_kl: once a minibatch's approx KL exceeds it, that step and the rest of
+    the update are skipped; ppo_update reports the full epochs done and early_stop."""
+    torch.manual_seed(0)
+    agent = ActorCritic(3, 3, 1, gym.spaces.Discrete(2), ModelConfig())
+    n = 64
+    obs = torch.randn(n, 3)
+    with torch.no_grad():
+        dist = agent.dist(obs)
+        actions = dist.sample()
+        batch = Batch(actor_in=obs, critic_in=obs, actions=actions,
+                      logprobs=dist.log_prob(actions), advantages=torch.randn(n),
+                      returns=torch.randn(n), values=torch.zeros(n), mask=torch.ones(n))
+
+    def run(target_kl: float | None) -> tuple[dict, int]:
+        a = copy.deepcopy(agent)
+        opt = torch.optim.Adam(a.parameters(), lr=1e-2)
+        steps = []
+        real_step = opt.step
+        opt.step = lambda *args, **kw: (steps.append(1), real_step(*args, **kw))[1]
+        algo = AlgoConfig(update_epochs=4, num_minibatches=4, target_kl=target_kl)
+        out = ppo_update(a, opt, batch, algo, 0.2, torch.Generator().manual_seed(0))
+        return out, len(steps)
+
+    full, steps = run(None)
+    assert (full["epochs"], full["early_stop"], steps) == (4.0, 0.0, 16)
+    assert run(1e9)[0]["epochs"] == 4.0
+    # the first step's KL is 0 (the ratio is 1); after it the policy has moved
+    stopped, steps = run(1e-9)
+    assert (stopped["epochs"], stopped["early_stop"], steps) == (0.0, 1.0, 1)
+    assert stopped["approx_kl"] == 0.0  # the means are over the steps taken
+
+
+def test_target_kl_in_training_logs_the_epochs_done(tmp_path: Path, tiny) -> None:
+    train(tiny(**{"algo.target_kl": 1e-9, "eval.every": 0}), tmp_path / "kl")
+    train(tiny(**{"eval.every": 0}), tmp_path / "full")
+    assert [v for _, v in read_scalars(tmp_path / "kl")["losses/update_epochs"]] == [0.0] * 4
+    assert [v for _, v in read_scalars(tmp_path / "full")["losses/update_epochs"]] == [4.0] * 4
+
+
+def test_lr_and_clip_annealing(tmp_path: Path, tiny, monkeypatch) -> None:
+    """anneal_lr / anneal_clip: iteration i of N uses lr * (1 - (i - 1) / N) (logged as
+    charts/learning_rate, and what Adam uses) and clip_coef * (1 - (i - 1) / N); a resume
+    with a larger total_timesteps recomputes the schedule over the new total."""
+    used: list[tuple[float, float | None]] = []
+    original = learner_module.ppo_update
+
+    def ppo_update(agent, optimizer, batch, algo, clip_coef, generator):
+        used.append((optimizer.param_groups[0]["lr"], clip_coef))
+        return original(agent, optimizer, batch, algo, clip_coef, generator)
+
+    monkeypatch.setattr(learner_module, "ppo_update", ppo_update)
+    lr, clip = 1e-3, 0.3
+    common = {"algo.lr": lr, "algo.clip_coef": clip, "eval.every": 0, "checkpoint.every": 0}
+    run = tmp_path / "anneal"
+    train(tiny(**common, **{"algo.anneal_lr": True, "algo.anneal_clip": True}), run)
+    expected = [(lr * (1 - (i - 1) / 4), clip * (1 - (i - 1) / 4)) for i in range(1, 5)]
+    assert used == [pytest.approx(e) for e in expected]
+    logged = read_scalars(run)["charts/learning_rate"]
+    assert [s for s, _ in logged] == [256, 512, 768, 1024]
+    assert [v for _, v in logged] == pytest.approx([e[0] for e in expected], rel=1e-6)
+
+    used.clear()
+    data = checkpoint.load(run / "checkpoints" / "last.pt")
+    train(tiny(**common, **{"algo.anneal_lr": True, "algo.anneal_clip": True,
+                            "total_timesteps": 2048}), run, data)
+    expected = [(lr * (1 - (i - 1) / 8), clip * (1 - (i - 1) / 8)) for i in range(5, 9)]
+    assert used == [pytest.approx(e) for e in expected]
+
+    used.clear()
+    train(tiny(**common, **{"algo.anneal_lr": False, "algo.anneal_clip": False}),
+          tmp_path / "constant")
+    assert used == [(lr, clip)] * 4
+    assert [v for _, v in read_scalars(tmp_path / "constant")["charts/learning_rate"]] == (
+        pytest.approx([lr] * 4))
+
+
+def test_target_return_and_reached(tmp_path: Path, tiny) -> None:
+    """summary.json's reached: the env step of the first periodic evaluation whose return
+    met eval.target_return; null when none did, or with no target."""
+    common = {"eval.every": 1, "checkpoint.every": 0, "seed": 3}
+    free = train(tiny(**common), tmp_path / "free")
+    assert free["target_return"] is None and free["reached"] is None
+    returns = [e["return_mean"] for e in free["evals"]]
+    assert len(set(returns)) > 1  # not all equal, so the first that meets a target matters
+    top = max(returns)
+    first_top = free["evals"][returns.index(top)]["step"]
+    met = train(tiny(**common, **{"eval.target_return": top}), tmp_path / "met")
+    assert [e["return_mean"] for e in met["evals"]] == returns  # the same seeded run
+    assert met["target_return"] == top and met["reached"] == first_top
+    assert 0.0 < met["reached_time_s"] <= met["wall_time_s"]
+    low = train(tiny(**common, **{"eval.target_return": min(returns)}), tmp_path / "low")
+    assert low["reached"] == 256  # the first evaluation
+    missed = train(tiny(**common, **{"eval.target_return": top + 1}), tmp_path / "missed")
+    assert missed["reached"] is None and missed["reached_time_s"] is None

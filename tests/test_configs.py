@@ -2,10 +2,19 @@
 
 from __future__ import annotations
 
+import importlib.util
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
 import pytest
 
 from ppo_cli.cli import presets
-from tests.conftest import compose_cfg
+from ppo_cli.config import TrainConfig
+from tests.conftest import REPO, compose_cfg
 
 ENVS = presets("env")
 ALGOS = presets("algo")
@@ -33,10 +42,80 @@ def test_tuned_files_name_existing_presets() -> None:
         assert algo in ALGOS and env in ENVS, name
 
 
+def test_tuned_values_apply_to_their_pair_only() -> None:
+    """configs/tuned/<algo>_<env>.yaml applies when that pair is chosen, and only then."""
+    schema = TrainConfig()
+    ppo = compose_cfg(["env=cartpole", "algo=ppo"])  # configs/tuned/ppo_cartpole.yaml
+    assert (ppo.env.vectorization, ppo.env.num_envs) == ("native", 64)
+    assert (ppo.algo.lr, ppo.algo.num_steps, ppo.algo.update_epochs) == (1e-3, 16, 8)
+    assert ppo.algo.anneal_clip and (ppo.algo.gamma, ppo.algo.gae_lambda) == (0.98, 0.8)
+    assert ppo.eval.target_return == 475
+    a2c = compose_cfg(["env=cartpole", "algo=a2c"])  # configs/tuned/a2c_cartpole.yaml
+    assert (a2c.env.num_envs, a2c.total_timesteps, a2c.algo.lr) == (8, 200000, 7e-4)
+    # a pair with no tuned file: the presets and the schema's defaults
+    plain = compose_cfg(["env=cartpole", "algo=ippo"])
+    assert (plain.env.vectorization, plain.env.num_envs) == ("sync", schema.env.num_envs)
+    assert plain.algo.lr == schema.algo.lr and plain.eval.target_return is None
+    assert plain.total_timesteps == schema.total_timesteps
+    # a tuned file that chains another (mappo_simple_tag -> mappo_simple_spread), then its own
+    tag = compose_cfg(["env=simple_tag", "algo=mappo"])
+    assert (tag.algo.lr, tag.algo.num_steps, tag.algo.gamma, tag.algo.ent_coef) == (
+        1e-3, 50, 0.95, 0.0)
+    assert tag.model.activation == "relu"
+
+
 def test_command_line_overrides_win_over_tuned_values() -> None:
-    cfg = compose_cfg(["env=cartpole", "algo=ppo", "algo.lr=0.123", "seed=7"])
+    cfg = compose_cfg(["env=cartpole", "algo=ppo", "algo.lr=0.123", "seed=7",
+                       "env.num_envs=3", "eval.target_return=null"])
     assert cfg.algo.lr == 0.123
     assert cfg.seed == 7
+    assert cfg.env.num_envs == 3 and cfg.eval.target_return is None
+    # the tuned values not given on the command line still apply
+    assert cfg.env.vectorization == "native" and cfg.algo.num_steps == 16
+
+
+def test_configs_found_after_a_non_editable_install(tmp_path: Path) -> None:
+    """Slow-ish (about 10-20 s: builds and installs a wheel). The configs ship inside the
+    package: a wheel installed into a plain folder finds its presets from any directory."""
+    for needed in ("pip", "setuptools"):  # setuptools: the build backend, no build isolation
+        if importlib.util.find_spec(needed) is None:  # (found, not imported: distutils hack)
+            pytest.skip(f"{needed} is not installed")
+    src = tmp_path / "src"
+    src.mkdir()
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(REPO / name, src / name)
+    for name in ("ppo_cli", "configs"):
+        shutil.copytree(REPO / name, src / name,
+                        ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    wheels, target, cwd = tmp_path / "wheels", tmp_path / "site", tmp_path / "elsewhere"
+    cwd.mkdir()
+    pip = [sys.executable, "-m", "pip", "--disable-pip-version-check", "-q"]
+    subprocess.run([*pip, "wheel", "--no-deps", "--no-build-isolation", str(src), "-w",
+                    str(wheels)], check=True, capture_output=True, timeout=300)
+    (wheel,) = wheels.glob("ppo_cli-*.whl")
+    subprocess.run([*pip, "install", "--no-deps", "--target", str(target), str(wheel)],
+                   check=True, capture_output=True, timeout=300)
+    script = (
+        "import json, ppo_cli, ppo_cli.cli as c\n"
+        "from hydra import compose, initialize_config_dir\n"
+        "c.register_schema()\n"
+        "with initialize_config_dir(str(c.config_dir()), version_base=None):\n"
+        "    cfg = compose('config', overrides=['env=simple_spread', 'algo=mappo'])\n"
+        "print(json.dumps({'package': ppo_cli.__file__, 'configs': str(c.config_dir()),\n"
+        "    'groups': {g: c.presets(g) for g in ('env', 'algo', 'model', 'tuned')},\n"
+        "    'env_id': cfg.env.id, 'lr': cfg.algo.lr}))\n")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    out = subprocess.run([sys.executable, "-c", script], cwd=cwd, capture_output=True,
+                         text=True, timeout=120, env={**env, "PYTHONPATH": str(target)})
+    assert out.returncode == 0, out.stderr
+    info = json.loads(out.stdout.strip().splitlines()[-1])
+    assert Path(info["package"]).resolve().is_relative_to(target.resolve())
+    configs = Path(info["configs"]).resolve()
+    assert configs.is_relative_to(target.resolve()), info["configs"]
+    assert (configs / "config.yaml").is_file()
+    assert info["groups"] == {g: presets(g) for g in ("env", "algo", "model", "tuned")}
+    # the tuned file for (mappo, simple_spread) came from the installed package too
+    assert info["env_id"] == "mpe2.simple_spread_v4" and info["lr"] == 1e-3
 
 
 def test_a2c_is_unclipped_single_step() -> None:

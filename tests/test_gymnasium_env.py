@@ -2,23 +2,95 @@
 
 from __future__ import annotations
 
+import copy
+
+import gymnasium as gym
 import numpy as np
+import torch
 
 from ppo_cli.config import EnvConfig
 from ppo_cli.envs import make_vector_env
 
 
 def test_sync_truncation_bootstraps_and_resets_same_step() -> None:
+    """At a truncation, final_obs is the observation that ended the episode (what a direct
+    env reaches with the same seed and actions) and obs already the next episode's first."""
     venv = make_vector_env(EnvConfig(id="CartPole-v1", num_envs=2, max_episode_steps=5))
     obs, state, alive = venv.reset([0, 1])
     assert obs.shape == (2, 1, 4) and state.shape == (2, 4) and alive.all()
+    direct = [gym.make("CartPole-v1", max_episode_steps=5) for _ in range(2)]
+    for i, env in enumerate(direct):
+        first, _ = env.reset(seed=i)
+        assert np.array_equal(obs[i, 0], first)
     for t in range(5):
         step = venv.step([np.array([t % 2, t % 2])])  # one array per agent: [E]
+        ends = [env.step(t % 2) for env in direct]
+        if t < 4:
+            assert not step.done.any()
+            assert np.array_equal(step.final_obs, step.obs)  # nothing ended: the same
     assert step.done.all()
     assert step.truncated.all() and not step.terminated.any()
-    assert not np.allclose(step.final_obs, step.obs)  # obs is already the next episode's
+    for i, (last, _, term, trunc, _) in enumerate(ends):
+        assert trunc and not term
+        assert np.array_equal(step.final_obs[i, 0], last)  # bootstrap from this one
+        assert np.array_equal(step.final_state[i], last)
+        nxt, _ = direct[i].reset()  # the copy reset itself, unseeded, in the same step
+        assert np.array_equal(step.obs[i, 0], nxt) and np.array_equal(step.state[i], nxt)
+    assert not np.allclose(step.final_obs, step.obs)
     assert [e.length for e in step.episodes] == [5, 5]
     assert [e.return_sum for e in step.episodes] == [5.0, 5.0]
+
+
+def test_truncated_steps_bootstrap_from_the_final_observation(tmp_path, tiny,
+                                                              monkeypatch) -> None:
+    """In the update, a truncated step's next value is the critic's value of the observation
+    that ended its episode, not of the next episode's first observation."""
+    from ppo_cli import learner as learner_module
+    from ppo_cli.envs.vector import SyncVectorEnv
+    from ppo_cli.train import train
+
+    steps: list = []
+    original_step = SyncVectorEnv.step
+
+    def step(self, actions):
+        out = original_step(self, actions)
+        if self.num_envs == 2:  # the training copies
+            steps.append(out)
+        return out
+
+    calls: list = []
+    original_update, original_gae = learner_module.GroupLearner.update, learner_module.compute_gae
+
+    def update(self, *args, **kwargs):
+        calls.append({"critic": copy.deepcopy(self.agent)})  # as it was in the rollout
+        return original_update(self, *args, **kwargs)
+
+    def gae(rewards, values, next_values, terminated, episode_end, *args):
+        calls[-1].update(values=values.clone(), next_values=next_values.clone(),
+                         terminated=terminated.clone(), episode_end=episode_end.clone())
+        return original_gae(rewards, values, next_values, terminated, episode_end, *args)
+
+    monkeypatch.setattr(SyncVectorEnv, "step", step)
+    monkeypatch.setattr(learner_module.GroupLearner, "update", update)
+    monkeypatch.setattr(learner_module, "compute_gae", gae)
+    env = EnvConfig(id="CartPole-v1", num_envs=2, max_episode_steps=5)
+    cfg = tiny(**{"env": env, "algo.num_steps": 8, "total_timesteps": 16, "eval.every": 0})
+    train(cfg, tmp_path / "run")
+    (call,) = calls
+    critic = call["critic"]
+    with torch.no_grad():
+        truncated = [t for t, s in enumerate(steps) if s.truncated.any()]
+        assert truncated == [4]  # 5-step episodes; CartPole does not fall that fast
+        s = steps[4]
+        assert s.truncated.all() and not call["terminated"][4].any()
+        assert call["episode_end"][4].all()
+        v_final = critic.value(torch.as_tensor(s.final_obs))  # [E, A]
+        v_next = critic.value(torch.as_tensor(s.obs))
+        assert torch.allclose(call["next_values"][4], v_final, atol=1e-6)
+        assert not torch.allclose(call["next_values"][4], v_next, atol=1e-6)
+        assert torch.allclose(v_next, call["values"][5], atol=1e-6)
+        for t in (0, 1, 2, 3, 5, 6):  # elsewhere: the next row's value
+            assert torch.equal(call["next_values"][t], call["values"][t + 1])
 
 
 def test_sync_termination_is_not_truncation() -> None:
@@ -55,10 +127,18 @@ def test_user_env_class_with_kwargs_trains(tmp_path, tiny) -> None:
                     max_episode_steps=20)
     summary = train(tiny(env=env), tmp_path / "run")
     assert summary["env"] == "tests.envs_for_tests:ChainEnv"
-    assert summary["final_eval"]["episodes"] == 3
     venv = make_vector_env(env, num_envs=1)
     obs, _, _ = venv.reset([0])
     assert obs.shape == (1, 1, 5)  # a Discrete observation, one-hot by the adapter
+    model = torch.load(tmp_path / "run" / "checkpoints" / "last.pt",
+                       weights_only=False)["groups"]["agent"]["model"]
+    assert model["actor_body.0.weight"].shape == (64, 5)  # env.kwargs.length=5 reached it
+    # greedy episodes either walk the chain (reward 1 in length - 1 = 4 steps) or stop at
+    # env.max_episode_steps=20 with nothing; a random walk ends anywhere in between
+    final, rand = summary["final_eval"], summary["random_policy"]
+    assert (final["return_mean"], final["episode_length_mean"]) in {(1.0, 4.0), (0.0, 20.0)}
+    assert 4.0 <= rand["episode_length_mean"] <= 20.0
+    assert 0.0 <= rand["return_mean"] <= 1.0
 
 
 def test_multidiscrete_actions_train(tmp_path, tiny) -> None:
@@ -67,4 +147,10 @@ def test_multidiscrete_actions_train(tmp_path, tiny) -> None:
     env = EnvConfig(name="gym", id="tests.envs_for_tests:MultiDiscreteChainEnv",
                     max_episode_steps=20)
     summary = train(tiny(env=env), tmp_path / "run")
-    assert summary["final_eval"]["episodes"] == 3
+    model = torch.load(tmp_path / "run" / "checkpoints" / "last.pt",
+                       weights_only=False)["groups"]["agent"]["model"]
+    assert model["head.logits.weight"].shape == (2 + 3, 64)  # a categorical per dimension
+    # the first dimension drives the chain: the trained greedy policy walks its 3 steps
+    # (measured on seeds 1-3; a random policy takes 9-11.3 steps on average)
+    assert summary["final_eval"]["episode_length_mean"] == 3.0
+    assert summary["final_eval"]["return_mean"] == 1.0

@@ -4,6 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+import pytest
+
+from ppo_cli.config import TrainConfig
+from ppo_cli.envs import make_env
+from ppo_cli.evaluate import EvalResult, evaluate
 from ppo_cli.train import train
 from tests.conftest import compose_cfg
 
@@ -17,16 +23,33 @@ def test_default_cartpole_v1_reaches_475(tmp_path: Path) -> None:
     assert summary["random_policy"]["return_mean"] < 50
 
 
+def do_nothing_return(cfg: TrainConfig) -> EvalResult:
+    """Every agent takes action 0 (MPE's no-op: no move, the first message) on the final
+    evaluation's seeded episodes."""
+    envs = [make_env(cfg.env) for _ in range(cfg.eval.num_envs)]
+    n = len(envs[0].agents)
+
+    def act(obs: np.ndarray, masks: np.ndarray | None) -> list[np.ndarray]:
+        return [np.zeros(len(obs), dtype=np.int64) for _ in range(n)]
+
+    return evaluate(act, envs, cfg.eval.final_episodes, cfg.eval.seed)
+
+
 def test_mappo_simple_spread_improves_over_random(tmp_path: Path) -> None:
     cfg = compose_cfg(["env=simple_spread", "algo=mappo", "total_timesteps=30000",
                        "progress=false", "eval.every=0"])
     summary = train(cfg, tmp_path / "run")
     final, rand = summary["final_eval"], summary["random_policy"]
+    idle = do_nothing_return(cfg).mean
     assert final["episodes"] == rand["episodes"] == 100
     assert final["episode_length_mean"] == 25
-    # random is about -84 on these 100 episodes; a policy that has learned to approach the
-    # landmarks is clearly above it
-    assert final["return_mean"] > rand["return_mean"] + 12, (final, rand)
+    # measured on these 100 episodes: random -83.6 / -82.3 / -82.0 (seeds 1 / 2 / 3), agents
+    # that never move (action 0) -74.7, the untrained greedy policy -123.5 (seed 1), trained
+    # at this budget -62.6 / -61.9 / -62.3; the bar -68 is 6.7 above doing nothing and about
+    # 6 below the trained runs
+    assert idle == pytest.approx(-74.7, abs=0.1) and rand["return_mean"] < idle
+    assert final["return_mean"] > -68.0, (final, rand, idle)
+    assert final["return_mean"] > max(rand["return_mean"], idle) + 6.0, (final, rand, idle)
 
 
 def test_pendulum_improves_over_random(tmp_path: Path) -> None:
@@ -40,12 +63,28 @@ def test_pendulum_improves_over_random(tmp_path: Path) -> None:
 
 
 def test_mappo_speaker_listener_groups_improve_over_random(tmp_path: Path) -> None:
-    """Two agents with different spaces, one network each, a shared reward."""
+    """Two agents with different spaces, one network each, a shared reward: the pair beats
+    random and do-nothing, and each group's figure against random others tells them apart."""
     cfg = compose_cfg(["env=simple_speaker_listener", "algo=mappo", "total_timesteps=20000",
                        "progress=false", "eval.every=0", "eval.final_episodes=50"])
     summary = train(cfg, tmp_path / "run")
-    groups = summary["groups"]
+    groups, final, rand = summary["groups"], summary["final_eval"], summary["random_policy"]
     assert list(groups) == ["speaker", "listener"]
-    # random is about -42 per agent; 30k steps gave about -18
-    for g in groups.values():
-        assert g["return_sum"] > g["random_return_sum"] + 12, groups
+    idle = do_nothing_return(cfg)
+    # measured on these 50 episodes, summed over both agents (each agent gets the same
+    # shared reward, half of it): random -96.7 / -100.5 / -85.8 (seeds 1 / 2 / 3), do-nothing
+    # -83.1, the untrained greedy policy -204.3 (seed 1), trained -38.4 / -37.1 / -40.5.
+    # Bar -60: 23 above do-nothing, 19 below the worst trained run
+    assert idle.mean == pytest.approx(-83.1, abs=0.1)
+    assert final["return_mean"] > -60.0, (final, rand, idle.mean)
+    assert final["return_mean"] > max(rand["return_mean"], idle.mean) + 15.0
+    speaker, listener = groups["speaker"], groups["listener"]
+    assert speaker["return_sum"] == pytest.approx(listener["return_sum"])  # shared reward
+    # each group beside agents acting at random: the listener alone still goes near the
+    # goal (measured -19.0 / -18.3 / -20.4 against random -48.3 / -50.2 / -42.9 and
+    # do-nothing -41.5); the speaker's messages are lost on a random listener, so its figure
+    # is exactly that of the all-random policy (the same random listener stream)
+    assert listener["vs_random_return_sum"] > -30.0, groups
+    assert listener["vs_random_return_sum"] > max(listener["random_return_sum"],
+                                                  idle.mean / 2) + 10.0, groups
+    assert speaker["vs_random_return_sum"] == pytest.approx(speaker["random_return_sum"])

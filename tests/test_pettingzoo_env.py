@@ -2,16 +2,23 @@
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 from mpe2 import simple_spread_v4
+from pettingzoo.utils.conversions import aec_to_parallel_wrapper
 
+from ppo_cli import learner as learner_module
 from ppo_cli.config import EnvConfig
 from ppo_cli.envs import make_env, make_vector_env
 from ppo_cli.errors import ConfigError
+from ppo_cli.networks import ActorCritic
 from ppo_cli.train import train
+from ppo_cli.update import Batch
+from tests.conftest import run_cli
 
 SPREAD = EnvConfig(name="simple_spread", family="pettingzoo", id="mpe2.simple_spread_v4",
                    kwargs={"N": 3, "max_cycles": 25, "continuous_actions": False})
@@ -87,11 +94,113 @@ def test_vector_episode_stats_with_leaving_agents() -> None:
         assert e.return_mean == pytest.approx(e.return_sum / 3)
 
 
-def test_training_with_leaving_agents_runs_and_masks(tmp_path: Path, tiny) -> None:
+def test_training_with_leaving_agents_runs_and_masks(tmp_path: Path, tiny,
+                                                    monkeypatch) -> None:
+    """Death masking: the rows of agents that have left are zero observations and are masked
+    out of the update, so whatever they hold does not change it."""
+    seen: list[tuple[ActorCritic, torch.optim.Optimizer, Batch]] = []
+    original = learner_module.ppo_update
+
+    def ppo_update(agent, optimizer, batch, algo, clip_coef, generator):
+        if not seen:  # the state before the first update, to replay it below (the batch's
+            # tensors are views of the rollout storage, which later rollouts overwrite)
+            seen.append((copy.deepcopy(agent), copy.deepcopy(optimizer), copy.deepcopy(batch)))
+        return original(agent, optimizer, batch, algo, clip_coef, generator)
+
+    monkeypatch.setattr(learner_module, "ppo_update", ppo_update)
     cfg = tiny(**{"env": LEAVING, "algo.critic": "global", "algo.value_norm": True})
     summary = train(cfg, tmp_path / "run")
     assert summary["agents"] == ["walker_0", "walker_1", "walker_2"]
-    assert summary["final_eval"]["episode_length_mean"] == 5.0
+    # walker_i is present for the first 2, 4, 5 steps of each 5-step episode; episodes start
+    # together, so step t of the first rollout is step t % 5 of an episode
+    T, E = cfg.algo.num_steps, cfg.env.num_envs
+    position = np.arange(T)[:, None, None] % 5
+    present = np.broadcast_to(position < np.array([2, 4, 5]), (T, E, 3))
+    agent, optimizer, batch = seen[0]
+    assert np.array_equal(batch.mask.numpy().reshape(T, E, 3), present.astype(np.float32))
+    obs = batch.actor_in.numpy().reshape(T, E, 3, -1)
+    assert not obs[~present].any() and obs[present][:, 0].all()  # zeros; live: the sign +-1
+    # the update ignores the masked rows: replace everything they hold, get the same weights
+    rng = np.random.default_rng(0)
+    gone = torch.as_tensor(~present.reshape(-1))
+
+    def scramble(x: torch.Tensor) -> torch.Tensor:
+        x = x.clone()
+        x[gone] = torch.as_tensor(rng.normal(0, 3, size=x[gone].shape), dtype=x.dtype)
+        return x
+
+    noisy = Batch(**{**batch.__dict__, **{k: scramble(getattr(batch, k)) for k in (
+        "actor_in", "critic_in", "logprobs", "advantages", "returns", "values")}})
+    noisy.actions = batch.actions.clone()
+    noisy.actions[gone] = 1 - noisy.actions[gone]
+    results = []
+    for b in (batch, noisy):
+        a, opt = copy.deepcopy(agent), copy.deepcopy(optimizer)
+        opt.param_groups[0]["params"] = list(a.parameters())
+        original(a, opt, b, cfg.algo, cfg.algo.clip_coef, torch.Generator().manual_seed(0))
+        results.append(a.state_dict())
+    assert all(torch.allclose(results[0][k], results[1][k], atol=1e-6) for k in results[0])
+    assert not torch.equal(results[0]["actor_body.0.weight"], agent.actor_body[0].weight)
+    # only present agents are rewarded (1 per step for the right sign): at most 2 + 4 + 5;
+    # random 6.0 / 7.0 / 6.3 on seeds 1-3, the trained greedy policy 11.0 on each
+    assert summary["random_policy"]["return_mean"] < 8.0
+    assert summary["final_eval"]["return_mean"] == 11.0
+
+
+def test_subprocess_action_masks_match_sync() -> None:
+    """The masks a subprocess vector env hands on are its copies' own: those of sync copies
+    with the same seeds, also after an episode ends and the copy resets."""
+    masked = EnvConfig(name="masked", family="pettingzoo", id="tests.envs_for_tests:masked_choice")
+    sync = make_vector_env(masked, num_envs=3)
+    sub = make_vector_env(EnvConfig(**{**masked.__dict__, "vectorization": "subprocess",
+                                       "num_workers": 2}), num_envs=3)
+    try:
+        for venv in (sync, sub):
+            obs, _, _ = venv.reset([4, 5, 6])
+            assert venv.action_mask is not None
+            assert np.array_equal(venv.action_mask, obs.astype(bool))  # the env shows its mask
+        rng = np.random.default_rng(0)
+        for _ in range(8):  # across the end of the 6-step episodes
+            assert np.array_equal(sub.action_mask, sync.action_mask)
+            assert (sub.action_mask.sum(-1) == 2).all()
+            legal = [np.array([rng.choice(np.flatnonzero(sync.action_mask[e, i]))
+                               for e in range(3)]) for i in range(2)]
+            a, b = sync.step(legal), sub.step(legal)  # an illegal action would raise
+            assert np.array_equal(a.obs, b.obs)
+            assert np.array_equal(sub.action_mask, b.obs.astype(bool))
+    finally:
+        sync.close()
+        sub.close()
+
+
+def test_aec_env_goes_through_aec_to_parallel() -> None:
+    """An AEC env that declares is_parallelizable runs through PettingZoo's aec_to_parallel
+    and gives the same episodes as the env's own parallel version."""
+    aec = make_env(EnvConfig(family="pettingzoo", id="tests.envs_for_tests:aec_simple",
+                             kwargs={"max_cycles": 25}))
+    assert isinstance(aec.env, aec_to_parallel_wrapper)
+    par = make_env(EnvConfig(family="pettingzoo", id="mpe2.simple_v3",
+                             kwargs={"max_cycles": 25}))
+    assert aec.agents == par.agents == ["agent_0"]
+    for x, y in zip(aec.reset(seed=2), par.reset(seed=2), strict=True):
+        assert np.array_equal(x, y)
+    for t in range(25):
+        a, b = aec.step([np.int64(t % 5)]), par.step([np.int64(t % 5)])
+        for name in ("obs", "reward", "terminated", "truncated", "done"):
+            assert np.array_equal(getattr(a, name), getattr(b, name)), (t, name)
+    assert a.done and a.truncated.all()
+
+
+def test_aec_env_that_is_not_parallelizable_is_refused(tmp_path: Path) -> None:
+    env_id = "tests.envs_for_tests:aec_not_parallelizable"
+    with pytest.raises(ConfigError, match="AEC env.*is_parallelizable"):
+        make_env(EnvConfig(family="pettingzoo", id=env_id))
+    out = run_cli(["env=pettingzoo", f"env.id={env_id}", "progress=false"], cwd=tmp_path)
+    assert out.returncode == 2
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"ppo-train: error: env.id={env_id!r}: ")
+    assert "is_parallelizable" in lines[0] and "Traceback" not in out.stderr + out.stdout
+    assert not [p for p in tmp_path.rglob("*") if p.is_file()]
 
 
 @pytest.mark.parametrize("env_id,kwargs,needle", [
