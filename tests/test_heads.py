@@ -87,3 +87,40 @@ def test_discrete_start_offsets_are_applied_for_the_env() -> None:
     for _ in range(20):
         s = sample_action(md)
         assert 0 <= s[0] < 2 and 0 <= s[1] < 3
+
+
+@pytest.mark.parametrize("space", [gym.spaces.Discrete(5), gym.spaces.MultiDiscrete([2, 3, 4]),
+                                   gym.spaces.Box(-1, 1, (3,))])
+def test_untrained_policy_is_near_uniform_or_centred(space: gym.Space) -> None:
+    """The output layer starts with gain 0.01 (as in the official MAPPO and CleanRL code): the
+    first policy is close to uniform, and a Gaussian's mean close to 0, whatever the input."""
+    torch.manual_seed(0)
+    head = make_head(space, 64)
+    features = torch.randn(256, 64)
+    dist = head(features)
+    if isinstance(space, gym.spaces.Box):
+        assert dist.mean.abs().max() < 0.05
+    else:
+        parts = [dist] if isinstance(space, gym.spaces.Discrete) else dist.dists
+        for part in parts:
+            n = part.probs.shape[-1]
+            assert (part.probs - 1.0 / n).abs().max() < 0.02
+
+
+def test_multicategorical_over_batch_dims() -> None:
+    """Rows of a rollout ``[T, E, A]``: log-probs, entropies and greedy actions per row."""
+    from ppo_cli.networks import MultiCategoricalHead
+
+    torch.manual_seed(0)
+    head = MultiCategoricalHead(6, [2, 3])
+    x = torch.randn(4, 5, 2, 6) * 30  # far from uniform, so the greedy action is clear
+    dist = head(x)
+    a = dist.sample()
+    assert a.shape == (4, 5, 2, 2)
+    parts = [Categorical(logits=p) for p in head.logits(x).split([2, 3], dim=-1)]
+    torch.testing.assert_close(dist.log_prob(a), parts[0].log_prob(a[..., 0])
+                               + parts[1].log_prob(a[..., 1]))
+    torch.testing.assert_close(dist.entropy(), parts[0].entropy() + parts[1].entropy())
+    mode = head.mode(dist)
+    assert mode.shape == (4, 5, 2, 2)
+    assert torch.equal(mode[..., 1], parts[1].probs.argmax(-1))
