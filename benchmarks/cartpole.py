@@ -6,8 +6,11 @@ evaluation excluded), the wall time and the env steps until a 20-episode determi
 evaluation first reaches 475 (evaluation time included in that wall time, for both), then
 medians and the ratios. Both evaluate every ``--eval-every`` env steps on separate env copies.
 
-    pip install -e '.[bench]'
+    pip install -c constraints.txt torch==2.13.0 -e '.[bench]'
     python benchmarks/cartpole.py --seeds 1 2 3 4 5
+
+The README's figures were measured in an environment installed with ``-c constraints.txt``
+(the exact package versions, listed in that file).
 
 Also runs the paper's CartPole-v0 check (final 100-episode evaluation, target 195) unless
 ``--skip-v0``.

@@ -7,6 +7,10 @@
     python benchmarks/mpe.py envs [--envs ...] # MAPPO on the heterogeneous / competitive /
                                                # continuous envs, per group, at their presets
 
+The README's figures were measured in an environment installed with
+``pip install -c constraints.txt torch==2.13.0 -e '.[test,bench]'`` (the exact package
+versions, listed in that file: mpe2 1.2.0, PettingZoo 1.28.0, gymnasium 1.4.0, torch 2.13.0).
+
 Returns are the final 100-episode evaluation, summed over agents and the 25 steps (the
 paper's metric), beside the uniformly random policy over the same seeded episodes. The
 reference points (random about -80 / -40, a hand-written controller about -28 / -7.5 on
