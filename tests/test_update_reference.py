@@ -1,0 +1,166 @@
+"""ppo_update against a plain reference implementation of the PPO epochs, and the learner's
+storage and optimizer settings."""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+import pytest
+import torch
+from gymnasium import spaces
+
+from ppo_cli.config import AlgoConfig, ModelConfig, TrainConfig, validate
+from ppo_cli.groups import Group
+from ppo_cli.learner import GroupLearner
+from ppo_cli.networks import ActorCritic
+from ppo_cli.update import Batch, explained_variance, ppo_update
+
+
+def reference_update(agent, opt, b: Batch, algo: AlgoConfig, clip: float, generator):
+    """The PPO epochs written out: shuffled minibatches, normalized advantages, clipped
+    surrogate, clipped value loss, entropy bonus, one clip of the global gradient norm."""
+    n = b.mask.shape[0]
+    size = n // algo.num_minibatches
+    for _ in range(algo.update_epochs):
+        perm = torch.randperm(n, generator=generator)
+        for start in range(0, n, size):
+            i = perm[start:start + size]
+            m = b.mask[i]
+            dist = agent.dist(b.actor_in[i], None if b.action_mask is None else b.action_mask[i])
+            logp = dist.log_prob(b.actions[i])
+            adv = b.advantages[i]
+            k = m.sum()
+            mean = (adv * m).sum() / k
+            std = ((((adv - mean) ** 2) * m).sum() / (k - 1)).sqrt()
+            adv = (adv - mean) / (std + 1e-8)
+            ratio = (logp - b.logprobs[i]).exp()
+            pg = torch.max(-adv * ratio, -adv * ratio.clamp(1 - clip, 1 + clip))
+            v = agent.value(b.critic_in[i])
+            v_clipped = b.values[i] + (v - b.values[i]).clamp(-clip, clip)
+            vl = 0.5 * torch.max((v - b.returns[i]) ** 2, (v_clipped - b.returns[i]) ** 2)
+            ent = dist.entropy()
+            loss = ((pg - algo.ent_coef * ent + algo.vf_coef * vl) * m).sum() / k
+            opt.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(list(agent.parameters()), algo.max_grad_norm)
+            opt.step()
+
+
+def _batch(n: int, seed: int) -> tuple[ActorCritic, Batch]:
+    torch.manual_seed(seed)
+    agent = ActorCritic(4, 4, 1, spaces.Discrete(3), ModelConfig(), critic="local")
+    obs = torch.randn(n, 4)
+    with torch.no_grad():
+        dist = agent.dist(obs)
+        actions = dist.sample()
+        logprobs = dist.log_prob(actions) + 0.3 * torch.randn(n)  # ratios outside the clip
+        values = agent.value(obs)
+    mask = (torch.rand(n) < 0.8).float()
+    batch = Batch(actor_in=obs, critic_in=obs, actions=actions, logprobs=logprobs,
+                  advantages=torch.randn(n) * 3 + 1, returns=torch.randn(n) * 2,
+                  values=values + 0.5 * torch.randn(n), mask=mask)
+    return agent, batch
+
+
+def test_update_equals_the_reference_epochs() -> None:
+    algo = AlgoConfig(update_epochs=3, num_minibatches=4, clip_vloss=True, ent_coef=0.05,
+                      vf_coef=0.7, max_grad_norm=0.3, lr=3e-3)
+    agent, batch = _batch(64, 0)
+    ref = copy.deepcopy(agent)
+    opt = torch.optim.Adam(agent.parameters(), lr=algo.lr, eps=1e-5)
+    ref_opt = torch.optim.Adam(ref.parameters(), lr=algo.lr, eps=1e-5)
+    stats = ppo_update(agent, opt, batch, algo, 0.1, torch.Generator().manual_seed(7))
+    reference_update(ref, ref_opt, batch, algo, 0.1, torch.Generator().manual_seed(7))
+    for (name, p), q in zip(agent.named_parameters(), ref.parameters(), strict=True):
+        torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-5, msg=name)
+    assert stats["epochs"] == 3.0 and stats["early_stop"] == 0.0
+    assert stats["clipfrac"] > 0.1  # the clip was active
+    untouched, _ = _batch(64, 0)
+    assert any(not torch.allclose(p, q) for p, q in zip(agent.parameters(),
+                                                        untouched.parameters(), strict=True))
+
+
+def test_update_lowers_the_value_loss_and_raises_the_entropy_bonus_term() -> None:
+    """With zero advantages the update only fits the critic and follows the entropy bonus."""
+    agent, batch = _batch(256, 1)
+    batch.advantages = torch.zeros(256)
+    batch.mask = torch.ones(256)
+    algo = AlgoConfig(update_epochs=10, num_minibatches=1, ent_coef=0.5, lr=1e-2,
+                      norm_adv=False)
+    with torch.no_grad():
+        before_v = ((agent.value(batch.critic_in) - batch.returns) ** 2).mean()
+        before_h = agent.dist(batch.actor_in).entropy().mean()
+    opt = torch.optim.Adam(agent.parameters(), lr=algo.lr)
+    stats = ppo_update(agent, opt, batch, algo, 0.2, torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        after_v = ((agent.value(batch.critic_in) - batch.returns) ** 2).mean()
+        after_h = agent.dist(batch.actor_in).entropy().mean()
+    assert after_v < 0.9 * before_v
+    assert after_h > before_h - 1e-4 and after_h <= math.log(3) + 1e-6
+    assert stats["value_loss"] == pytest.approx(stats["value_loss"])  # finite
+
+
+def test_explained_variance_against_numpy() -> None:
+    rng = np.random.default_rng(0)
+    ret = rng.normal(size=50)
+    val = ret + rng.normal(scale=0.5, size=50)
+    mask = (rng.random(50) < 0.7).astype(np.float32)
+    keep = mask > 0
+    expected = 1.0 - np.var(ret[keep] - val[keep]) / np.var(ret[keep])
+    got = explained_variance(torch.as_tensor(val), torch.as_tensor(ret), torch.as_tensor(mask))
+    assert got == pytest.approx(expected, rel=1e-6)
+    assert math.isnan(explained_variance(torch.zeros(4), torch.full((4,), 2.0), torch.ones(4)))
+    # values backwards: Var[R - V] = 8/3 against Var[R] = 2/3
+    assert explained_variance(torch.tensor([3.0, 2.0, 1.0]), torch.tensor([1.0, 2.0, 3.0]),
+                              torch.ones(3)) == pytest.approx(-3.0)
+
+
+def _learner(space: spaces.Space, masked: bool = False) -> GroupLearner:
+    cfg = TrainConfig()
+    cfg.env.num_envs, cfg.algo.num_steps, cfg.algo.num_minibatches = 2, 4, 1
+    cfg.algo.adam_eps = 3e-4
+    validate(cfg)
+    group = Group("agent", ("a_0", "a_1"), (0, 1))
+    return GroupLearner(group, 3, 6, space, masked, cfg, torch.device("cpu"))
+
+
+def test_learner_optimizer_uses_the_configured_eps() -> None:
+    assert _learner(spaces.Discrete(2)).optimizer.param_groups[0]["eps"] == 3e-4
+
+
+def test_learner_stores_continuous_actions_as_sampled() -> None:
+    learner = _learner(spaces.Box(-1.0, 1.0, (2,), np.float32))
+    obs = np.random.default_rng(0).normal(size=(2, 2, 3)).astype(np.float32)
+    learner.receive(obs, obs.reshape(2, -1), np.ones((2, 2), bool), None)
+    actions = learner.act(0)
+    assert learner.actions.dtype == torch.float32
+    np.testing.assert_array_equal(learner.actions[0].numpy(), actions)
+    assert not np.allclose(actions, np.round(actions))
+
+
+def test_learner_keeps_action_masks_for_the_update(monkeypatch) -> None:
+    import ppo_cli.learner as learner_module
+
+    learner = _learner(spaces.Discrete(3), masked=True)
+    rng = np.random.default_rng(0)
+    seen = []
+    monkeypatch.setattr(learner_module, "ppo_update",
+                        lambda agent, opt, batch, *a: seen.append(batch) or {})
+    masks = []
+    for t in range(4):
+        obs = rng.normal(size=(2, 2, 3)).astype(np.float32)
+        mask = rng.random((2, 2, 3)) < 0.5
+        mask[..., 0] = True
+        masks.append(mask)
+        learner.receive(obs, obs.reshape(2, -1), np.ones((2, 2), bool), mask)
+        actions = learner.act(t)
+        assert mask[np.arange(2)[:, None], np.arange(2)[None], actions].all()
+    learner.receive(obs, obs.reshape(2, -1), np.ones((2, 2), bool), mask)
+    z = np.zeros((4, 2, 2), np.float32)
+    learner.update(z, z.astype(bool), z.astype(bool), np.zeros((4, 2), bool), 1e-3, 0.2,
+                   torch.Generator())
+    (batch,) = seen
+    assert batch.action_mask is not None
+    np.testing.assert_array_equal(batch.action_mask.numpy(), np.stack(masks).reshape(16, 3))
