@@ -12,8 +12,9 @@ from __future__ import annotations
 import os
 import random
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 import torch
@@ -37,19 +38,25 @@ def set_rng_state(state: dict[str, Any]) -> None:
     torch.set_rng_state(state["torch"])
 
 
-def save(path: Path, payload: dict[str, Any]) -> None:
-    """Write to a temp file in the same folder, fsync, then rename over ``path``."""
+def atomic_write(path: Path, write: Callable[[IO[Any]], None], binary: bool = True) -> None:
+    """``write`` into a temp file in the same folder, fsync, then rename over ``path``; a
+    failed write leaves ``path`` as it was and no temp file behind."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save({"format": FORMAT, **payload}, f)
+        with os.fdopen(fd, "wb" if binary else "w") as f:
+            write(f)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def save(path: Path, payload: dict[str, Any]) -> None:
+    """Write a checkpoint atomically (:func:`atomic_write`)."""
+    atomic_write(path, lambda f: torch.save({"format": FORMAT, **payload}, f))
 
 
 def load(path: Path) -> dict[str, Any]:

@@ -13,11 +13,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
 from ppo_cli.errors import ConfigError, EnvError
+from ppo_cli.overrides import GROUPS
 
 if TYPE_CHECKING:
     from ppo_cli.config import TrainConfig
 
-GROUPS = ("env", "algo", "model", "experiment", "tuned")
 EXIT_BAD_INPUT = 2  # bad input: nothing was trained
 EXIT_FAILED = 1  # a run that started and failed (an env raised): see the run dir's log
 

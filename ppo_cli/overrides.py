@@ -15,7 +15,7 @@ import typing
 from collections.abc import Iterator
 from typing import Any
 
-from ppo_cli.config import TrainConfig
+from ppo_cli.config import TrainConfig, _get
 from ppo_cli.errors import ConfigError
 
 # keys below these take any name: constructor arguments and explicit agent groups
@@ -94,9 +94,7 @@ NULL_EXAMPLES = {"algo.target_kl": 0.015, "env.max_episode_steps": 500, "env.num
 
 def _example(key: str, kind: Any) -> str:
     """``key=<its default>``, or a value of its type where the default is null."""
-    value: Any = TrainConfig()
-    for part in key.split("."):
-        value = getattr(value, part)
+    value = _get(TrainConfig(), key)
     if value is None:
         inner = next((a for a in typing.get_args(kind) if a is not type(None)), kind)
         value = NULL_EXAMPLES.get(key, EXAMPLES.get(inner, "..."))

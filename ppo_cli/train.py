@@ -8,14 +8,12 @@ from __future__ import annotations
 
 import copy
 import json
-import os
 import random
-import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 import torch
@@ -58,16 +56,13 @@ def seed_everything(seed: int) -> None:
 
 
 def write_json(path: Path, data: dict[str, Any]) -> None:
-    """Atomic JSON write (temp file + rename)."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=2)
-            f.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Atomic JSON write (:func:`ppo_cli.checkpoint.atomic_write`)."""
+
+    def dump(f: IO[Any]) -> None:
+        json.dump(data, f, indent=2)
+        f.write("\n")
+
+    checkpoint.atomic_write(path, dump, binary=False)
 
 
 def hparams_markdown(cfg: TrainConfig) -> str:
