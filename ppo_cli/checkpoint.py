@@ -43,7 +43,10 @@ def atomic_write(path: Path, write: Callable[[IO[Any]], None], binary: bool = Tr
     failed write leaves ``path`` as it was and no temp file behind."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    umask = os.umask(0)
+    os.umask(umask)
     try:
+        os.fchmod(fd, 0o666 & ~umask)  # mkstemp's 0600 -> what open() would have made
         with os.fdopen(fd, "wb" if binary else "w") as f:
             write(f)
             f.flush()

@@ -48,7 +48,9 @@ def register_schema() -> None:
     node = OmegaConf.structured(TrainConfig)
     node.env.id = "???"  # every env preset names its id; env=gym and env=pettingzoo leave it
     OmegaConf.set_struct(node.env.kwargs, False)
-    OmegaConf.set_struct(node.algo.groups, False)
+    for open_node in (node.algo.groups, node.env.obs_features, node.env.state_features,
+                      node.transfer.obs_map, node.transfer.state_map, node.transfer.groups):
+        OmegaConf.set_struct(open_node, False)
     ConfigStore.instance().store(name="base_config", node=node)
 
 
@@ -129,7 +131,12 @@ def preflight(argv: list[str]) -> list[str]:
             a.startswith("-") for a in argv):
         from ppo_cli.config import from_omegaconf
 
-        from_omegaconf(_compose(overrides))
+        cfg = from_omegaconf(_compose(overrides))
+        if cfg.init_from is not None:
+            from ppo_cli import runs
+            from ppo_cli.transfer import source_checkpoint
+
+            runs.load_checkpoint(source_checkpoint(cfg.init_from, cfg.transfer.checkpoint))
     return argv
 
 
@@ -192,6 +199,8 @@ def plan_line(cfg: TrainConfig, run_dir: Path, resume_at: int | None) -> str:
         what += f"; total_timesteps={cfg.total_timesteps} rounded down to whole iterations"
     if resume_at is not None:
         what += f"; resuming at env step {resume_at}"
+    elif cfg.init_from is not None:
+        what += f"; weights from {cfg.init_from}"
     return f"ppo-train: {what}; run dir: {run_dir}"
 
 
@@ -221,7 +230,12 @@ def run(cfg: Any) -> float:
                                   "second?); continue it with resume= or start again")
             tcfg = from_omegaconf(cfg)
         plan = plan_line(tcfg, run_dir, resume_from["global_step"] if resume_from else None)
-        summary = train(tcfg, run_dir, resume_from, on_start=lambda: log.info(plan))
+        init = None
+        if tcfg.init_from is not None and resume_from is None:
+            from ppo_cli.transfer import initializer
+
+            init = initializer(tcfg)
+        summary = train(tcfg, run_dir, resume_from, on_start=lambda: log.info(plan), init=init)
     except ConfigError as e:
         if resume_from is None:
             _remove_if_empty(run_dir)

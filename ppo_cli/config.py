@@ -41,6 +41,11 @@ class EnvConfig:
     # global state for a centralised critic: "auto" (env.state() where the env has one, else
     # the concatenation of all agents' observations), "env" (env.state(), required) or "concat"
     state: str = "auto"
+    # named slices of an agent's observation, {name: "start:stop"}, for transfer maps
+    # (transfer.obs_map); the MPE presets name their features
+    obs_features: dict[str, str] = field(default_factory=dict)
+    # named slices of the global state, {name: "start:stop"}, for transfer.state_map
+    state_features: dict[str, str] = field(default_factory=dict)
 
 
 @dataclass
@@ -141,6 +146,26 @@ class CheckpointConfig:
 
 
 @dataclass
+class TransferConfig:
+    """How ``init_from``'s weights enter this run's networks (see ppo_cli/transfer.py)."""
+
+    # best, last, or a checkpoint file name in the source run's checkpoints/
+    checkpoint: str = "best"
+    # {target feature: source feature} for the actor's first layer (and a local critic's):
+    # names of env.obs_features here and in the source run, or "start:stop" slices; the
+    # target's other input columns keep their fresh initialisation. {} = inputs must match
+    obs_map: dict[str, str] = field(default_factory=dict)
+    # the critic: "copy" (as the actor; its first layer through state_map where given, else
+    # obs_map between local critics) or "fresh" (left as initialised)
+    critic: str = "copy"
+    # {target state feature: source critic-input feature} for a critic's first layer: names of
+    # env.state_features here (global critic) and of the source's critic input, or slices
+    state_map: dict[str, str] = field(default_factory=dict)
+    # {target group: source group}; {} = by name, or the source's only group
+    groups: dict[str, str] = field(default_factory=dict)
+
+
+@dataclass
 class TrainConfig:
     env: EnvConfig = field(default_factory=EnvConfig)
     algo: AlgoConfig = field(default_factory=AlgoConfig)
@@ -158,6 +183,10 @@ class TrainConfig:
     progress: bool = True
     # a run directory to continue (its checkpoints/last.pt); the run's own config is used
     resume: str | None = None
+    # start from another run's weights (a run dir or a checkpoint file): a new run with a fresh
+    # optimizer and schedules; the source may differ in env, algo and agents (see transfer)
+    init_from: str | None = None
+    transfer: TransferConfig = field(default_factory=TransferConfig)
 
     @property
     def batch_size(self) -> int:
@@ -185,6 +214,7 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "algo.parameter_sharing": ("all", "group", "none"),
     "model.activation": ("tanh", "relu"),
     "device": ("auto", "cpu", "cuda"),
+    "transfer.critic": ("copy", "fresh"),
 }
 
 POSITIVE: tuple[str, ...] = (

@@ -19,7 +19,8 @@ from ppo_cli.config import TrainConfig, _get
 from ppo_cli.errors import ConfigError
 
 # keys below these take any name: constructor arguments and explicit agent groups
-OPEN = ("env.kwargs", "algo.groups")
+OPEN = ("env.kwargs", "algo.groups", "env.obs_features", "env.state_features",
+        "transfer.obs_map", "transfer.state_map", "transfer.groups")
 # config groups (preset names, checked against configs/<group>/) and keys that are not runs'
 GROUPS = ("env", "algo", "model", "experiment", "tuned")
 PASS_THROUGH = ("hydra",)

@@ -1,13 +1,43 @@
-"""Reading a finished (or running) run directory: summary, checkpoint config, scalars.
+"""Reading a finished (or running) run directory: summary, config, checkpoints, scalars, and
+the trained agents as a policy.
 
-What later tools (plots, evaluation, transfer) need, without knowing how the run was made.
+What later tools (evaluation, plots, transfer) need, without knowing how the run was made.
 """
 
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+from ppo_cli.errors import ConfigError
+
+if TYPE_CHECKING:
+    from ppo_cli.config import EnvConfig, TrainConfig
+    from ppo_cli.envs.base import AgentEnv
+    from ppo_cli.evaluate import Policy
+    from ppo_cli.groups import Group
+
+CHECKPOINTS = ("best", "last")
+
+
+def is_run(path: Path) -> bool:
+    """A run dir: it holds a summary, checkpoints or Hydra's record of the run."""
+    path = Path(path)
+    return ((path / "summary.json").is_file() or (path / "checkpoints").is_dir()
+            or (path / ".hydra").is_dir())
+
+
+def find_runs(paths: list[Path]) -> list[Path]:
+    """The run dirs with TensorBoard events at or below ``paths`` (a run dir, or a sweep dir
+    holding runs), sorted."""
+    found: set[Path] = set()
+    for path in paths:
+        for events in Path(path).rglob("events.out.tfevents.*"):
+            if is_run(events.parent):
+                found.add(events.parent.resolve())
+    return sorted(found)
 
 
 def read_summary(run_dir: Path) -> dict[str, Any]:
@@ -15,8 +45,61 @@ def read_summary(run_dir: Path) -> dict[str, Any]:
     return data
 
 
+def read_overrides(run_dir: Path) -> list[str]:
+    """The command-line overrides the run was started with (Hydra's ``.hydra/overrides.yaml``);
+    [] for a run made without Hydra."""
+    path = Path(run_dir) / ".hydra" / "overrides.yaml"
+    if not path.is_file():
+        return []
+    from omegaconf import OmegaConf
+
+    return [str(o) for o in OmegaConf.load(path)]
+
+
+def checkpoint_path(run_dir: Path, which: str = "best") -> Path:
+    """``best`` / ``last`` of a run dir, or a checkpoint file; ConfigError naming what is
+    missing. ``best`` falls back to ``last`` for a run that never evaluated."""
+    run_dir = Path(run_dir)
+    if which not in CHECKPOINTS:
+        path = Path(which).expanduser()
+        if not path.is_file():
+            raise ConfigError(f"checkpoint={which!r}: no such file")
+        return path
+    if not run_dir.is_dir():
+        raise ConfigError(f"{run_dir}: not a run directory")
+    names = [which] + (["last"] if which == "best" else [])
+    for name in names:
+        path = run_dir / "checkpoints" / f"{name}.pt"
+        if path.is_file():
+            return path
+    raise ConfigError(f"{run_dir}: no checkpoints/{which}.pt (is it a ppo-train run dir?)")
+
+
+def load_checkpoint(path: Path) -> dict[str, Any]:
+    """A checkpoint's contents (ConfigError naming the file when torn or foreign)."""
+    from ppo_cli import checkpoint
+
+    try:
+        return checkpoint.load(Path(path))
+    except ConfigError as e:
+        raise ConfigError(str(e).removeprefix("resume: ")) from None
+
+
+def run_config(data: dict[str, Any]) -> TrainConfig:
+    """The resolved config a checkpoint was trained with."""
+    from ppo_cli.config import from_omegaconf
+
+    return from_omegaconf(data["config"])
+
+
 def read_scalars(run_dir: Path) -> dict[str, list[tuple[int, float]]]:
-    """Every TensorBoard scalar of a run: ``{tag: [(step, value), ...]}`` in step order.
+    """Every TensorBoard scalar of a run: ``{tag: [(step, value), ...]}`` in step order."""
+    return {tag: [(s, v) for s, _, v in events]
+            for tag, events in read_scalar_events(run_dir).items()}
+
+
+def read_scalar_events(run_dir: Path) -> dict[str, list[tuple[int, float, float]]]:
+    """Every TensorBoard scalar of a run: ``{tag: [(step, wall_time, value), ...]}``.
 
     Uses TensorBoard's own event reader, which drops the events that a resumed run
     superseded (the writer's ``purge_step``).
@@ -28,4 +111,94 @@ def read_scalars(run_dir: Path) -> dict[str, list[tuple[int, float]]]:
 
     acc = EventAccumulator(str(run_dir), size_guidance={SCALARS: 0})
     acc.Reload()
-    return {tag: [(e.step, e.value) for e in acc.Scalars(tag)] for tag in acc.Tags()[SCALARS]}
+    return {tag: [(e.step, e.wall_time, e.value) for e in acc.Scalars(tag)]
+            for tag in acc.Tags()[SCALARS]}
+
+
+def _space_line(space: Any) -> str:
+    return str(space).replace("\n", " ")
+
+
+def check_spaces(trained: AgentEnv, env: AgentEnv, what: str) -> None:
+    """ConfigError naming the first agent and space where ``env`` differs from the env the
+    agents were trained on."""
+    if list(env.agents) != list(trained.agents):
+        raise ConfigError(f"{what}: agents {env.agents} differ from the trained agents "
+                          f"{trained.agents}")
+    for agent in trained.agents:
+        for kind in ("observation", "action"):
+            a = getattr(trained, f"{kind}_spaces")[agent]
+            b = getattr(env, f"{kind}_spaces")[agent]
+            if a != b:
+                raise ConfigError(f"{what}: the {kind} space of {agent} is {_space_line(b)}; "
+                                  f"the agents were trained on {_space_line(a)}")
+    if env.state_dim != trained.state_dim:
+        raise ConfigError(f"{what}: the global state has {env.state_dim} features; the agents "
+                          f"were trained on {trained.state_dim}")
+
+
+@dataclass
+class TrainedAgents:
+    """The actors of a checkpoint, with their observation statistics, for one env."""
+
+    policy_for: Any  # (deterministic: bool) -> Policy
+    groups: list[Group]
+    config: TrainConfig
+
+    def policy(self, deterministic: bool = True) -> Policy:
+        return self.policy_for(deterministic)
+
+
+def load_agents(data: dict[str, Any], env_cfg: EnvConfig | None = None) -> TrainedAgents:
+    """The checkpoint's agents, ready to act on ``env_cfg`` (default: the run's own env).
+
+    An env whose agents or spaces differ from the run's is refused with one line naming the
+    agent and the space.
+    """
+    import dataclasses
+
+    import torch
+
+    from ppo_cli.envs import make_env
+    from ppo_cli.groups import make_groups
+    from ppo_cli.learner import GroupLearner, learners_policy
+
+    cfg = run_config(data)
+    if env_cfg is not None and env_cfg != cfg.env:
+        trained_env = make_env(cfg.env)
+        env = make_env(env_cfg)
+        try:
+            check_spaces(trained_env, env, f"env.id={env_cfg.id!r}")
+        finally:
+            trained_env.close()
+        cfg = dataclasses.replace(cfg, env=env_cfg)
+    else:
+        env = make_env(cfg.env)
+    try:
+        a = cfg.algo
+        groups = make_groups(env.agents, env.observation_spaces, env.action_spaces,
+                             a.parameter_sharing, a.groups)
+        one = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, num_envs=1),
+                                  algo=dataclasses.replace(a, num_steps=1))
+        learners = []
+        for g in groups:
+            if g.name not in data["groups"]:
+                raise ConfigError(f"checkpoint has no group {g.name!r} (it has "
+                                  f"{', '.join(data['groups'])})")
+            learner = GroupLearner(g, env.obs_dims[g.indices[0]], env.state_dim,
+                                   env.action_spaces[g.agents[0]], env.has_action_mask, one,
+                                   torch.device("cpu"))
+            saved = data["groups"][g.name]
+            learner.agent.load_state_dict(saved["model"])
+            if learner.obs_norm is not None and saved.get("obs_norm") is not None:
+                learner.obs_norm.load_state_dict(saved["obs_norm"])
+            learner.train(False)
+            learners.append(learner)
+        num_agents = len(env.agents)
+    finally:
+        env.close()
+
+    def policy_for(deterministic: bool) -> Policy:
+        return learners_policy(learners, num_agents, deterministic)
+
+    return TrainedAgents(policy_for, groups, cfg)

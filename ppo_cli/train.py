@@ -10,7 +10,7 @@ import copy
 import json
 import random
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -41,6 +41,7 @@ class Progress:
     random_policy: dict[str, Any] | None = None
     wall_time_s: float = 0.0
     eval_time_s: float = 0.0  # of wall_time_s, spent in periodic evaluations
+    init_from: dict[str, Any] | None = None  # what a transfer copied (ppo_cli.transfer)
 
 
 def resolve_device(name: str) -> torch.device:
@@ -94,12 +95,16 @@ def _best_on_disk(path: Path, best: dict[str, Any] | None) -> dict[str, Any] | N
 
 
 def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = None,
-          on_start: Callable[[], None] | None = None) -> dict[str, Any]:
+          on_start: Callable[[], None] | None = None,
+          init: Callable[[Sequence[GroupLearner]], dict[str, Any]] | None = None
+          ) -> dict[str, Any]:
     """Train per ``cfg``, writing TensorBoard events, checkpoints and summary.json in ``run_dir``.
 
     ``resume_from`` is a loaded checkpoint of this run to continue from; ``on_start`` is
-    called once the envs and networks are built, before the first env step. Returns the
-    summary.
+    called once the envs and networks are built, before the first env step; ``init`` (a new
+    run only) sets the freshly built networks' weights, for example from another run
+    (:func:`ppo_cli.transfer.initializer`), and returns what it did, for the summary.
+    Returns the summary.
     """
     run_dir.mkdir(parents=True, exist_ok=True)
     ckpt_dir = run_dir / "checkpoints"
@@ -126,6 +131,8 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
     progress = Progress()
     start_iteration, global_step = 0, 0
 
+    if init is not None and resume_from is None:
+        progress.init_from = init(learners)
     if resume_from is not None:
         for learner in learners:
             learner.load_state_dict(resume_from["groups"][learner.group.name])
@@ -354,6 +361,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
         "reached": progress.reached,
         "reached_time_s": progress.reached_time_s,
         "evals": progress.evals,
+        "init_from": progress.init_from,
         "checkpoints": {"last": "checkpoints/last.pt",
                         "best": "checkpoints/best.pt" if progress.best else None},
     }

@@ -29,6 +29,17 @@ def run_cli(args: list[str], cwd: Path, timeout: float = 300, **kw) -> subproces
                           timeout=timeout, env=env, **kw)
 
 
+def run_tool(tool: str, args: list[str], cwd: Path, timeout: float = 300
+             ) -> subprocess.CompletedProcess:
+    """``ppo-eval`` / ``ppo-plot`` as a subprocess (the console script, else the module)."""
+    script = Path(sys.executable).parent / tool
+    module = {"ppo-eval": "ppo_cli.eval_cli", "ppo-plot": "ppo_cli.plot_cli"}[tool]
+    cmd = [str(script)] if script.exists() else [sys.executable, "-m", module]
+    env = {**os.environ, "SDL_VIDEODRIVER": "dummy", "PYTHONPATH": str(REPO)}
+    return subprocess.run([*cmd, *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=timeout, env=env)
+
+
 def compose_cfg(overrides: list[str]) -> TrainConfig:
     """The config ``ppo-train <overrides>`` would run, composed in-process."""
     from hydra import compose, initialize_config_dir

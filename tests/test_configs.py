@@ -130,3 +130,50 @@ def test_env_kwargs_accept_new_keys_without_plus() -> None:
     assert cfg.env.kwargs == {"max_cycles": 25}
     cfg = compose_cfg(["env=simple_spread", "env.kwargs.N=4"])
     assert cfg.env.kwargs["N"] == 4 and cfg.env.kwargs["max_cycles"] == 25
+
+
+# the seed paper's budgets in env steps (its iterations x episodes x episode length)
+PAPER = {"paper_cartpole_ppo": ("cartpole_v0", "ppo", 200_000),
+         "paper_cartpole_a2c": ("cartpole_v0", "a2c", 200_000),
+         "paper_simple_ppo": ("simple", "ppo", 25_000),
+         "paper_spread_mappo": ("simple_spread", "mappo", 150_000),
+         "paper_spread_transfer": ("simple_spread", "mappo", 150_000)}
+
+
+@pytest.mark.parametrize("name", presets("experiment"))
+def test_experiment_composes_at_the_papers_budget(name: str) -> None:
+    cfg = compose_cfg([f"experiment={name}", "seed=3"])
+    env, algo, steps = PAPER[name]
+    assert (cfg.env.name, cfg.algo.name, cfg.total_timesteps) == (env, algo, steps)
+    assert cfg.eval.every > 0 and cfg.num_iterations // cfg.eval.every >= 40  # a curve
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from ppo_cli.cli import config_dir
+
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(str(config_dir()), version_base=None):
+        hydra_cfg = compose("config", overrides=[f"experiment={name}"], return_hydra_config=True)
+    assert str(hydra_cfg.hydra.sweeper.params.seed) == "0,1,2,3,4"
+    assert hydra_cfg.hydra.sweep.dir == f"outputs/paper/{name.removeprefix('paper_')}"
+
+
+def test_paper_experiments_are_all_there() -> None:
+    assert set(presets("experiment")) == set(PAPER)
+
+
+def test_transfer_experiment_maps_name_real_features() -> None:
+    from ppo_cli.transfer import parse_slice
+
+    cfg = compose_cfg(["experiment=paper_spread_transfer", "seed=3"])
+    source = compose_cfg(["experiment=paper_simple_ppo", "seed=3"])
+    assert cfg.init_from == "outputs/paper/simple_ppo/s3"  # seed k starts from Simple seed k
+    for target, src in cfg.transfer.obs_map.items():
+        t = parse_slice(target, cfg.env.obs_features, 18, "t")
+        s = parse_slice(src, source.env.obs_features, 4, "s")
+        assert t.stop - t.start == s.stop - s.start
+    for target, src in cfg.transfer.state_map.items():
+        t = parse_slice(target, cfg.env.state_features, 54, "t")
+        s = parse_slice(src, source.env.obs_features, 4, "s")
+        assert t.stop - t.start == s.stop - s.start
+    assert cfg.model == source.model  # hidden layers that copy one to one

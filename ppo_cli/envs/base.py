@@ -59,6 +59,11 @@ class AgentEnv(Protocol):
         """``actions[i]``: agent ``i``'s action in the trainer's form (see to_env_action)."""
         ...
 
+    def render(self) -> Any:
+        """The env's own ``render()`` (an RGB array with ``render_mode="rgb_array"`` in
+        ``env.kwargs``)."""
+        ...
+
     def close(self) -> None: ...
 
 

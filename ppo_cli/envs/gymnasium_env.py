@@ -134,6 +134,9 @@ class GymnasiumEnv:
             done=term or trunc,
         )
 
+    def render(self) -> Any:
+        return self.env.render()
+
     def close(self) -> None:
         self.env.close()
 

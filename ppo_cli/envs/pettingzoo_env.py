@@ -202,5 +202,8 @@ class PettingZooEnv:
             self.action_mask = mask
         return step
 
+    def render(self) -> Any:
+        return self.env.render()
+
     def close(self) -> None:
         self.env.close()

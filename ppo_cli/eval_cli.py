@@ -1,0 +1,311 @@
+"""``ppo-eval``: evaluate a trained run (or the random policy) on seeded episodes, beside the
+random policy on the same episodes; optionally record a video.
+
+    ppo-eval RUN_DIR [checkpoint=best|last|FILE] [episodes=100] [deterministic=true] [seed=0]
+             [video=true] [video.episodes=2] [video.fps=30] [env.KEY=VALUE ...]
+    ppo-eval policy=random env=simple_spread [episodes=100] [out=DIR]
+
+Reads the run through :mod:`ppo_cli.runs`; writes ``evals/<name>.json`` (and ``videos/``) in
+the run dir, never over an earlier evaluation's files.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, NoReturn
+
+from ppo_cli.errors import ConfigError
+
+USAGE = ("usage: ppo-eval RUN_DIR [checkpoint=best|last|FILE] [episodes=100] "
+         "[deterministic=true] [seed=0] [video=true] [video.episodes=2] [video.fps=30] "
+         "[env.KEY=VALUE ...] | ppo-eval policy=random env=PRESET [...] [out=DIR]")
+
+
+@dataclass
+class EvalArgs:
+    run_dir: str | None = None
+    # best, last, or a checkpoint file
+    checkpoint: str = "best"
+    episodes: int = 100
+    # greedy actions (argmax / mean); false samples from the policy
+    deterministic: bool = True
+    # episode j is reset with seed + j (the trained and the random policy see the same ones)
+    seed: int = 0
+    # "trained" (the run's agents) or "random" (no run needed)
+    policy: str = "trained"
+    video: bool = False
+    video_episodes: int = 2
+    video_fps: int = 30
+    # the folder that gets evals/ and videos/ (default: the run dir; for policy=random
+    # outputs/eval/<time>_<env>_random)
+    out: str | None = None
+    # an env preset (configs/env) to evaluate on instead of the run's env
+    env: str | None = None
+    env_overrides: list[str] = field(default_factory=list)
+
+
+def fail(message: str) -> NoReturn:
+    print(f"ppo-eval: error: {message}", file=sys.stderr)
+    raise SystemExit(2)
+
+
+def parse(argv: list[str]) -> EvalArgs:
+    """``RUN_DIR`` and ``key=value`` arguments -> :class:`EvalArgs` (ConfigError naming the
+    key for an unknown key or a bad value)."""
+    args = EvalArgs()
+    keys = {f.name.replace("video_", "video."): f for f in dataclasses.fields(EvalArgs)
+            if f.name not in ("run_dir", "env_overrides")}
+    for arg in argv:
+        if arg in ("-h", "--help"):
+            print(USAGE)
+            raise SystemExit(0)
+        if "=" not in arg:
+            if args.run_dir is not None:
+                raise ConfigError(f"{arg!r}: one run dir only (already {args.run_dir!r})")
+            args.run_dir = arg
+            continue
+        key, value = arg.split("=", 1)
+        if key.startswith("env."):
+            args.env_overrides.append(arg)
+            continue
+        if key not in keys:
+            near = difflib.get_close_matches(key, list(keys), n=1)
+            hint = f"; did you mean {near[0]}?" if near else ""
+            raise ConfigError(f"{key}: unknown key{hint} ({USAGE})")
+        f = keys[key]
+        setattr(args, f.name, _convert(key, value, f.default))
+    if args.policy not in ("trained", "random"):
+        raise ConfigError(f"policy={args.policy!r}: must be trained or random")
+    for key in ("episodes", "video_episodes", "video_fps"):
+        if getattr(args, key) < 1:
+            raise ConfigError(f"{key.replace('_', '.')}={getattr(args, key)}: must be positive")
+    if args.policy == "trained" and args.run_dir is None:
+        raise ConfigError(f"a run dir is required with policy=trained ({USAGE})")
+    return args
+
+
+def _convert(key: str, value: str, default: Any) -> Any:
+    if isinstance(default, bool):
+        if value.lower() in ("true", "false"):
+            return value.lower() == "true"
+        raise ConfigError(f"{key}={value!r}: expected true or false")
+    if isinstance(default, int):
+        try:
+            return int(float(value)) if float(value).is_integer() else int(value)
+        except ValueError:
+            raise ConfigError(f"{key}={value!r}: expected an integer") from None
+    return None if value == "null" else value
+
+
+def env_config(base: dict[str, Any] | None, preset: str | None, overrides: list[str]) -> Any:
+    """The env to evaluate on: the run's env (``base``), or a preset, with ``env.*``
+    overrides; checked against the schema."""
+    from omegaconf import DictConfig, OmegaConf
+
+    from ppo_cli import cli
+    from ppo_cli.config import from_omegaconf
+
+    if base is None or preset is not None:
+        cli.register_schema()
+        composed = cli._compose([f"env={preset or 'cartpole'}"])
+        cfg = OmegaConf.create(OmegaConf.to_container(composed))
+        if base is not None:
+            cfg = OmegaConf.merge(OmegaConf.create(base), {"env": cfg.env})
+    else:
+        cfg = OmegaConf.create(base)
+    if overrides:
+        cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist(overrides))
+    assert isinstance(cfg, DictConfig)
+    return from_omegaconf(cfg)
+
+
+def exclusive_path(folder: Path, stem: str, suffix: str) -> Path:
+    """``folder/stem.suffix``, or ``stem_2.suffix``, ... : a name no earlier file has, created
+    empty here so that two evaluations at once do not take the same one."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for n in range(1, 10_000):
+        path = folder / (f"{stem}{suffix}" if n == 1 else f"{stem}_{n}{suffix}")
+        try:
+            os.close(os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+        except FileExistsError:
+            continue
+        return path
+    raise ConfigError(f"{folder}: too many evaluations named {stem}")
+
+
+def stats(values: list[float]) -> dict[str, float]:
+    import numpy as np
+
+    x = np.asarray(values, dtype=float)
+    return {"mean": float(x.mean()), "std": float(x.std()), "min": float(x.min()),
+            "max": float(x.max())}
+
+
+def describe(result: Any, groups: list[Any]) -> dict[str, Any]:
+    """Per-episode returns -> mean, std, min, max of the return summed and averaged over the
+    agents, per group, and of the length."""
+    import numpy as np
+
+    out: dict[str, Any] = {"episodes": len(result.return_sum),
+                           "return_sum": stats(result.return_sum),
+                           "return_mean": stats(result.return_mean),
+                           "length": stats([float(n) for n in result.length])}
+    if len(groups) > 1:
+        per_agent = np.asarray(result.agent_returns)
+        out["groups"] = {g.name: {
+            "return_sum": stats(per_agent[:, list(g.indices)].sum(1).tolist()),
+            "return_mean": stats(per_agent[:, list(g.indices)].mean(1).tolist())}
+            for g in groups}
+    return out
+
+
+def table(rows: dict[str, dict[str, float]]) -> list[str]:
+    lines = [f"  {'':<28}{'mean':>10}{'std':>10}{'min':>10}{'max':>10}"]
+    for name, s in rows.items():
+        lines.append(f"  {name:<28}{s['mean']:>10.2f}{s['std']:>10.2f}{s['min']:>10.2f}"
+                     f"{s['max']:>10.2f}")
+    return lines
+
+
+def run(args: EvalArgs) -> dict[str, Any]:
+    from ppo_cli import runs
+    from ppo_cli.envs import make_env
+    from ppo_cli.evaluate import evaluate, random_policy
+    from ppo_cli.groups import make_groups
+
+    stamp = time.strftime("%Y-%m-%d_%H-%M-%S")
+    ckpt_path: Path | None = None
+    data: dict[str, Any] | None = None
+    if args.run_dir is not None:
+        run_dir = Path(args.run_dir).expanduser().resolve()
+        ckpt_path = runs.checkpoint_path(run_dir, args.checkpoint)
+        data = runs.load_checkpoint(ckpt_path)
+        cfg = env_config(data["config"], args.env, args.env_overrides)
+        dest = Path(args.out).expanduser().resolve() if args.out else run_dir
+    else:
+        cfg = env_config(None, args.env, args.env_overrides)
+        dest = (Path(args.out).expanduser() if args.out else
+                Path("outputs") / "eval" / f"{stamp}_{cfg.env.name}_random").resolve()
+    env_cfg = cfg.env
+
+    probe = make_env(env_cfg)
+    agents, spaces = list(probe.agents), [probe.action_spaces[a] for a in probe.agents]
+    groups = make_groups(probe.agents, probe.observation_spaces, probe.action_spaces,
+                         cfg.algo.parameter_sharing, cfg.algo.groups)
+    probe.close()
+    trained = runs.load_agents(data, env_cfg) if data is not None else None
+    policy = (trained.policy(args.deterministic) if trained is not None
+              else random_policy(spaces, args.seed))
+    if trained is not None:
+        groups = trained.groups
+
+    envs = [make_env(env_cfg) for _ in range(min(10, args.episodes))]
+    try:
+        result = evaluate(policy, envs, args.episodes, args.seed)
+        baseline = evaluate(random_policy(spaces, args.seed), envs, args.episodes, args.seed)
+    finally:
+        for env in envs:
+            env.close()
+
+    name = "random" if trained is None else (
+        f"{ckpt_path.stem if ckpt_path else 'ckpt'}_"
+        f"{'greedy' if args.deterministic else 'sampled'}")
+    report: dict[str, Any] = {
+        "run_dir": str(Path(args.run_dir).expanduser().resolve()) if args.run_dir else None,
+        "checkpoint": str(ckpt_path) if ckpt_path else None,
+        "iteration": data["iteration"] if data else None,
+        "global_step": data["global_step"] if data else None,
+        "policy": args.policy if trained is None else "trained",
+        "env": env_cfg.id,
+        "env_preset": env_cfg.name,
+        "env_kwargs": dict(env_cfg.kwargs),
+        "agents": agents,
+        "episodes": args.episodes,
+        "seed": args.seed,
+        "deterministic": args.deterministic,
+        "result": describe(result, groups),
+        "random_policy": describe(baseline, groups),
+        "video": None,
+    }
+    if args.video:
+        report["video"] = str(record_video(policy, env_cfg, args, dest, name, stamp))
+    path = exclusive_path(dest / "evals", f"{name}_{stamp}", ".json")
+    from ppo_cli.train import write_json
+
+    write_json(path, report)
+    report["json"] = str(path)
+    return report
+
+
+def record_video(policy: Any, env_cfg: Any, args: EvalArgs, dest: Path, name: str,
+                 stamp: str) -> Path:
+    import dataclasses as dc
+
+    from ppo_cli import video
+    from ppo_cli.envs import make_env
+
+    env = make_env(dc.replace(env_cfg, kwargs={**env_cfg.kwargs, "render_mode": "rgb_array"}))
+    try:
+        frames = video.record(policy, env, args.video_episodes, args.seed)
+    finally:
+        env.close()
+    if video.is_blank(frames):
+        print("ppo-eval: warning: every video frame is one colour", file=sys.stderr)
+    taken = exclusive_path(dest / "videos", f"{name}_{stamp}", ".tmp")
+    path = video.write(frames, taken.with_suffix(""), args.video_fps)
+    taken.unlink()
+    log_frames(frames, dest, name)
+    return path
+
+
+def log_frames(frames: list[Any], dest: Path, name: str) -> None:
+    """Eight frames spread over the video as TensorBoard images (no video extra needed)."""
+    import numpy as np
+    from torch.utils.tensorboard import SummaryWriter
+
+    picks = np.linspace(0, len(frames) - 1, num=min(8, len(frames))).astype(int)
+    writer = SummaryWriter(str(dest / "evals" / "tb"))
+    writer.add_images(f"eval/video_{name}", np.stack([frames[i] for i in picks]),
+                      dataformats="NHWC")
+    writer.close()
+
+
+def print_report(report: dict[str, Any]) -> None:
+    where = (f"{report['run_dir']} ({Path(report['checkpoint']).name}, env step "
+             f"{report['global_step']})" if report["checkpoint"] else "random policy")
+    acts = ("uniformly random" if report["checkpoint"] is None else
+            "greedy" if report["deterministic"] else "sampled")
+    print(f"ppo-eval: {where} on {report['env']}: {report['episodes']} episodes (seeds "
+          f"{report['seed']}..{report['seed'] + report['episodes'] - 1}), {acts} actions")
+    res, rnd = report["result"], report["random_policy"]
+    trained = report["checkpoint"] is not None
+    rows: dict[str, dict[str, float]] = {}
+    for label, part in (("trained", res), ("random", rnd)) if trained else (("random", rnd),):
+        rows[f"{label} return (sum)"] = part["return_sum"]
+        if len(report["agents"]) > 1:
+            rows[f"{label} return (mean/agent)"] = part["return_mean"]
+        for g, figures in part.get("groups", {}).items():
+            rows[f"{label} {g} (sum)"] = figures["return_sum"]
+    print("\n".join(table(rows)))
+    if report["video"]:
+        print(f"video: {report['video']}")
+    print(f"results: {report['json']}")
+
+
+def main(argv: list[str] | None = None) -> None:
+    try:
+        args = parse(sys.argv[1:] if argv is None else argv)
+        report = run(args)
+    except ConfigError as e:
+        fail(str(e))
+    print_report(report)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,251 @@
+"""``ppo-plot``: curves over seeds and a final-score table, from run dirs' own files.
+
+    ppo-plot RUN_OR_SWEEP_DIR... [--tag eval/episode_return_sum] [--by KEY,...]
+             [--x step|time] [--smooth 0.6] [--out PATH] [--title TEXT]
+
+Runs are grouped into configurations by the overrides in which they differ (Hydra's
+``.hydra/overrides.yaml``; ``seed`` never separates them) or by ``--by``; each configuration
+is drawn as the mean over its seeds with a 95% bootstrap confidence band (scipy). The table
+gives, per configuration, the final evaluation's mean, std and interquartile mean over seeds,
+with a bootstrap interval for the IQM. Scalars are read with TensorBoard's event reader
+(:mod:`ppo_cli.runs`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, NoReturn
+
+import numpy as np
+
+from ppo_cli import runs
+from ppo_cli.errors import ConfigError
+
+IGNORED = ("seed", "resume", "progress", "hydra")  # keys that never tell configurations apart
+DEFAULT_TAG = "eval/episode_return_sum"
+
+
+@dataclass
+class Run:
+    path: Path
+    overrides: dict[str, str]
+    series: list[tuple[float, float]] = field(default_factory=list)  # (x, value)
+    final: float | None = None  # the final evaluation (summary.json), else the last value
+    random: float | None = None
+
+
+def fail(message: str) -> NoReturn:
+    print(f"ppo-plot: error: {message}", file=sys.stderr)
+    raise SystemExit(2)
+
+
+def _overrides(path: Path) -> dict[str, str]:
+    out = {}
+    for o in runs.read_overrides(path):
+        key, _, value = o.lstrip("+~").partition("=")
+        out[key] = value
+    return out
+
+
+def _config_value(path: Path, key: str) -> str | None:
+    """``key`` of the run's composed config (``.hydra/config.yaml``, else its summary)."""
+    from omegaconf import OmegaConf
+
+    cfg_file = path / ".hydra" / "config.yaml"
+    if cfg_file.is_file():
+        value = OmegaConf.select(OmegaConf.load(cfg_file), key)
+        if value is not None:
+            return str(value)
+    if (path / "summary.json").is_file():
+        value = runs.read_summary(path).get(key)
+        if value is not None:
+            return str(value)
+    return None
+
+
+def label_keys(found: list[Run], by: list[str] | None) -> list[str]:
+    if by:
+        for key in by:
+            if not any(key in r.overrides or _config_value(r.path, key) is not None
+                       for r in found):
+                raise ConfigError(f"--by {key}: no run has this key")
+        return by
+    keys = sorted({k for r in found for k in r.overrides})
+    return [k for k in keys if not k.startswith(IGNORED)
+            and len({r.overrides.get(k) for r in found}) > 1]
+
+
+def label(run: Run, keys: list[str]) -> str:
+    if not keys:
+        return "all runs"
+    parts = []
+    for k in keys:
+        value = run.overrides.get(k)
+        if value is None:
+            value = _config_value(run.path, k)
+        parts.append(f"{k}={value if value is not None else '-'}")
+    return " ".join(parts)
+
+
+def ema(values: np.ndarray, weight: float) -> np.ndarray:
+    """TensorBoard's smoothing: an exponential moving average, debiased at the start."""
+    if weight <= 0:
+        return values
+    out, last, norm = np.empty_like(values), 0.0, 0.0
+    for i, v in enumerate(values):
+        last = weight * last + (1 - weight) * v
+        norm = weight * norm + (1 - weight)
+        out[i] = last / norm
+    return out
+
+
+def load(paths: list[Path], tag: str, x: str, smooth: float) -> list[Run]:
+    found = runs.find_runs(paths)
+    if not found:
+        raise ConfigError(f"{' '.join(map(str, paths))}: no run dirs with TensorBoard events")
+    out: list[Run] = []
+    tags: set[str] = set()
+    for path in found:
+        events = runs.read_scalar_events(path)
+        tags.update(events)
+        if tag not in events:
+            continue
+        run = Run(path, _overrides(path))
+        steps, walls, values = (np.array(v, dtype=float) for v in zip(*events[tag], strict=True))
+        xs = steps if x == "step" else walls - walls[0]
+        run.series = list(zip(xs.tolist(), ema(values, smooth).tolist(), strict=True))
+        run.final = float(values[-1])
+        if (path / "summary.json").is_file() and tag.startswith("eval/"):
+            summary = runs.read_summary(path)
+            run.final = float(summary["final_eval"]["return_mean"])
+            run.random = float(summary["random_policy"]["return_mean"])
+        out.append(run)
+    if not out:
+        some = ", ".join(sorted(tags)[:12])
+        raise ConfigError(f"--tag {tag}: no run has this scalar (runs have: {some})")
+    return out
+
+
+def band(curves: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """95% bootstrap confidence band of the mean over seeds (rows), per column."""
+    from scipy.stats import bootstrap
+
+    if curves.shape[0] < 2:
+        return curves[0], curves[0]
+    res = bootstrap((curves,), np.mean, axis=0, vectorized=True, n_resamples=2000,
+                    confidence_level=0.95, method="percentile", rng=rng)
+    return res.confidence_interval.low, res.confidence_interval.high
+
+
+def iqm(x: np.ndarray, axis: int = -1) -> Any:
+    from scipy.stats import trim_mean
+
+    return trim_mean(x, 0.25, axis=axis)
+
+
+def final_table(groups: dict[str, list[Run]], rng: np.random.Generator) -> list[str]:
+    """Markdown: per configuration, the final evaluation over seeds, best first."""
+    from scipy.stats import bootstrap
+
+    rows = []
+    for name, members in groups.items():
+        x = np.array([r.final for r in members], dtype=float)
+        if len(x) >= 2 and np.ptp(x) > 0:
+            ci = bootstrap((x,), iqm, vectorized=True, n_resamples=2000, method="percentile",
+                           rng=rng).confidence_interval
+            interval = f"[{ci.low:.2f}, {ci.high:.2f}]"
+        else:
+            interval = "-"
+        rand = [r.random for r in members if r.random is not None]
+        rows.append((float(x.mean()), f"| {name} | {len(x)} | {x.mean():.2f} | {x.std():.2f} | "
+                     f"{iqm(x):.2f} | {interval} | "
+                     f"{np.mean(rand):.2f} |" if rand else
+                     f"| {name} | {len(x)} | {x.mean():.2f} | {x.std():.2f} | {iqm(x):.2f} | "
+                     f"{interval} | - |"))
+    rows.sort(key=lambda r: -r[0])
+    head = ["| configuration | seeds | mean | std | IQM | IQM 95% CI | random policy |",
+            "|---|---|---|---|---|---|---|"]
+    return head + [r[1] for r in rows]
+
+
+def plot(groups: dict[str, list[Run]], tag: str, x: str, title: str, out: Path,
+         rng: np.random.Generator) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.2), dpi=110)
+    for name, members in groups.items():
+        end = min(r.series[-1][0] for r in members)
+        grid = np.unique(np.concatenate([[p[0] for p in r.series] for r in members]))
+        grid = grid[grid <= end]
+        curves = np.stack([np.interp(grid, *np.array(r.series).T) for r in members])
+        low, high = band(curves, rng)
+        (line,) = ax.plot(grid, curves.mean(0), label=f"{name} ({len(members)} seeds)", lw=1.8)
+        if len(members) > 1:
+            ax.fill_between(grid, low, high, color=line.get_color(), alpha=0.2, lw=0)
+    ax.set_xlabel("env steps" if x == "step" else "wall time (s)")
+    ax.set_ylabel(tag)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    written = []
+    for suffix in (".png", ".svg"):
+        path = out.with_suffix(suffix)
+        fig.savefig(path)
+        written.append(path)
+    plt.close(fig)
+    return written
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(prog="ppo-plot", description=__doc__.split("\n\n")[0])
+    p.add_argument("dirs", nargs="+", type=Path, help="run dirs or sweep dirs holding runs")
+    p.add_argument("--tag", default=DEFAULT_TAG, help=f"scalar to plot (default {DEFAULT_TAG})")
+    p.add_argument("--by", default=None, help="config keys that name a configuration "
+                   "(default: the overrides in which the runs differ, seed aside)")
+    p.add_argument("--x", choices=("step", "time"), default="step",
+                   help="x axis: env steps or wall time")
+    p.add_argument("--smooth", type=float, default=0.0,
+                   help="TensorBoard-style EMA weight in [0, 1) (default 0: none)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output path without suffix (default: <first dir>/plots/<tag>)")
+    p.add_argument("--title", default=None)
+    p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
+    args = p.parse_args(sys.argv[1:] if argv is None else argv)
+    try:
+        if not 0 <= args.smooth < 1:
+            raise ConfigError(f"--smooth {args.smooth}: must be in [0, 1)")
+        for d in args.dirs:
+            if not d.is_dir():
+                raise ConfigError(f"{d}: not a directory")
+        found = load(args.dirs, args.tag, args.x, args.smooth)
+        keys = label_keys(found, args.by.split(",") if args.by else None)
+        groups: dict[str, list[Run]] = {}
+        for run in found:
+            groups.setdefault(label(run, keys), []).append(run)
+    except ConfigError as e:
+        fail(str(e))
+    rng = np.random.default_rng(args.seed)
+    out = args.out or args.dirs[0] / "plots" / re.sub(r"[^\w.-]+", "_", args.tag)
+    title = args.title or f"{args.tag} (mean over seeds, 95% bootstrap CI)"
+    written = plot(groups, args.tag, args.x, title, out, rng)
+    table = final_table(groups, rng)
+    what = ("the final evaluation of each run (summary.json)" if args.tag.startswith("eval/")
+            else f"last value of {args.tag}")
+    text = "\n".join([f"Final score per configuration: {what}, over seeds.", "", *table, ""])
+    md = out.with_suffix(".md")
+    md.write_text(text)
+    print(text)
+    print(f"wrote {', '.join(str(p) for p in [*written, md])}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,190 @@
+"""Transfer: start a run from another run's weights (``init_from=<run dir or checkpoint>``).
+
+The source may differ in env, algorithm, observation size and number of agents (the seed
+paper moves PPO weights from MPE Simple, 4 observation features, into MAPPO on Simple
+Spread, 18 features and a critic on the 54-feature global state). Per target group, from its
+source group (same name, ``transfer.groups``, or the source's only group):
+
+- the first layer of the actor: the columns of the target features named in
+  ``transfer.obs_map`` get the source features' columns, its biases are copied, and every
+  other column keeps the fresh initialisation; with no map the input widths must match;
+- every later layer of the actor and its action head: copied where the shapes match, else
+  left fresh (both listed in the report);
+- the critic likewise (``transfer.critic=copy``), its first layer through
+  ``transfer.state_map`` (global critic) or ``obs_map`` (local critics), or left fresh
+  (``transfer.critic=fresh``).
+
+The optimizer, schedules, normalization statistics and value normalization start fresh.
+Features are named by ``env.obs_features`` / ``env.state_features`` (``{name:
+"start:stop"}``) of each run's config, or given as ``start:stop`` slices. What cannot be done
+(no such run, a layer whose units differ, a feature that does not exist, a group without a
+counterpart) is a :class:`ConfigError` naming it, before any env step.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from ppo_cli import runs
+from ppo_cli.config import TrainConfig
+from ppo_cli.errors import ConfigError
+from ppo_cli.learner import GroupLearner
+
+
+def source_checkpoint(init_from: str, which: str) -> Path:
+    path = Path(init_from).expanduser()
+    if path.is_file():
+        return path
+    if not path.is_dir():
+        raise ConfigError(f"init_from={init_from!r}: no such run dir or checkpoint file")
+    if not runs.is_run(path):
+        raise ConfigError(f"init_from={init_from!r}: not a ppo-train run dir")
+    try:
+        return runs.checkpoint_path(path, which)
+    except ConfigError as e:
+        raise ConfigError(f"init_from={init_from!r}: {e}") from None
+
+
+def parse_slice(text: str, features: dict[str, str], width: int, where: str) -> slice:
+    """A feature name of ``features`` or ``start:stop`` -> a slice within ``[0, width)``."""
+    spec = features.get(text, text)
+    start, sep, stop = str(spec).partition(":")
+    try:
+        if not sep:
+            raise ValueError
+        s = slice(int(start), int(stop))
+    except ValueError:
+        known = ", ".join(features) or "none named"
+        raise ConfigError(f"{where}: {text!r} is neither a named feature ({known}) nor a "
+                          "start:stop slice") from None
+    if not 0 <= s.start < s.stop <= width:
+        raise ConfigError(f"{where}: {text!r} = {s.start}:{s.stop} is outside the {width} "
+                          "input features")
+    return s
+
+
+def _linear_keys(state: dict[str, torch.Tensor], prefix: str) -> list[str]:
+    """The weight keys of the Linear layers under ``prefix``, in order."""
+    return [k for k in state if k.startswith(prefix) and k.endswith(".weight")
+            and state[k].dim() == 2]
+
+
+def copy_part(target: dict[str, torch.Tensor], source: dict[str, torch.Tensor],
+              prefixes: Sequence[str], feature_map: list[tuple[slice, slice]] | None,
+              group: str, report: dict[str, Any]) -> None:
+    """Copy one network (the actor: ``actor_body.`` and ``head.``; or ``critic.``) into
+    ``target`` in place; ``feature_map`` pairs target with source input columns of the first
+    layer (None: the widths must match)."""
+    first = _linear_keys(target, prefixes[0])[0]
+    tw, sw = target[first], source[first]
+    if tw.shape[0] != sw.shape[0]:
+        raise ConfigError(f"transfer: group {group!r} layer {first}: the source has "
+                          f"{sw.shape[0]} units, this run {tw.shape[0]}; no map makes them fit")
+    if feature_map is None:
+        if tw.shape[1] != sw.shape[1]:
+            key = "state_map" if prefixes[0] == "critic." else "obs_map"
+            raise ConfigError(f"transfer: group {group!r} layer {first}: the source reads "
+                              f"{sw.shape[1]} input features, this run {tw.shape[1]}; give "
+                              f"transfer.{key} (target feature: source feature) or "
+                              f"{'transfer.critic=fresh' if key == 'state_map' else 'a map'}")
+        tw.copy_(sw)
+        report["copied"].append(f"{group}/{first}")
+    else:
+        for t, s in feature_map:
+            tw[:, t] = sw[:, s]
+        report["mapped"][f"{group}/{first}"] = {f"{t.start}:{t.stop}": f"{s.start}:{s.stop}"
+                                                for t, s in feature_map}
+    bias = first.removesuffix("weight") + "bias"
+    target[bias].copy_(source[bias])
+    report["copied"].append(f"{group}/{bias}")
+    for key, value in target.items():
+        if key in (first, bias) or not key.startswith(tuple(prefixes)):
+            continue
+        if key in source and source[key].shape == value.shape:
+            value.copy_(source[key])
+            report["copied"].append(f"{group}/{key}")
+        else:
+            report["fresh"].append(f"{group}/{key}")
+
+
+def _map(spec: dict[str, str], target_features: dict[str, str], target_width: int,
+         source_features: dict[str, str], source_width: int, key: str
+         ) -> list[tuple[slice, slice]]:
+    pairs = []
+    for t_name, s_name in spec.items():
+        t = parse_slice(t_name, target_features, target_width, f"transfer.{key} (this run)")
+        s = parse_slice(str(s_name), source_features, source_width,
+                        f"transfer.{key} (source)")
+        if t.stop - t.start != s.stop - s.start:
+            raise ConfigError(f"transfer.{key}.{t_name}={s_name}: {t.stop - t.start} features "
+                              f"here, {s.stop - s.start} in the source")
+        pairs.append((t, s))
+    return pairs
+
+
+def initializer(cfg: TrainConfig) -> Callable[[Sequence[GroupLearner]], dict[str, Any]]:
+    """The seam :func:`ppo_cli.train.train` calls once its networks are built: loads the source
+    (raising before any training where it cannot be used) and returns a function that copies
+    its weights into the learners and returns what it copied."""
+    assert cfg.init_from is not None
+    tr = cfg.transfer
+    path = source_checkpoint(cfg.init_from, tr.checkpoint)
+    data = runs.load_checkpoint(path)
+    src_cfg = runs.run_config(data)
+
+    def apply(learners: Sequence[GroupLearner]) -> dict[str, Any]:
+        names = [g.group.name for g in learners]
+        sources = list(data["groups"])
+        for t, s in tr.groups.items():
+            if t not in names:
+                raise ConfigError(f"transfer.groups.{t}: no group {t!r} in this run (groups: "
+                                  f"{', '.join(names)})")
+            if s not in sources:
+                raise ConfigError(f"transfer.groups.{t}={s}: the source has no group {s!r} "
+                                  f"(groups: {', '.join(sources)})")
+        report: dict[str, Any] = {"checkpoint": str(path.resolve()),
+                                  "source_env": src_cfg.env.id, "source_algo": src_cfg.algo.name,
+                                  "groups": {}, "copied": [], "mapped": {}, "fresh": []}
+        for learner in learners:
+            name = learner.group.name
+            src = tr.groups.get(name) or (name if name in sources else
+                                          sources[0] if len(sources) == 1 else None)
+            if src is None:
+                raise ConfigError(f"transfer: group {name!r} has no counterpart in the source "
+                                  f"(groups: {', '.join(sources)}); give transfer.groups.{name}=..")
+            report["groups"][name] = src
+            source = data["groups"][src]["model"]
+            target = learner.agent.state_dict(keep_vars=False)
+            with torch.no_grad():
+                actor_in = _linear_keys(target, "actor_body.")[0]
+                obs_map = (_map(tr.obs_map, cfg.env.obs_features, target[actor_in].shape[1],
+                                src_cfg.env.obs_features, source[actor_in].shape[1], "obs_map")
+                           if tr.obs_map else None)
+                copy_part(target, source, ("actor_body.", "head."), obs_map, name, report)
+                if tr.critic == "copy":
+                    critic_in = _linear_keys(target, "critic.")[0]
+                    crit_map: list[tuple[slice, slice]] | None
+                    src_global = src_cfg.algo.critic == "global"
+                    if tr.state_map:
+                        crit_map = _map(
+                            tr.state_map,
+                            cfg.env.state_features if cfg.algo.critic == "global"
+                            else cfg.env.obs_features, target[critic_in].shape[1],
+                            src_cfg.env.state_features if src_global
+                            else src_cfg.env.obs_features, source[critic_in].shape[1],
+                            "state_map")
+                    elif cfg.algo.critic == "local" and not src_global:
+                        crit_map = obs_map
+                    else:
+                        crit_map = None
+                    copy_part(target, source, ("critic.",), crit_map, name, report)
+                else:
+                    report["fresh"] += [f"{name}/{k}" for k in target if k.startswith("critic.")]
+            learner.agent.load_state_dict(target)
+        return report
+
+    return apply

@@ -1,0 +1,76 @@
+"""Recording episodes of a policy as video: frames from the env's ``rgb_array`` render, written
+with imageio (MP4 through imageio-ffmpeg where it is installed, else GIF)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ppo_cli.envs.base import AgentEnv
+from ppo_cli.errors import ConfigError
+from ppo_cli.evaluate import Policy
+
+
+def record(policy: Policy, env: AgentEnv, episodes: int, seed: int,
+           max_frames: int = 10_000) -> list[np.ndarray]:
+    """Frames ``[H, W, 3]`` uint8 of ``episodes`` episodes (episode ``j`` reset with
+    ``seed + j``, as in :func:`ppo_cli.evaluate.evaluate`), the first frame of each included."""
+    frames: list[np.ndarray] = []
+
+    def grab() -> None:
+        frame = env.render()
+        if not isinstance(frame, np.ndarray) or frame.ndim != 3:
+            raise ConfigError("video: the env's render() gave no RGB frame (is render_mode "
+                              "rgb_array supported by this env?)")
+        frames.append(np.ascontiguousarray(frame[..., :3], dtype=np.uint8))
+
+    for j in range(episodes):
+        obs = env.reset(seed=seed + j)[0]
+        grab()
+        while len(frames) < max_frames:
+            mask = env.action_mask[None] if env.has_action_mask else None  # type: ignore[index]
+            actions = policy(obs[None], mask)
+            step = env.step([a[0] for a in actions])
+            grab()
+            if step.done:
+                break
+            obs = step.obs
+    return frames
+
+
+def is_blank(frames: list[np.ndarray]) -> bool:
+    """All frames one colour (the black frames the seed paper got from MPE)."""
+    first = frames[0].reshape(-1, frames[0].shape[-1])[0]
+    return all(bool((f == first).all()) for f in frames)
+
+
+def has_ffmpeg() -> bool:
+    try:
+        import imageio_ffmpeg
+
+        imageio_ffmpeg.get_ffmpeg_exe()
+    except Exception:
+        return False
+    return True
+
+
+def write(frames: list[np.ndarray], stem: Path, fps: int) -> Path:
+    """``stem.mp4`` (``stem.gif`` where no ffmpeg is present); returns the path written."""
+    try:
+        import imageio.v3 as iio
+    except ImportError:
+        raise ConfigError("video=true: needs imageio; install the extra: "
+                          "pip install 'ppo_cli[video]'") from None
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    if has_ffmpeg():
+        path = stem.with_suffix(".mp4")
+        # even sizes for H.264; macro_block_size=1 keeps the frames' own size where they are
+        h, w = frames[0].shape[:2]
+        frames = [f[: h - h % 2, : w - w % 2] for f in frames]
+        iio.imwrite(path, np.stack(frames), fps=fps, codec="libx264", macro_block_size=1,
+                    plugin="FFMPEG")
+    else:
+        path = stem.with_suffix(".gif")
+        iio.imwrite(path, np.stack(frames), duration=1000 / fps, loop=0)
+    return path

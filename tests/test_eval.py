@@ -1,0 +1,159 @@
+"""ppo-eval: a trained run's agents (and the random policy) on seeded episodes, JSON and video."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ppo_cli.errors import ConfigError
+from ppo_cli.eval_cli import EvalArgs, parse
+from ppo_cli.train import train
+from tests.conftest import compose_cfg, run_tool
+
+
+def frames_of(path: Path) -> np.ndarray:
+    import imageio.v3 as iio
+
+    return np.asarray(iio.imread(path))
+
+
+def assert_real_video(path: Path) -> None:
+    """Frames that show something: more than one colour, and not all the same frame."""
+    frames = frames_of(path)
+    assert frames.ndim == 4 and frames.shape[0] > 5 and frames.shape[-1] == 3
+    assert len(np.unique(frames[0].reshape(-1, 3), axis=0)) >= 3  # agents, landmarks, ground
+    assert frames.std(axis=0).max() > 10  # something moves
+    assert not (frames[0] == frames[-1]).all()
+
+
+@pytest.fixture(scope="module")
+def cartpole_run(tmp_path_factory) -> Path:
+    run_dir = tmp_path_factory.mktemp("cartpole")
+    train(compose_cfg(["total_timesteps=4096", "progress=false", "eval.every=2",
+                       "eval.final_episodes=7", "eval.num_envs=3", "algo.norm_obs=true"]),
+          run_dir)
+    return run_dir
+
+
+def test_eval_matches_the_runs_final_evaluation_and_writes_json_and_video(
+        cartpole_run: Path) -> None:
+    """The last checkpoint, greedy, on the run's own seeded episodes, gives exactly the run's
+    final evaluation: the model and its saved observation statistics are the run's."""
+    summary = json.loads((cartpole_run / "summary.json").read_text())
+    p = run_tool("ppo-eval", [str(cartpole_run), "checkpoint=last", "episodes=7", "seed=0",
+                              "video=true", "video.episodes=1", "video.fps=25"], cartpole_run)
+    assert p.returncode == 0, p.stderr
+    (path,) = (cartpole_run / "evals").glob("last_greedy_*.json")
+    report = json.loads(path.read_text())
+    final = summary["final_eval"]
+    assert report["result"]["return_sum"]["mean"] == pytest.approx(final["return_mean"])
+    assert report["result"]["return_sum"]["std"] == pytest.approx(final["return_std"])
+    assert report["random_policy"]["episodes"] == 7
+    assert report["result"]["return_sum"]["min"] <= report["result"]["return_sum"]["max"]
+    assert report["global_step"] == summary["total_timesteps"]
+    assert f"{final['return_mean']:.2f}" in p.stdout
+    video = Path(report["video"])
+    assert video.parent == cartpole_run / "videos" and video.suffix == ".mp4"
+    assert_real_video(video)
+    assert list((cartpole_run / "evals" / "tb").glob("events.out.tfevents.*"))
+
+
+def test_a_second_evaluation_never_overwrites_the_first(cartpole_run: Path) -> None:
+    from ppo_cli.eval_cli import run
+
+    args = EvalArgs(run_dir=str(cartpole_run), checkpoint="best", episodes=2)
+    first, second = run(args), run(args)
+    assert first["json"] != second["json"]
+    assert Path(first["json"]).is_file() and Path(second["json"]).is_file()
+    assert json.loads(Path(first["json"]).read_text())["checkpoint"].endswith("best.pt")
+
+
+def test_random_policy_on_an_mpe_preset_with_video(tmp_path: Path) -> None:
+    p = run_tool("ppo-eval", ["policy=random", "env=simple_spread", "episodes=4", "video=true",
+                              "video.episodes=1", f"out={tmp_path / 'r'}"], tmp_path)
+    assert p.returncode == 0, p.stderr
+    (path,) = (tmp_path / "r" / "evals").glob("random_*.json")
+    report = json.loads(path.read_text())
+    assert report["env"] == "mpe2.simple_spread_v4" and report["checkpoint"] is None
+    assert report["result"] == report["random_policy"]  # the same policy, the same episodes
+    assert report["result"]["return_sum"]["mean"] < -20
+    assert_real_video(Path(report["video"]))
+
+
+def test_gif_where_no_ffmpeg(tmp_path: Path, monkeypatch) -> None:
+    from ppo_cli import video
+
+    monkeypatch.setattr(video, "has_ffmpeg", lambda: False)
+    rng = np.random.default_rng(0)
+    frames = [rng.integers(0, 255, (32, 48, 3), dtype=np.uint8) for _ in range(4)]
+    path = video.write(frames, tmp_path / "clip", fps=10)
+    assert path.suffix == ".gif"
+    back = frames_of(path)
+    assert back.shape[0] == 4 and back.shape[1:3] == (32, 48)
+
+
+@pytest.fixture(scope="module")
+def spread_run(tmp_path_factory) -> Path:
+    run_dir = tmp_path_factory.mktemp("spread")
+    train(compose_cfg(["env=simple_spread", "algo=mappo", "total_timesteps=400",
+                       "progress=false", "eval.every=0", "eval.final_episodes=2"]), run_dir)
+    return run_dir
+
+
+def test_env_override_that_fits_and_one_that_does_not(spread_run: Path) -> None:
+    ok = run_tool("ppo-eval", [str(spread_run), "episodes=2", "env.kwargs.local_ratio=0.9"],
+                  spread_run)
+    assert ok.returncode == 0, ok.stderr
+    assert "trained return (sum)" in ok.stdout
+    bad = run_tool("ppo-eval", [str(spread_run), "env.kwargs.N=4"], spread_run)
+    assert bad.returncode == 2
+    assert bad.stderr.strip().splitlines() == [
+        "ppo-eval: error: env.id='mpe2.simple_spread_v4': agents ['agent_0', 'agent_1', "
+        "'agent_2', 'agent_3'] differ from the trained agents ['agent_0', 'agent_1', 'agent_2']"]
+
+
+def test_space_mismatch_names_the_agent_and_space(spread_run: Path) -> None:
+    bad = run_tool("ppo-eval", [str(spread_run), "env.kwargs.continuous_actions=true"],
+                   spread_run)
+    assert bad.returncode == 2
+    (line,) = bad.stderr.strip().splitlines()
+    assert line.startswith("ppo-eval: error: env.id='mpe2.simple_spread_v4': the action space "
+                           "of agent_0 is Box(")
+    assert "the agents were trained on Discrete(5)" in line
+
+
+def test_bad_input_one_line(tmp_path: Path, cartpole_run: Path) -> None:
+    (tmp_path / "norun").mkdir()
+    torn = tmp_path / "torn"
+    (torn / "checkpoints").mkdir(parents=True)
+    good = (cartpole_run / "checkpoints" / "last.pt").read_bytes()
+    (torn / "checkpoints" / "last.pt").write_bytes(good[: len(good) // 2])
+    cases = [
+        ([str(tmp_path / "norun")], "no checkpoints/best.pt"),
+        ([str(torn), "checkpoint=last"], "cannot read checkpoint"),
+        ([str(cartpole_run), "episods=3"], "episods: unknown key; did you mean episodes?"),
+        ([str(cartpole_run), "episodes=abc"], "episodes='abc': expected an integer"),
+        ([str(cartpole_run), "deterministic=maybe"], "expected true or false"),
+        ([str(cartpole_run), "checkpoint=/nope.pt"], "checkpoint='/nope.pt': no such file"),
+        ([], "a run dir is required with policy=trained"),
+    ]
+    for args, needle in cases:
+        before = sorted(p.name for p in cartpole_run.rglob("*"))
+        p = run_tool("ppo-eval", args, tmp_path)
+        assert p.returncode == 2, (args, p.stderr)
+        lines = p.stderr.strip().splitlines()
+        assert len(lines) == 1 and needle in lines[0], (args, lines)
+        assert sorted(p.name for p in cartpole_run.rglob("*")) == before
+
+
+def test_parse() -> None:
+    a = parse(["run", "episodes=1e2", "video=true", "video.episodes=3", "env.kwargs.N=4"])
+    assert (a.run_dir, a.episodes, a.video, a.video_episodes) == ("run", 100, True, 3)
+    assert a.env_overrides == ["env.kwargs.N=4"]
+    with pytest.raises(ConfigError, match="video.fps=0: must be positive"):
+        parse(["run", "video.fps=0"])
+    with pytest.raises(ConfigError, match="policy='best': must be trained or random"):
+        parse(["run", "policy=best"])

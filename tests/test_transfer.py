@@ -1,0 +1,206 @@
+"""init_from: weights of one run into another (Simple -> Simple Spread, as in the paper)."""
+
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from ppo_cli.envs import make_env
+from ppo_cli.errors import ConfigError
+from ppo_cli.groups import make_groups
+from ppo_cli.learner import GroupLearner
+from ppo_cli.train import train
+from ppo_cli.transfer import initializer, parse_slice
+from tests.conftest import compose_cfg, run_cli
+
+TINY = ["progress=false", "eval.every=0", "eval.final_episodes=2", "eval.num_envs=2",
+        "checkpoint.every=0"]
+MAPS = ["transfer.obs_map.self_vel=self_vel", "transfer.obs_map.landmark_0=landmark",
+        "transfer.state_map.agent_1_self_vel=self_vel"]
+
+
+@pytest.fixture(scope="module")
+def simple_run(tmp_path_factory) -> Path:
+    run_dir = tmp_path_factory.mktemp("simple")
+    train(compose_cfg(["env=simple", "total_timesteps=400", "env.num_envs=2",
+                       "algo.num_steps=100", *TINY]), run_dir)
+    return run_dir
+
+
+def learners_for(cfg) -> list[GroupLearner]:
+    torch.manual_seed(cfg.seed)
+    env = make_env(cfg.env)
+    groups = make_groups(env.agents, env.observation_spaces, env.action_spaces,
+                         cfg.algo.parameter_sharing, cfg.algo.groups)
+    out = [GroupLearner(g, env.obs_dims[g.indices[0]], env.state_dim,
+                        env.action_spaces[g.agents[0]], env.has_action_mask, cfg,
+                        torch.device("cpu")) for g in groups]
+    env.close()
+    return out
+
+
+def spread_cfg(simple_run: Path, *extra: str):
+    return compose_cfg(["env=simple_spread", "algo=mappo", "total_timesteps=800",
+                        f"init_from={simple_run}", "transfer.checkpoint=last", *TINY, *extra])
+
+
+def test_copies_exactly_the_mapped_weights_and_leaves_the_rest_fresh(simple_run: Path) -> None:
+    cfg = spread_cfg(simple_run, *MAPS)
+    fresh = learners_for(cfg)[0].agent.state_dict()
+    learners = learners_for(cfg)
+    report = initializer(cfg)(learners)
+    got = learners[0].agent.state_dict()
+    src = torch.load(simple_run / "checkpoints" / "last.pt",
+                     weights_only=False)["groups"]["agent"]["model"]
+    w, sw, fw = got["actor_body.0.weight"], src["actor_body.0.weight"], fresh["actor_body.0.weight"]
+    assert w.shape == (64, 18) and sw.shape == (64, 4)
+    assert torch.equal(w[:, 0:2], sw[:, 0:2])  # self_vel <- self_vel
+    assert torch.equal(w[:, 4:6], sw[:, 2:4])  # landmark_0 <- landmark
+    rest = [c for c in range(18) if c not in (0, 1, 4, 5)]
+    assert torch.equal(w[:, rest], fw[:, rest])  # every other column as freshly initialised
+    assert not torch.equal(w, fw)
+    # the critic's first layer through state_map: agent 1's velocity columns (18:20)
+    cw, csw, cfw = got["critic.0.0.weight"], src["critic.0.0.weight"], fresh["critic.0.0.weight"]
+    assert cw.shape == (64, 54) and csw.shape == (64, 4)
+    assert torch.equal(cw[:, 18:20], csw[:, 0:2])
+    others = [c for c in range(54) if c not in (18, 19)]
+    assert torch.equal(cw[:, others], cfw[:, others])
+    for key in got:  # biases and every later layer: the source's (same shapes)
+        if key not in ("actor_body.0.weight", "critic.0.0.weight"):
+            assert torch.equal(got[key], src[key]), key
+    assert report["mapped"]["agent/actor_body.0.weight"] == {"0:2": "0:2", "4:6": "2:4"}
+    assert report["mapped"]["agent/critic.0.0.weight"] == {"18:20": "0:2"}
+    assert report["fresh"] == [] and "agent/head.logits.weight" in report["copied"]
+    # the optimizer starts fresh: no Adam state yet
+    assert learners[0].optimizer.state_dict()["state"] == {}
+
+
+def test_critic_fresh_and_heads_that_differ_stay_fresh(simple_run: Path) -> None:
+    cfg = spread_cfg(simple_run, *MAPS[:2], "transfer.critic=fresh",
+                     "env.kwargs.continuous_actions=true")  # a Gaussian head: other keys
+    fresh = learners_for(cfg)[0].agent.state_dict()
+    learners = learners_for(cfg)
+    report = initializer(cfg)(learners)
+    got = learners[0].agent.state_dict()
+    for key in got:
+        if key.startswith(("critic.", "head.")):
+            assert torch.equal(got[key], fresh[key]), key
+            assert f"agent/{key}" in report["fresh"]
+    assert not torch.equal(got["actor_body.2.weight"], fresh["actor_body.2.weight"])
+
+
+def test_summary_records_the_transfer(simple_run: Path, tmp_path: Path) -> None:
+    summary = train(spread_cfg(simple_run, *MAPS), tmp_path, init=initializer(
+        spread_cfg(simple_run, *MAPS)))
+    saved = json.loads((tmp_path / "summary.json").read_text())
+    assert saved["init_from"] == summary["init_from"]
+    assert saved["init_from"]["checkpoint"] == str((simple_run / "checkpoints" /
+                                                    "last.pt").resolve())
+    assert saved["init_from"]["groups"] == {"agent": "agent"}
+
+
+@pytest.mark.parametrize("extra,needle", [
+    ([], "layer actor_body.0.weight: the source reads 4 input features, this run 18; give "
+         "transfer.obs_map"),
+    (["transfer.obs_map.nope=self_vel"], "'nope' is neither a named feature"),
+    (["transfer.obs_map.self_vel=landmark_9"], "(source): 'landmark_9'"),
+    (["transfer.obs_map.landmarks=self_vel"], "6 features here, 2 in the source"),
+    ({"17:19": "self_vel"}, "17:19 is outside the 18 input features"),
+    ([*MAPS[:2], "model.actor_hidden=[32,32]"], "the source has 64 units, this run 32"),
+    ([*MAPS[:2], "transfer.critic=copy"], "layer critic.0.0.weight: the source reads 4 input "
+                                          "features, this run 54; give transfer.state_map"),
+    ([*MAPS, "transfer.groups.agent=adversary"], "the source has no group 'adversary'"),
+    ([*MAPS, "transfer.groups.blue=agent"], "transfer.groups.blue: no group 'blue'"),
+])
+def test_transfers_that_cannot_be_done_name_the_layer_or_feature(simple_run: Path, extra,
+                                                                 needle) -> None:
+    if isinstance(extra, dict):  # slices as keys: YAML only (Hydra's override keys are names)
+        cfg = spread_cfg(simple_run)
+        cfg.transfer.obs_map = extra
+    else:
+        cfg = spread_cfg(simple_run, *extra)
+    with pytest.raises(ConfigError) as e:
+        initializer(cfg)(learners_for(cfg))
+    assert needle in str(e.value)
+
+
+def test_a_group_without_counterpart(simple_run: Path, tmp_path: Path) -> None:
+    """A source with two groups: a target group of another name has no counterpart."""
+    src = tmp_path / "sl"
+    train(compose_cfg(["env=simple_speaker_listener", "algo=mappo", "total_timesteps=100",
+                       "env.num_envs=1", "algo.num_steps=100", *TINY]), src)
+    cfg = spread_cfg(src, *MAPS[:2])
+    with pytest.raises(ConfigError, match="group 'agent' has no counterpart in the source "
+                                          r"\(groups: speaker, listener\); give "
+                                          "transfer.groups.agent="):
+        initializer(cfg)(learners_for(cfg))
+
+
+def test_parse_slice() -> None:
+    assert parse_slice("a", {"a": "1:3"}, 4, "w") == slice(1, 3)
+    assert parse_slice("0:4", {}, 4, "w") == slice(0, 4)
+    for bad in ("3:1", "x", "0:5"):
+        with pytest.raises(ConfigError):
+            parse_slice(bad, {}, 4, "w")
+
+
+def test_cli_refuses_a_source_that_is_not_a_run(tmp_path: Path) -> None:
+    (tmp_path / "empty").mkdir()
+    for source, needle in ((tmp_path / "missing", "no such run dir or checkpoint file"),
+                           (tmp_path / "empty", "not a ppo-train run dir")):
+        out = tmp_path / "out"
+        p = run_cli(["env=simple_spread", "algo=mappo", f"init_from={source}",
+                     f"hydra.run.dir={out}", "progress=false"], tmp_path)
+        assert p.returncode == 2, p.stderr
+        assert p.stderr.strip().splitlines() == [f"ppo-train: error: init_from='{source}': "
+                                                 f"{needle}"]
+        assert not out.exists()
+
+
+def test_cli_refuses_a_map_before_training(simple_run: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    p = run_cli(["env=simple_spread", "algo=mappo", f"init_from={simple_run}",
+                 "transfer.checkpoint=last", f"hydra.run.dir={out}", "progress=false"], tmp_path)
+    assert p.returncode == 2
+    assert "give transfer.obs_map" in p.stderr and len(p.stderr.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_transfer_keeps_source_untouched(simple_run: Path) -> None:
+    before = copy.deepcopy(torch.load(simple_run / "checkpoints" / "last.pt",
+                                      weights_only=False)["groups"]["agent"]["model"])
+    cfg = spread_cfg(simple_run, *MAPS)
+    initializer(cfg)(learners_for(cfg))
+    after = torch.load(simple_run / "checkpoints" / "last.pt",
+                       weights_only=False)["groups"]["agent"]["model"]
+    assert all(torch.equal(before[k], after[k]) for k in before)
+
+
+def test_preset_feature_names_match_the_mpe_observations() -> None:
+    """env.obs_features / state_features of the MPE presets name what mpe2 puts there."""
+    for preset in ("simple", "simple_spread"):
+        cfg = compose_cfg([f"env={preset}"]).env
+        env = make_env(cfg)
+        obs, state, _ = env.reset(seed=3)
+        world = env.env.unwrapped.world  # type: ignore[attr-defined]
+        for i, agent in enumerate(world.agents):
+            f = {k: parse_slice(k, cfg.obs_features, env.obs_dim, "t") for k in cfg.obs_features}
+            np.testing.assert_allclose(obs[i, f["self_vel"]], agent.state.p_vel, atol=1e-6)
+            first = "landmark" if preset == "simple" else "landmark_0"
+            np.testing.assert_allclose(obs[i, f[first]],
+                                       world.landmarks[0].state.p_pos - agent.state.p_pos,
+                                       atol=1e-6)
+            if preset == "simple_spread":
+                np.testing.assert_allclose(obs[i, f["self_pos"]], agent.state.p_pos, atol=1e-6)
+                for k in ("agent", "agent_self_vel", "agent_landmark_0"):
+                    name = k.replace("agent", f"agent_{i}", 1)
+                    s = parse_slice(name, cfg.state_features, env.state_dim, "s")
+                    local = k.removeprefix("agent").removeprefix("_") or None
+                    want = obs[i] if local is None else obs[i, f[local]]
+                    np.testing.assert_array_equal(state[s], want)
+        env.close()
