@@ -139,6 +139,8 @@ class ActorCritic(nn.Module):
         agent_id: bool = False,
     ):
         super().__init__()
+        if critic not in ("local", "global"):
+            raise ValueError(f"critic={critic!r}: must be local or global")
         self.num_agents = num_agents
         self.global_critic = critic == "global"
         self.agent_id = agent_id

@@ -87,10 +87,10 @@ def copy_part(target: dict[str, torch.Tensor], source: dict[str, torch.Tensor],
     if feature_map is None:
         if tw.shape[1] != sw.shape[1]:
             key = "state_map" if prefixes[0] == "critic." else "obs_map"
+            alt = " or transfer.critic=fresh" if key == "state_map" else ""
             raise ConfigError(f"transfer: group {group!r} layer {first}: the source reads "
                               f"{sw.shape[1]} input features, this run {tw.shape[1]}; give "
-                              f"transfer.{key} (target feature: source feature) or "
-                              f"{'transfer.critic=fresh' if key == 'state_map' else 'a map'}")
+                              f"transfer.{key} (target feature: source feature){alt}")
         tw.copy_(sw)
         report["copied"].append(f"{group}/{first}")
     else:

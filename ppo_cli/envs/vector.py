@@ -142,6 +142,8 @@ def _worker(conn: Connection, make: Callable[[], AgentEnv], n: int) -> None:
                 venv.close()
                 break
             try:
+                if cmd not in ("step", "reset"):
+                    raise ValueError(f"unknown worker command {cmd!r}")
                 answer = venv.step(data) if cmd == "step" else venv.reset(data)
             except Exception as e:  # the parent raises it, with this traceback
                 conn.send((_ERROR, (f"{type(e).__name__}: {e}", traceback.format_exc())))
