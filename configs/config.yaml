@@ -9,13 +9,22 @@ defaults:
   # per (algo, env) tuned values, as rl-baselines3-zoo keeps them: configs/tuned/<algo>_<env>.yaml
   - optional tuned: ${algo}_${env}
   - experiment: null
+  # an Optuna search preset (configs/hparams_search)
+  - hparams_search: null
 
 hydra:
   run:
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}_${hydra.runtime.choices.env}_${hydra.runtime.choices.algo}_s${seed}
   sweep:
-    dir: outputs/multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    # the id (set by ppo-train for each command) keeps two sweeps started in the same second
+    # apart
+    dir: outputs/multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}_${oc.env:PPO_CLI_SWEEP_ID,0}
     subdir: ${hydra.job.num}_${hydra.job.override_dirname}
+  # a failed job is recorded and the sweep goes on; at its end, how many failed (exit code 1
+  # if any did)
+  callbacks:
+    sweep_end:
+      _target_: ppo_cli.sweeps.SweepEnd
   # ppo-train's messages: on the console as they are (stdout; errors on stderr), and with times
   # in the run dir's ppo_train.log, which also gets the traceback of an error that ended a run
   job_logging:
@@ -40,4 +49,4 @@ hydra:
     name: ppo_train
     config:
       override_dirname:
-        exclude_keys: [resume, progress]
+        exclude_keys: [resume, progress, hparams_search]

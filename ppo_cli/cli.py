@@ -6,13 +6,15 @@ the typed schema), so bad input gives one line and exit code 2 without creating 
 
 from __future__ import annotations
 
+import os
 import re
+import secrets
 import shutil
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
-from ppo_cli.errors import ConfigError, EnvError
+from ppo_cli.errors import ConfigError, RunError
 from ppo_cli.overrides import GROUPS
 
 if TYPE_CHECKING:
@@ -55,8 +57,10 @@ def register_schema() -> None:
 
 
 def fail(message: str) -> NoReturn:
+    from ppo_cli.sweeps import JobFailed
+
     print(f"ppo-train: error: {message}", file=sys.stderr)
-    raise SystemExit(EXIT_BAD_INPUT)
+    raise JobFailed(EXIT_BAD_INPUT, message)
 
 
 def _check_presets(overrides: list[str]) -> None:
@@ -72,6 +76,43 @@ def _check_presets(overrides: list[str]) -> None:
             if choice not in known and choice != "null":
                 raise ConfigError(
                     f"{group}={choice!r}: unknown preset (available: {', '.join(known)})")
+
+
+# the Hydra plugin (module, extra) behind each launcher and sweeper choice
+PLUGINS = {
+    **{("hydra/launcher", n): ("hydra_plugins.hydra_joblib_launcher", "sweep")
+       for n in ("joblib", "parallel")},
+    **{("hydra/launcher", n): ("hydra_plugins.hydra_submitit_launcher", "slurm")
+       for n in ("submitit_local", "submitit_slurm", "slurm", "local")},
+    **{("hydra/launcher", n): ("hydra_plugins.hydra_ray_launcher", "ray")
+       for n in ("ray", "ray_local", "ray_aws")},
+    ("hydra/sweeper", "optuna"): ("hydra_plugins.hydra_optuna_sweeper", "optuna"),
+}
+
+
+def _check_plugins(argv: list[str]) -> None:
+    """A launcher or sweeper whose Hydra plugin is missing: one line naming the extra."""
+    import importlib.util
+
+    wanted = []
+    for arg in argv:
+        key, _, value = arg.partition("=")
+        key = key.lstrip("+")
+        if (key, value) in PLUGINS:
+            wanted.append((arg, PLUGINS[(key, value)]))
+        elif key == "hparams_search" and value:
+            path = config_dir() / "hparams_search" / f"{value}.yaml"
+            if path.is_file() and "override /hydra/sweeper: optuna" in path.read_text():
+                wanted.append((arg, PLUGINS[("hydra/sweeper", "optuna")]))
+    for arg, (module, extra) in wanted:
+        try:
+            found = importlib.util.find_spec(module) is not None
+        except ModuleNotFoundError:  # no hydra_plugins namespace at all
+            found = False
+        if not found:
+            package = module.removeprefix("hydra_plugins.").replace("_", "-")
+            raise ConfigError(f"{arg}: needs the Hydra plugin {package}, which is not "
+                              f"installed; install the extra: pip install 'ppo_cli[{extra}]'")
 
 
 def _compose(overrides: list[str]) -> Any:
@@ -118,6 +159,7 @@ def preflight(argv: list[str]) -> list[str]:
     for i, checked in zip(positions, check_overrides([argv[i] for i in positions]),
                           strict=True):
         argv[i] = checked
+    _check_plugins([argv[i] for i in positions])
     overrides = [argv[i] for i in positions if not argv[i].startswith("hydra")]
     _check_presets(overrides)
     resume = next((a.split("=", 1)[1] for a in overrides if a.startswith("resume=")), None)
@@ -147,8 +189,10 @@ def _holds_run(run_dir: Path) -> bool:
     return (run_dir / "checkpoints").is_dir() or (run_dir / "summary.json").exists()
 
 
-def _resume_config(data: dict[str, Any], overrides: dict[str, str], run_dir: Path) -> Any:
-    """The checkpoint's config with the few overrides a resume accepts, validated."""
+def _resume_config(data: dict[str, Any], overrides: dict[str, str], run_dir: Path,
+                   finish: bool = False) -> Any:
+    """The checkpoint's config with the few overrides a resume accepts, validated; with
+    ``finish`` a run whose training is done (killed in its final evaluation) is accepted."""
     from omegaconf import OmegaConf
 
     from ppo_cli.config import from_omegaconf
@@ -158,7 +202,7 @@ def _resume_config(data: dict[str, Any], overrides: dict[str, str], run_dir: Pat
         saved[key] = value  # a string; the schema converts it or names the key
     saved.resume = str(run_dir)
     cfg = from_omegaconf(saved)
-    if cfg.num_iterations <= data["iteration"]:
+    if cfg.num_iterations < data["iteration"] + (0 if finish else 1):
         raise ConfigError(
             f"total_timesteps={cfg.total_timesteps}: the run already did {data['global_step']} "
             "env steps; give a larger total_timesteps to train it further")
@@ -205,7 +249,30 @@ def plan_line(cfg: TrainConfig, run_dir: Path, resume_at: int | None) -> str:
 
 
 def run(cfg: Any) -> float:
-    """The Hydra task: returns the final evaluation return (the objective for a sweeper)."""
+    """The Hydra task: returns the final evaluation return (the objective for a sweeper). In a
+    multirun a failed job is recorded and the sweep goes on (:mod:`ppo_cli.sweeps`)."""
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    hc = HydraConfig.get()
+    run_dir = Path(hc.runtime.output_dir)
+    if hc.mode != RunMode.MULTIRUN:
+        return objective_of(run_job(cfg, run_dir, "start"))
+    from ppo_cli.sweeps import run_job as sweep_job
+
+    return sweep_job(run_dir, list(hc.overrides.task),
+                     lambda action: run_job(cfg, run_dir, action))
+
+
+def objective_of(summary: dict[str, Any]) -> float:
+    from ppo_cli.sweeps import objective
+
+    return objective(summary)
+
+
+def run_job(cfg: Any, run_dir: Path, action: str) -> dict[str, Any]:
+    """Train one job in ``run_dir`` (``action``: ``start``, or ``resume`` a sweep's killed
+    job); one-line errors as ``SystemExit``. Returns the summary."""
     import logging
 
     from hydra.core.hydra_config import HydraConfig
@@ -213,17 +280,17 @@ def run(cfg: Any) -> float:
 
     from ppo_cli import checkpoint
     from ppo_cli.config import from_omegaconf
+    from ppo_cli.sweeps import JobFailed
     from ppo_cli.train import train
 
     log = logging.getLogger("ppo_cli")
-    run_dir = Path(HydraConfig.get().runtime.output_dir)
     resume_from = None
     try:
-        if cfg.resume:
+        if cfg.resume or action == "resume":
             resume_from = checkpoint.load(run_dir / "checkpoints" / "last.pt")
             changes = {key: str(OmegaConf.select(cfg, key)) for key in _overridden()
                        if key in RESUME_CHANGEABLE}
-            tcfg = _resume_config(resume_from, changes, run_dir)
+            tcfg = _resume_config(resume_from, changes, run_dir, finish=action == "resume")
         else:
             if _holds_run(run_dir):
                 raise ConfigError(f"{run_dir}: already holds a run (same name in the same "
@@ -246,9 +313,9 @@ def run(cfg: Any) -> float:
         where = (f"; last checkpoint {kept} (continue with resume={run_dir})" if kept
                  else "; no checkpoint was written")
         first = str(e).strip().splitlines()[0] if str(e).strip() else ""
-        what = first if isinstance(e, EnvError) else f"{type(e).__name__}: {first}"
+        what = first if isinstance(e, RunError) else f"{type(e).__name__}: {first}"
         log.error(f"ppo-train: error: {what}; traceback in {logfile}{where}", exc_info=e)
-        raise SystemExit(EXIT_FAILED) from None
+        raise JobFailed(EXIT_FAILED, what) from None
     final, rand = summary["final_eval"], summary["random_policy"]
     log.info(
         f"final evaluation over {final['episodes']} episodes: return "
@@ -260,7 +327,7 @@ def run(cfg: Any) -> float:
             log.info(f"  group {name} ({', '.join(g['agents'])}): return {g['return_sum']:.2f} "
                      f"summed over its agents; {g['vs_random_return_sum']:.2f} with the others "
                      f"acting at random (random policy {g['random_return_sum']:.2f})")
-    return float(final["return_mean"])
+    return summary
 
 
 def _overridden() -> list[str]:
@@ -281,6 +348,7 @@ def main() -> None:
     import hydra
 
     argv = sys.argv[1:]
+    os.environ.setdefault("PPO_CLI_SWEEP_ID", secrets.token_hex(3))  # see hydra.sweep.dir
     try:
         register_schema()
         argv = preflight(argv)

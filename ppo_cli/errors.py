@@ -10,14 +10,19 @@ class ConfigError(Exception):
     Printed as one line, exit code 2, before any training."""
 
 
-class EnvError(Exception):
-    """An env raised while the run was stepping it; the message names the env, the call and
-    the env step. ``checkpoint`` is the last checkpoint the run kept (None if it has none).
-    Printed as one line, exit code 1; the traceback goes to the run dir's log."""
+class RunError(Exception):
+    """A run that started and could not go on; the message says what and where.
+    ``checkpoint`` is the last good checkpoint the run kept (None if it has none). Printed as
+    one line, exit code 1; the traceback goes to the run dir's log."""
 
     def __init__(self, message: str, checkpoint: Path | None = None):
         super().__init__(message)
         self.checkpoint = checkpoint
+
+
+class EnvError(RunError):
+    """An env raised while the run was stepping it; the message names the env, the call and
+    the env step."""
 
 
 class RemoteError(Exception):

@@ -22,7 +22,7 @@ from ppo_cli.errors import ConfigError
 OPEN = ("env.kwargs", "algo.groups", "env.obs_features", "env.state_features",
         "transfer.obs_map", "transfer.state_map", "transfer.groups")
 # config groups (preset names, checked against configs/<group>/) and keys that are not runs'
-GROUPS = ("env", "algo", "model", "experiment", "tuned")
+GROUPS = ("env", "algo", "model", "experiment", "tuned", "hparams_search")
 PASS_THROUGH = ("hydra",)
 
 
@@ -198,7 +198,8 @@ def check_overrides(overrides: list[str]) -> list[str]:
             raise ConfigError(f"{text!r}: not an override of the form key=value ({first})"
                               ) from None
         key = o.key_or_group
-        if o.package is not None or key.split(".")[0] in PASS_THROUGH or key in GROUPS:
+        if (o.package is not None or key.split(".")[0].split("/")[0] in PASS_THROUGH
+                or key in GROUPS):
             out.append(text)
             continue
         if any(key == p or key.startswith(p + ".") for p in OPEN):

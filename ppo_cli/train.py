@@ -23,7 +23,7 @@ from tqdm import tqdm
 from ppo_cli import checkpoint
 from ppo_cli.config import TrainConfig
 from ppo_cli.envs import make_env, make_vector_env
-from ppo_cli.errors import ConfigError, EnvError, RemoteError
+from ppo_cli.errors import ConfigError, EnvError, RemoteError, RunError
 from ppo_cli.evaluate import EvalResult, Policy, evaluate, group_returns, random_policy
 from ppo_cli.groups import make_groups
 from ppo_cli.learner import GroupLearner, joint_actions, learners_policy
@@ -252,6 +252,14 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
             stats = learner.update(rewards_np, term_np, trunc_np, done_np, lr_now, clip_now,
                                    generator)
             name = learner.group.name
+            bad = [k for k in ("policy_loss", "value_loss", "entropy")
+                   if stats["epochs"] and not np.isfinite(stats[k])]
+            if bad:  # the weights are spoilt: keep the checkpoints as they are
+                kept = next((p for p in (ckpt_dir / "last.pt", ckpt_dir / "best.pt")
+                             if p.is_file()), None)
+                raise RunError(f"{tag('losses', bad[0], name)} is {stats[bad[0]]} at iteration "
+                               f"{iteration} (env step {global_step}); the update stopped there",
+                               kept)
             for k in ("policy_loss", "value_loss", "entropy", "approx_kl", "clipfrac",
                       "explained_variance"):
                 writer.add_scalar(tag("losses", k, name), stats[k], global_step)

@@ -31,9 +31,11 @@ def run_cli(args: list[str], cwd: Path, timeout: float = 300, **kw) -> subproces
 
 def run_tool(tool: str, args: list[str], cwd: Path, timeout: float = 300
              ) -> subprocess.CompletedProcess:
-    """``ppo-eval`` / ``ppo-plot`` as a subprocess (the console script, else the module)."""
+    """``ppo-eval`` / ``ppo-plot`` / ``ppo-summary`` as a subprocess (the console script, else
+    the module)."""
     script = Path(sys.executable).parent / tool
-    module = {"ppo-eval": "ppo_cli.eval_cli", "ppo-plot": "ppo_cli.plot_cli"}[tool]
+    module = {"ppo-eval": "ppo_cli.eval_cli", "ppo-plot": "ppo_cli.plot_cli",
+              "ppo-summary": "ppo_cli.summary_cli"}[tool]
     cmd = [str(script)] if script.exists() else [sys.executable, "-m", module]
     env = {**os.environ, "SDL_VIDEODRIVER": "dummy", "PYTHONPATH": str(REPO)}
     return subprocess.run([*cmd, *args], cwd=cwd, capture_output=True, text=True,

@@ -274,3 +274,17 @@ def aec_not_parallelizable(**kwargs: Any) -> Any:
     env = aec_simple(**kwargs)
     env.metadata = {**env.metadata, "is_parallelizable": False}
     return env
+
+
+class NaNRewardChainEnv(ChainEnv):
+    """ChainEnv whose rewards turn NaN from its ``nan_at``-th step on (a user's env with a
+    numerical bug): the losses become NaN."""
+
+    def __init__(self, nan_at: int = 100) -> None:
+        super().__init__()
+        self.nan_at, self.steps = nan_at, 0
+
+    def step(self, action: int):
+        self.steps += 1
+        obs, reward, term, trunc, info = super().step(action)
+        return obs, float("nan") if self.steps >= self.nan_at else reward, term, trunc, info

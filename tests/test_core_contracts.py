@@ -220,15 +220,20 @@ def test_worker_protocol_in_process() -> None:
     """The worker loop, run in a thread: its handshake, reset and step answers (those of a
     SyncVectorEnv over the same copies), an error sent back, and close."""
     parent, child = mp.Pipe()
-    thread = threading.Thread(target=_worker, args=(child, _make_cartpole, 2))
+    thread = threading.Thread(target=_worker, args=(child, _make_cartpole, 2), daemon=True)
     thread.start()
-    agents, obs_dim, obs_dims, state_dim, obs_spaces, act_spaces, masked = parent.recv()
+
+    def answer() -> Any:
+        assert parent.poll(30), "the worker did not answer"
+        return parent.recv()
+
+    agents, obs_dim, obs_dims, state_dim, obs_spaces, act_spaces, masked = answer()
     assert (agents, obs_dim, obs_dims, state_dim, masked) == (["agent_0"], 4, [4], 4, False)
     assert act_spaces == {"agent_0": spaces.Discrete(2)}
     assert obs_spaces["agent_0"].shape == (4,)
     ref = SyncVectorEnv([_make_cartpole(), _make_cartpole()])
     parent.send(("reset", [3, 4]))
-    (obs, state, alive), mask = parent.recv()
+    (obs, state, alive), mask = answer()
     want = ref.reset([3, 4])
     np.testing.assert_array_equal(obs, want[0])
     np.testing.assert_array_equal(state, want[1])
@@ -236,17 +241,17 @@ def test_worker_protocol_in_process() -> None:
     actions = [np.array([0, 1])]
     for _ in range(30):  # across an episode end of both copies
         parent.send(("step", actions))
-        got, _ = parent.recv()
+        got, _ = answer()
         exp = ref.step(actions)
         for name in ("obs", "reward", "terminated", "truncated", "done", "final_obs"):
             np.testing.assert_array_equal(getattr(got, name), getattr(exp, name), name)
         assert [e.length for e in got.episodes] == [e.length for e in exp.episodes]
     parent.send(("step", [np.array([0])]))  # one action for two copies: the env raises
-    answer, (line, tb) = parent.recv()
-    assert answer == _ERROR and "Error" in line.split(":")[0] and "Traceback" in tb
+    marker, (line, tb) = answer()
+    assert marker == _ERROR and "Error" in line.split(":")[0] and "Traceback" in tb
     parent.send(("resets", [0, 1]))
-    answer, (line, _) = parent.recv()
-    assert answer == _ERROR and line == "ValueError: unknown worker command 'resets'"
+    marker, (line, _) = answer()
+    assert marker == _ERROR and line == "ValueError: unknown worker command 'resets'"
     parent.send(("close", None))
     thread.join(timeout=10)
     assert not thread.is_alive()

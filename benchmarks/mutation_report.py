@@ -1,0 +1,118 @@
+"""Write docs/mutation.md from mutmut's results: the score and every surviving mutant with its
+diff, grouped by why it survives.
+
+    mutmut run --max-children 2 && python benchmarks/mutation_report.py
+
+Each survivor is matched by the first rule below whose pattern its changed lines match; a
+survivor no rule explains is listed under "unexplained", which the report counts (a new test
+should kill it, or a rule should say why it is equivalent).
+"""
+
+from __future__ import annotations
+
+import collections
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+# (pattern over the mutant's changed lines, why the mutant is equivalent)
+RULES: list[tuple[str, str]] = [
+    (r"strict=(None|False)|zip\(.*, \)",
+     "`zip(..., strict=True)` weakened: equivalent wherever the lengths match, which every caller "
+     "guarantees; the flag only turns a programming error into an exception."),
+    (r"device=None|\.to\(None|device=self\.device\)\s*$|\(.*, \)  # type|as_tensor\(.*, \)|"
+     r"device=dev\)|\.to\(\"cpu\", None|to\(None, torch",
+     "device placement dropped: equivalent on a CPU-only machine (every tensor is on the CPU "
+     "anyway); it matters with `device=cuda`, which this machine cannot run."),
+    (r"validate_args",
+     "argument validation of `torch.distributions`: the same values on valid inputs (the heads "
+     "switch it off for speed)."),
+    (r"fused",
+     "fused Adam: the same update in one kernel, equal to the tests' tolerances."),
+    (r"dtype=None|dtype=torch\.float64|torch\.float64\)|to\(\"cpu\", \)|\.to\(None\)\.cpu|"
+     r"as_tensor\(state\[\"(mean|var)\"\], \)",
+     "the float64 of the running statistics: type promotion makes the statistics float64 at "
+     "their first update, and saved states are float64 already."),
+    (r"float\(\"NAN\"\)", "`float(\"NAN\")` is the same NaN."),
+    (r"(>=|<=) (clip_coef|algo\.target_kl)",
+     "`>` against `>=` on a continuous value: they differ only on exact equality, which "
+     "happens with probability 0."),
+    (r"join\(timeout=", "how long `close()` waits for a worker that is already exiting."),
+    (r"get_context\(None\)",
+     "fork instead of spawn: the same results on Linux (spawn keeps workers safe with CUDA and "
+     "on macOS)."),
+    (r"info\[1\]", "every worker sends the same env description."),
+    (r"self\.obs\[1\]|self\.state\[1\]|next_alive = (None|self\.alive\[1\])|"
+     r"next_mask: .* = \"\"|np\.empty\(1\)|action_mask: np\.ndarray \| None = \"\"",
+     "an initial placeholder that `receive()` / `reset()` / the loop overwrites before it is "
+     "read."),
+    (r"def train\(self, mode: bool = False\)",
+     "the default of `mode` is never used: every caller passes it."),
+    (r"torch\.optim\.Adam\(self\.agent\.parameters\(\), eps=",
+     "Adam's initial learning rate: `update()` sets the learning rate before every step."),
+    (r"else 1  # type: ignore\[attr-defined\]",
+     "`n_actions` of a non-Discrete space is only read where actions are Discrete."),
+    (r"isinstance\(answer, str\) or answer == _ERROR",
+     "a worker's answers are tuples; only its error marker is a string."),
+    (r"var\.sqrt\(\) - 1e-8",
+     "the epsilon's sign: it matters only when the variance is 0, and then `x - mean` is 0."),
+    (r"persistent=None", "`persistent=None` is falsy: the buffer stays out of the state."),
+    (r"self\.rms\.std\(None\)",
+     "the scaled reward computed in float64 instead of the reward's float32: the trainer stores "
+     "it in a float32 array either way."),
+]
+
+
+def main() -> None:
+    lines = subprocess.run(["mutmut", "results", "--all", "true"], capture_output=True,
+                           text=True).stdout.splitlines()
+    status: dict[str, str] = {}
+    for line in lines:
+        if ": " in line:
+            name, st = line.strip().rsplit(": ", 1)
+            status[name] = st
+    counts = collections.Counter(status.values())
+    total = len(status)
+    killed = counts["killed"]
+    groups: dict[str, list[tuple[str, str]]] = collections.defaultdict(list)
+    for name, st in status.items():
+        if st not in ("survived", "no tests"):
+            continue
+        diff = subprocess.run(["mutmut", "show", name], capture_output=True, text=True).stdout
+        changed = "\n".join(line for line in diff.splitlines()
+                            if line[:1] in "+-" and not line.startswith(("+++", "---")))
+        why = next((w for rx, w in RULES if re.search(rx, changed)), "unexplained")
+        if st == "no tests":
+            why = "no tests: " + why
+        groups[why].append((name, changed))
+    out = [
+        "# Mutation testing: the surviving mutants",
+        "",
+        "Made by `python benchmarks/mutation_report.py` after `mutmut run --max-children 2` "
+        "(mutmut over `ppo_cli/advantages.py`, `update.py`, `learner.py`, `normalization.py`, "
+        "`networks.py` and `envs/vector.py`; `[tool.mutmut]` in `pyproject.toml` names the "
+        "tests).",
+        "",
+        f"{total} mutants: {killed} killed, {counts['survived']} survived, "
+        f"{counts['no tests']} without tests, {counts['timeout']} timed out. "
+        f"Score {100 * killed / total:.1f}% (killed / all).",
+        "",
+    ]
+    unexplained = len(groups.get("unexplained", []))
+    out.append(f"Survivors that no rule explains: {unexplained}.")
+    out.append("")
+    for why, items in sorted(groups.items(), key=lambda kv: -len(kv[1])):
+        out += [f"## {len(items)}: {why}", ""]
+        for name, changed in items:
+            out += [f"- `{name}`", "", "```diff", changed, "```", ""]
+    Path("docs").mkdir(exist_ok=True)
+    Path("docs/mutation.md").write_text("\n".join(out))
+    print("\n".join(out[:8]))
+    for why, items in sorted(groups.items(), key=lambda kv: -len(kv[1])):
+        print(f"{len(items):4d}  {why[:100]}")
+    sys.exit(0)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,104 @@
+"""``ppo-summary``: one row per job of a sweep, and the configurations over seeds.
+
+    ppo-summary SWEEP_DIR [--out PATH]
+
+Reads only the job dirs' own files (``summary.json``, ``status.json``, Hydra's
+``.hydra/overrides.yaml``) through :mod:`ppo_cli.runs`; prints Markdown and writes
+``<out>.csv`` and ``<out>.md`` (default ``SWEEP_DIR/summary``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import statistics
+import sys
+from pathlib import Path
+from typing import Any
+
+from ppo_cli import runs
+
+COLUMNS = ("job", "overrides", "status", "final_mean", "final_std", "best_eval", "env_steps",
+           "wall_time_s", "sps", "error")
+HIDDEN = ("progress", "hydra.")  # overrides that do not tell configurations apart
+
+
+def job_dirs(sweep: Path) -> list[Path]:
+    return sorted(p for p in sweep.iterdir() if p.is_dir() and (
+        runs.is_run(p) or (p / "status.json").is_file()))
+
+
+def row(job: Path) -> dict[str, Any]:
+    from ppo_cli.sweeps import read_status
+
+    status = read_status(job) or {}
+    overrides = [o for o in (status.get("overrides") or runs.read_overrides(job))
+                 if not o.startswith(HIDDEN)]
+    out: dict[str, Any] = {"job": job.name, "overrides": " ".join(overrides),
+                           "status": status.get("status", "unfinished"),
+                           "error": status.get("error", "")}
+    if (job / "summary.json").is_file():
+        s = runs.read_summary(job)
+        out.update(status="finished", final_mean=s["final_eval"]["return_mean"],
+                   final_std=s["final_eval"]["return_std"],
+                   best_eval=(s["best_eval"] or {}).get("return_mean"),
+                   env_steps=s["total_timesteps"], wall_time_s=s["wall_time_s"], sps=s["sps"])
+    out["_config"] = " ".join(o for o in overrides if not o.startswith("seed=")) or "(defaults)"
+    return out
+
+
+def fmt(value: Any) -> str:
+    if value is None or value == "":
+        return "-"
+    return f"{value:.2f}" if isinstance(value, float) else str(value)
+
+
+def tables(rows: list[dict[str, Any]]) -> list[str]:
+    lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    lines += ["| " + " | ".join(fmt(r.get(c)) for c in COLUMNS) + " |" for r in rows]
+    configs: dict[str, list[float]] = {}
+    counts: dict[str, int] = {}
+    for r in rows:
+        counts[r["_config"]] = counts.get(r["_config"], 0) + 1
+        if r.get("final_mean") is not None:
+            configs.setdefault(r["_config"], []).append(r["final_mean"])
+    ranked = sorted(counts, key=lambda c: -statistics.mean(configs[c]) if c in configs
+                    else float("inf"))
+    lines += ["", "| configuration | jobs | finished | final mean | std over seeds |",
+              "|---|---|---|---|---|"]
+    for c in ranked:
+        x = configs.get(c, [])
+        lines.append(f"| {c} | {counts[c]} | {len(x)} | "
+                     f"{fmt(statistics.mean(x)) if x else '-'} | "
+                     f"{fmt(statistics.pstdev(x)) if len(x) > 1 else '-'} |")
+    return lines
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(prog="ppo-summary", description=__doc__.split("\n\n")[0])
+    p.add_argument("sweep", type=Path, help="a sweep dir (hydra.sweep.dir)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output path without suffix (default: SWEEP/summary)")
+    args = p.parse_args(sys.argv[1:] if argv is None else argv)
+    if not args.sweep.is_dir():
+        print(f"ppo-summary: error: {args.sweep}: not a directory", file=sys.stderr)
+        raise SystemExit(2)
+    rows = [row(j) for j in job_dirs(args.sweep)]
+    if not rows:
+        print(f"ppo-summary: error: {args.sweep}: no job dirs (run dirs or status.json)",
+              file=sys.stderr)
+        raise SystemExit(2)
+    out = args.out or args.sweep / "summary"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with out.with_suffix(".csv").open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    text = "\n".join(tables(rows)) + "\n"
+    out.with_suffix(".md").write_text(text)
+    print(text, end="")
+    print(f"wrote {out.with_suffix('.csv')}, {out.with_suffix('.md')}")
+
+
+if __name__ == "__main__":
+    main()

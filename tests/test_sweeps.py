@@ -1,0 +1,216 @@
+"""Sweeps: failed jobs isolated, a sweep run again, launchers (joblib, submitit, Ray), Optuna,
+ppo-summary, and NaN losses."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+import yaml
+
+from ppo_cli.errors import ConfigError, RunError
+from ppo_cli.train import train
+from tests.conftest import REPO, ppo_train_cmd, run_cli, run_tool, tiny_cartpole
+
+TINY = ["total_timesteps=512", "env.num_envs=4", "algo.num_steps=64", "eval.every=0",
+        "eval.final_episodes=2", "eval.num_envs=2", "checkpoint.every=1", "progress=false"]
+
+
+def jobs(sweep: Path) -> dict[str, dict]:
+    """Each job dir's status.json, by the job's override of algo.lr / seed."""
+    return {d.name: json.loads((d / "status.json").read_text())
+            for d in sorted(sweep.iterdir()) if (d / "status.json").is_file()}
+
+
+def test_a_failed_job_is_recorded_and_the_others_finish(tmp_path: Path) -> None:
+    sweep = tmp_path / "sw"
+    p = run_cli(["-m", "algo.lr=1e-3,-1,2e-3", *TINY, f"hydra.sweep.dir={sweep}"], tmp_path)
+    assert p.returncode == 1  # after every job ran
+    status = jobs(sweep)
+    assert [s["status"] for s in status.values()] == ["finished", "failed", "finished"]
+    failed = next(s for s in status.values() if s["status"] == "failed")
+    assert failed["error"] == "algo.lr=-1.0: must be positive"
+    assert "2 jobs finished, 1 failed" in p.stdout
+    assert "ppo-train: failed job 1_algo.lr=-1.0" in p.stderr
+    finished = [d for d, s in status.items() if s["status"] == "finished"]
+    for d in finished:
+        assert status[d]["objective"] == json.loads(
+            (sweep / d / "summary.json").read_text())["final_eval"]["return_mean"]
+    # ppo-summary: one row per job, the failure with its line
+    s = run_tool("ppo-summary", [str(sweep)], tmp_path)
+    assert s.returncode == 0, s.stderr
+    rows = [r for r in (sweep / "summary.md").read_text().splitlines() if r.startswith("| 0_")
+            or r.startswith("| 1_") or r.startswith("| 2_")]
+    assert len(rows) == 3
+    assert "| failed |" in rows[1] and "algo.lr=-1.0: must be positive" in rows[1]
+    import csv
+
+    with (sweep / "summary.csv").open() as f:
+        table = list(csv.DictReader(f))
+    assert [r["status"] for r in table] == ["finished", "failed", "finished"]
+    assert float(table[0]["env_steps"]) == 512
+
+
+def test_an_env_that_raises_fails_its_job_only(tmp_path: Path) -> None:
+    sweep = tmp_path / "sw"
+    p = run_cli(["-m", "env=gym", "env.id=tests.envs_for_tests:FailingChainEnv",
+                 "env.kwargs.fail_at=30,100000", "env.max_episode_steps=20", *TINY,
+                 f"hydra.sweep.dir={sweep}"], tmp_path)
+    assert p.returncode == 1
+    status = list(jobs(sweep).values())
+    assert [s["status"] for s in status] == ["failed", "finished"]
+    assert "ValueError: chain broke at its step 30" in status[0]["error"]
+
+
+def test_an_interrupted_sweep_run_again_skips_finished_jobs_and_resumes_killed_ones(
+        tmp_path: Path) -> None:
+    sweep = tmp_path / "sw"
+    args = ["-m", "seed=1,2,3,4", *TINY, f"hydra.sweep.dir={sweep}"]
+    assert run_cli(args, tmp_path).returncode == 0
+    done, mid, last, early = sorted(d for d in sweep.iterdir() if d.is_dir())
+    kept = (done / "summary.json").stat().st_mtime_ns
+    for d in (mid, last, early):
+        (d / "summary.json").unlink()
+        (d / "status.json").unlink()
+    # mid: killed after iteration 1 of 2; last: in its final evaluation; early: before its
+    # first checkpoint
+    shutil.copy(mid / "checkpoints" / "iter_000001.pt", mid / "checkpoints" / "last.pt")
+    shutil.rmtree(early / "checkpoints")
+    p = run_cli(args, tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert f"{done}: finished in an earlier run of this sweep; skipped" in p.stdout
+    assert (done / "summary.json").stat().st_mtime_ns == kept
+    assert "resuming at env step 256" in p.stdout  # mid
+    assert "resuming at env step 512" in p.stdout  # last: only its final evaluation
+    for d in (mid, last, early):
+        assert json.loads((d / "summary.json").read_text())["total_timesteps"] == 512
+        assert json.loads((d / "status.json").read_text())["status"] == "finished"
+    assert p.stdout.count("final evaluation over") == 3
+
+
+def test_two_sweeps_started_in_the_same_second_get_their_own_dirs(tmp_path: Path) -> None:
+    env = {**os.environ, "SDL_VIDEODRIVER": "dummy", "PYTHONPATH": str(REPO)}
+    env.pop("PPO_CLI_SWEEP_ID", None)
+    procs = [subprocess.Popen([*ppo_train_cmd(), "-m", "seed=1", *TINY], cwd=tmp_path,
+                              env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+             for _ in range(2)]
+    for proc in procs:
+        assert proc.wait(timeout=300) == 0
+    sweeps = list((tmp_path / "outputs" / "multirun").glob("*/*"))
+    assert len(sweeps) == 2 and sweeps[0].name != sweeps[1].name
+
+
+def test_nan_loss_stops_the_run_naming_the_loss_and_keeps_the_last_checkpoint(
+        tmp_path: Path) -> None:
+    cfg = tiny_cartpole(**{"env.id": "tests.envs_for_tests:NaNRewardChainEnv",
+                           "env.kwargs": {"nan_at": 200}, "env.max_episode_steps": 20,
+                           "total_timesteps": 1024, "checkpoint.every": 1, "eval.every": 0})
+    with pytest.raises(RunError) as e:
+        train(cfg, tmp_path)
+    # 4 copies x 64 steps per iteration: each copy's 200th step is in iteration 4
+    assert str(e.value).startswith("losses/policy_loss is nan at iteration 4 (env step 1024)")
+    assert e.value.checkpoint == tmp_path / "checkpoints" / "last.pt"
+    import torch
+
+    kept = torch.load(e.value.checkpoint, weights_only=False)
+    assert kept["iteration"] == 3
+    assert all(torch.isfinite(p).all() for p in kept["groups"]["agent"]["model"].values())
+
+
+def test_nan_loss_in_the_cli_is_one_line(tmp_path: Path) -> None:
+    run_dir = tmp_path / "run"
+    p = run_cli(["env=gym", "env.id=tests.envs_for_tests:NaNRewardChainEnv",
+                 "env.kwargs.nan_at=1", "env.max_episode_steps=20", *TINY,
+                 f"hydra.run.dir={run_dir}"], tmp_path)
+    assert p.returncode == 1
+    (line,) = p.stderr.strip().splitlines()
+    assert line.startswith("ppo-train: error: losses/policy_loss is nan at iteration 1 "
+                           "(env step 256)")
+
+
+def test_a_missing_plugin_names_its_extra(monkeypatch) -> None:
+    from ppo_cli import cli
+
+    monkeypatch.setitem(cli.PLUGINS, ("hydra/launcher", "parallel"),
+                        ("hydra_plugins.not_installed_launcher", "sweep"))
+    with pytest.raises(ConfigError) as e:
+        cli._check_plugins(["hydra/launcher=parallel"])
+    assert str(e.value) == ("hydra/launcher=parallel: needs the Hydra plugin "
+                            "not-installed-launcher, which is not installed; install the "
+                            "extra: pip install 'ppo_cli[sweep]'")
+
+
+def plugin(name: str) -> bool:
+    try:
+        return importlib.util.find_spec(f"hydra_plugins.{name}") is not None
+    except ModuleNotFoundError:
+        return False
+
+
+def launcher_sweep(tmp_path: Path, launcher: list[str]) -> tuple[subprocess.CompletedProcess,
+                                                                  Path]:
+    sweep = tmp_path / "sw"
+    p = run_cli(["-m", *launcher, "seed=1,2", "algo.lr=-1,1e-3", *TINY,
+                 f"hydra.sweep.dir={sweep}"], tmp_path, timeout=600)
+    return p, sweep
+
+
+@pytest.mark.parametrize("launcher,module", [
+    (["hydra/launcher=parallel", "hydra.launcher.n_jobs=2"], "hydra_joblib_launcher"),
+    (["hydra/launcher=local"], "hydra_submitit_launcher"),
+    (["hydra/launcher=ray_local", "hydra.launcher.ray.init.num_cpus=2",
+      f"hydra.launcher.ray.init._temp_dir=/tmp/ppo_cli_ray_test_{os.getpid()}"],
+     "hydra_ray_launcher"),
+], ids=["joblib", "submitit_local", "ray_local"])
+def test_launchers_run_every_job_and_isolate_failures(tmp_path: Path, launcher, module) -> None:
+    if not plugin(module):
+        pytest.skip(f"{module} not installed (the test extra installs it)")
+    p, sweep = launcher_sweep(tmp_path, launcher)
+    assert p.returncode == 1, p.stderr  # the two lr=-1 jobs failed; the two others finished
+    status = jobs(sweep)
+    assert len(status) == 4
+    assert sorted(s["status"] for s in status.values()) == ["failed", "failed", "finished",
+                                                             "finished"]
+    for d, s in status.items():
+        if s["status"] == "finished":
+            summary = json.loads((sweep / d / "summary.json").read_text())
+            assert summary["total_timesteps"] == 512 and "algo.lr=0.001" in d
+        else:
+            assert s["error"] == "algo.lr=-1.0: must be positive"
+
+
+def test_optuna_search_returns_objectives_and_writes_the_best(tmp_path: Path) -> None:
+    if not plugin("hydra_optuna_sweeper"):
+        pytest.skip("hydra-optuna-sweeper not installed (the test extra installs it)")
+    sweep = tmp_path / "opt"
+    p = run_cli(["hparams_search=cartpole_optuna", "hydra.sweeper.n_trials=3", *TINY,
+                 f"hydra.sweep.dir={sweep}"], tmp_path, timeout=600)
+    assert p.returncode == 0, p.stderr
+    best = yaml.safe_load((sweep / "optimization_results.yaml").read_text())
+    assert set(best["best_params"]) == {"algo.lr", "algo.update_epochs", "algo.gae_lambda",
+                                        "algo.ent_coef"}
+    objectives = [s["objective"] for s in jobs(sweep).values()]
+    assert len(objectives) == 3
+    assert best["best_value"] == pytest.approx(max(objectives))
+    assert 1e-4 <= best["best_params"]["algo.lr"] <= 3e-3
+
+
+def test_summary_bad_input(tmp_path: Path) -> None:
+    (tmp_path / "empty").mkdir()
+    for d, needle in ((tmp_path / "empty", "no job dirs"), (tmp_path / "no", "not a directory")):
+        p = run_tool("ppo-summary", [str(d)], tmp_path)
+        assert p.returncode == 2 and needle in p.stderr and len(p.stderr.splitlines()) == 1
+
+
+def test_sweep_presets_compose(tmp_path: Path) -> None:
+    """The launcher presets name the settings the README documents."""
+    from ppo_cli.cli import config_dir
+
+    slurm = yaml.safe_load((config_dir() / "hydra" / "launcher" / "slurm.yaml").read_text())
+    assert {"partition", "timeout_min", "cpus_per_task", "gpus_per_node", "mem_gb",
+            "array_parallelism"} <= set(slurm)
