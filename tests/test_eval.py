@@ -125,6 +125,16 @@ def test_space_mismatch_names_the_agent_and_space(spread_run: Path) -> None:
     assert "the agents were trained on Discrete(5)" in line
 
 
+def test_a_checkpoint_from_another_env_is_refused(cartpole_run: Path,
+                                                  spread_run: Path) -> None:
+    other = spread_run / "checkpoints" / "last.pt"
+    p = run_tool("ppo-eval", [str(cartpole_run), f"checkpoint={other}"], cartpole_run)
+    assert p.returncode == 2
+    assert p.stderr.strip().splitlines() == [
+        "ppo-eval: error: env.id='CartPole-v1': agents ['agent_0'] differ from the trained "
+        "agents ['agent_0', 'agent_1', 'agent_2']"]
+
+
 def test_bad_input_one_line(tmp_path: Path, cartpole_run: Path) -> None:
     (tmp_path / "norun").mkdir()
     torn = tmp_path / "torn"
