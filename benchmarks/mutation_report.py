@@ -16,15 +16,18 @@ import subprocess
 import sys
 from pathlib import Path
 
+DEVICE = ("device placement dropped: equivalent on a CPU-only machine (every tensor is on the "
+          "CPU anyway); it matters with `device=cuda`, which this machine cannot run.")
 # (pattern over the mutant's changed lines, why the mutant is equivalent)
 RULES: list[tuple[str, str]] = [
     (r"strict=(None|False)|zip\(.*, \)",
      "`zip(..., strict=True)` weakened: equivalent wherever the lengths match, which every caller "
      "guarantees; the flag only turns a programming error into an exception."),
-    (r"device=None|\.to\(None|device=self\.device\)\s*$|\(.*, \)  # type|as_tensor\(.*, \)|"
-     r"device=dev\)|\.to\(\"cpu\", None|to\(None, torch",
-     "device placement dropped: equivalent on a CPU-only machine (every tensor is on the CPU "
-     "anyway); it matters with `device=cuda`, which this machine cannot run."),
+    (r"\.to\(None|to\(None, torch|^\+.*\.to\(torch\.float64\)\.reshape", DEVICE),
+    (r"\.to\(\"cpu\", None\)|\.to\(\"cpu\", \)\.reshape",
+     "a batch's mean and variance computed in float32 before they join the float64 running "
+     "statistics: they differ at float32 rounding (about 1e-7 relative), far below what a "
+     "normalized input or a test can tell apart."),
     (r"validate_args",
      "argument validation of `torch.distributions`: the same values on valid inputs (the heads "
      "switch it off for speed)."),
@@ -35,6 +38,18 @@ RULES: list[tuple[str, str]] = [
      "the float64 of the running statistics: type promotion makes the statistics float64 at "
      "their first update, and saved states are float64 already."),
     (r"float\(\"NAN\"\)", "`float(\"NAN\")` is the same NaN."),
+    (r"next_alive = torch\.as_tensor\(alive\[:, self\.rows\], (dtype=None|device=self\.device\))",
+     "the present-agents mask kept as bool instead of float32: `act()` copies it into the "
+     "float32 rollout buffer, which converts it."),
+    (r"self\._returns = np\.zeros\(\(self\.num_envs, self\.num_agents\), \)",
+     "`np.zeros` is float64 by default."),
+    (r"self\._lengths = np\.zeros\(self\.num_envs, \)",
+     "episode lengths counted in float64 are exact integers, and each episode's length is "
+     "converted with `int()`."),
+    (r"^\+\s+return$", "`return` instead of `break` out of the worker loop: the `finally` "
+     "closes the pipe either way."),
+    (r"or os\.cpu_count\(\) or 2",
+     "the worker count where `os.cpu_count()` is unknown (never on this machine)."),
     (r"(>=|<=) (clip_coef|algo\.target_kl)",
      "`>` against `>=` on a continuous value: they differ only on exact equality, which "
      "happens with probability 0."),
@@ -82,7 +97,12 @@ def main() -> None:
         diff = subprocess.run(["mutmut", "show", name], capture_output=True, text=True).stdout
         changed = "\n".join(line for line in diff.splitlines()
                             if line[:1] in "+-" and not line.startswith(("+++", "---")))
-        why = next((w for rx, w in RULES if re.search(rx, changed)), "unexplained")
+        removed = "\n".join(line for line in changed.splitlines() if line.startswith("-"))
+        added = "\n".join(line for line in changed.splitlines() if line.startswith("+"))
+        if "device" in removed and ("device" not in added or "device=None" in added):
+            why = DEVICE
+        else:
+            why = next((w for rx, w in RULES if re.search(rx, changed, re.M)), "unexplained")
         if st == "no tests":
             why = "no tests: " + why
         groups[why].append((name, changed))

@@ -126,7 +126,7 @@ def test_a_state_without_normalizers_leaves_the_learners_fresh() -> None:
 
 
 def test_hidden_layers_of_different_sizes() -> None:
-    model = ModelConfig(actor_hidden=[32, 16], critic_hidden=[24, 8])
+    model = ModelConfig(actor_hidden=[32, 16, 8], critic_hidden=[24, 12, 6])
     agent = ActorCritic(D, A * D, A, spaces.Discrete(3), model, critic="global")
     obs, state = torch.randn(7, A, D), torch.randn(7, A * D)
     assert agent.dist(agent.actor_input(obs)).probs.shape == (7, A, 3)
@@ -207,9 +207,23 @@ def test_subprocess_env_count_and_clean_shutdown() -> None:
     cfg = EnvConfig(id="CartPole-v1", num_envs=3, vectorization="subprocess", num_workers=2)
     envs = make_vector_env(cfg)
     assert envs.num_envs == 3
+    procs = envs._procs  # type: ignore[attr-defined]
+    # daemon workers: a trainer that dies without close() leaves no worker behind
+    assert len(procs) == 2 and all(p.daemon for p in procs)
     envs.reset([0, 1, 2])
     envs.close()
-    assert [p.exitcode for p in envs._procs] == [0, 0]  # type: ignore[attr-defined]
+    assert [p.exitcode for p in procs] == [0, 0]
+
+
+def test_subprocess_workers_default_to_one_per_core() -> None:
+    import os
+
+    cfg = EnvConfig(id="CartPole-v1", num_envs=8, vectorization="subprocess")
+    envs = make_vector_env(cfg)
+    try:
+        assert len(envs._procs) == min(8, os.cpu_count() or 1)  # type: ignore[attr-defined]
+    finally:
+        envs.close()
 
 
 def _make_cartpole():
