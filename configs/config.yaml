@@ -49,4 +49,4 @@ hydra:
     name: ppo_train
     config:
       override_dirname:
-        exclude_keys: [resume, progress, hparams_search]
+        exclude_keys: [resume, progress, hparams_search, init_from]

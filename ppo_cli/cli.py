@@ -260,7 +260,12 @@ def run(cfg: Any) -> float:
         return objective_of(run_job(cfg, run_dir, "start"))
     from ppo_cli.sweeps import run_job as sweep_job
 
-    return sweep_job(run_dir, list(hc.overrides.task),
+    def config() -> dict[str, Any]:
+        from ppo_cli.config import from_omegaconf
+
+        return from_omegaconf(cfg).to_dict()
+
+    return sweep_job(run_dir, list(hc.overrides.task), config,
                      lambda action: run_job(cfg, run_dir, action))
 
 
@@ -310,8 +315,9 @@ def run_job(cfg: Any, run_dir: Path, action: str) -> dict[str, Any]:
     except Exception as e:  # an env that raised, or a fault of ours: one line, the rest logged
         logfile = run_dir / f"{HydraConfig.get().job.name}.log"
         kept = getattr(e, "checkpoint", None)
-        where = (f"; last checkpoint {kept} (continue with resume={run_dir})" if kept
-                 else "; no checkpoint was written")
+        where = ("; no checkpoint was written" if not kept else
+                 f"; last checkpoint {kept} (continue with resume={run_dir})"
+                 if getattr(e, "resumable", True) else f"; last good checkpoint {kept}")
         first = str(e).strip().splitlines()[0] if str(e).strip() else ""
         what = first if isinstance(e, RunError) else f"{type(e).__name__}: {first}"
         log.error(f"ppo-train: error: {what}; traceback in {logfile}{where}", exc_info=e)
@@ -344,14 +350,37 @@ def _remove_if_empty(run_dir: Path) -> None:
         shutil.rmtree(run_dir)
 
 
+def with_sweep_dir(argv: list[str]) -> list[str]:
+    """A multirun that keeps the default sweep dir gets it as a literal path, with an id new
+    for every command: two sweeps started in the same second never share a dir, and every
+    job process (joblib, submitit, Ray) sees the same dir without resolving it again."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    overrides = [argv[i] for i in override_positions(argv)]
+    multirun = any(a in ("-m", "--multirun") for a in argv) or any(
+        o.startswith(("hparams_search=", "+hparams_search=")) for o in overrides)
+    if not multirun or any(o.startswith("hydra.sweep.dir=") for o in overrides):
+        return argv
+    groups = [o for o in overrides if o.lstrip("+").split("=", 1)[0] in ("experiment",
+              "hparams_search") and "," not in o]
+    with initialize_config_dir(str(config_dir()), version_base=None):
+        sweep = compose("config", overrides=groups, return_hydra_config=True).hydra.sweep
+    raw = OmegaConf.to_container(sweep)
+    if not isinstance(raw, dict) or "PPO_CLI_SWEEP_ID" not in str(raw["dir"]):
+        return argv  # an experiment's own sweep dir
+    os.environ["PPO_CLI_SWEEP_ID"] = secrets.token_hex(3)
+    return [*argv, f"hydra.sweep.dir={sweep.dir}"]  # resolved now, with this id
+
+
 def main() -> None:
     import hydra
 
     argv = sys.argv[1:]
-    os.environ.setdefault("PPO_CLI_SWEEP_ID", secrets.token_hex(3))  # see hydra.sweep.dir
     try:
         register_schema()
         argv = preflight(argv)
+        argv = with_sweep_dir(argv)
     except ConfigError as e:
         fail(str(e))
     sys.argv = [sys.argv[0], *argv]

@@ -15,9 +15,10 @@ class RunError(Exception):
     ``checkpoint`` is the last good checkpoint the run kept (None if it has none). Printed as
     one line, exit code 1; the traceback goes to the run dir's log."""
 
-    def __init__(self, message: str, checkpoint: Path | None = None):
+    def __init__(self, message: str, checkpoint: Path | None = None, resumable: bool = True):
         super().__init__(message)
         self.checkpoint = checkpoint
+        self.resumable = resumable  # False: a resume would meet the same failure (a NaN loss)
 
 
 class EnvError(RunError):

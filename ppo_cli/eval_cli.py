@@ -115,8 +115,10 @@ def env_config(base: dict[str, Any] | None, preset: str | None, overrides: list[
         cli.register_schema()
         composed = cli._compose([f"env={preset or 'cartpole'}"])
         cfg = OmegaConf.create(OmegaConf.to_container(composed))
-        if base is not None:
-            cfg = OmegaConf.merge(OmegaConf.create(base), {"env": cfg.env})
+        if base is not None:  # the preset's env in place of the run's, not merged into it
+            env = cfg.env
+            cfg = OmegaConf.create(base)
+            cfg.env = env
     else:
         cfg = OmegaConf.create(base)
     if overrides:
@@ -203,7 +205,10 @@ def run(args: EvalArgs) -> dict[str, Any]:
     groups = make_groups(probe.agents, probe.observation_spaces, probe.action_spaces,
                          cfg.algo.parameter_sharing, cfg.algo.groups)
     probe.close()
-    trained = runs.load_agents(data, env_cfg) if data is not None else None
+    use_agents = data is not None and args.policy == "trained"
+    trained = runs.load_agents(data, env_cfg) if use_agents and data is not None else None
+    if trained is None:
+        ckpt_path = None  # policy=random on a run's env
     policy = (trained.policy(args.deterministic) if trained is not None
               else random_policy(spaces, args.seed))
     if trained is not None:
@@ -225,7 +230,7 @@ def run(args: EvalArgs) -> dict[str, Any]:
         "checkpoint": str(ckpt_path) if ckpt_path else None,
         "iteration": data["iteration"] if data else None,
         "global_step": data["global_step"] if data else None,
-        "policy": args.policy if trained is None else "trained",
+        "policy": args.policy,
         "env": env_cfg.id,
         "env_preset": env_cfg.name,
         "env_kwargs": dict(env_cfg.kwargs),
@@ -251,19 +256,29 @@ def record_video(policy: Any, env_cfg: Any, args: EvalArgs, dest: Path, name: st
                  stamp: str) -> Path:
     import dataclasses as dc
 
+    from gymnasium.error import DependencyNotInstalled
+
     from ppo_cli import video
     from ppo_cli.envs import make_env
 
-    env = make_env(dc.replace(env_cfg, kwargs={**env_cfg.kwargs, "render_mode": "rgb_array"}))
     try:
-        frames = video.record(policy, env, args.video_episodes, args.seed)
-    finally:
-        env.close()
+        env = make_env(dc.replace(env_cfg,
+                                  kwargs={**env_cfg.kwargs, "render_mode": "rgb_array"}))
+        try:
+            frames = video.record(policy, env, args.video_episodes, args.seed)
+        finally:
+            env.close()
+    except (DependencyNotInstalled, ImportError) as e:
+        raise ConfigError(f"video=true: {str(e).splitlines()[0]}; install the extra: "
+                          "pip install 'ppo_cli[video]'") from None
     if video.is_blank(frames):
         print("ppo-eval: warning: every video frame is one colour", file=sys.stderr)
-    taken = exclusive_path(dest / "videos", f"{name}_{stamp}", ".tmp")
-    path = video.write(frames, taken.with_suffix(""), args.video_fps)
-    taken.unlink()
+    path = exclusive_path(dest / "videos", f"{name}_{stamp}", video.suffix())
+    try:
+        video.write(frames, path, args.video_fps)
+    except BaseException:
+        path.unlink(missing_ok=True)
+        raise
     log_frames(frames, dest, name)
     return path
 
@@ -308,6 +323,10 @@ def main(argv: list[str] | None = None) -> None:
         report = run(args)
     except ConfigError as e:
         fail(str(e))
+    except Exception as e:  # an env that raised while it was evaluated
+        first = (str(e).strip().splitlines() or [""])[0]
+        print(f"ppo-eval: error: {type(e).__name__}: {first}", file=sys.stderr)
+        raise SystemExit(1) from None
     print_report(report)
 
 

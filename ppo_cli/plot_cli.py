@@ -119,15 +119,32 @@ def load(paths: list[Path], tag: str, x: str, smooth: float) -> list[Run]:
         xs = steps if x == "step" else walls - walls[0]
         run.series = list(zip(xs.tolist(), ema(values, smooth).tolist(), strict=True))
         run.final = float(values[-1])
-        if (path / "summary.json").is_file() and tag.startswith("eval/"):
+        if (path / "summary.json").is_file():
             summary = runs.read_summary(path)
-            run.final = float(summary["final_eval"]["return_mean"])
-            run.random = float(summary["random_policy"]["return_mean"])
+            final, rand = final_of(summary["final_eval"], tag), final_of(
+                summary["random_policy"], tag)
+            if final is not None:
+                run.final, run.random = final, rand
         out.append(run)
     if not out:
         some = ", ".join(sorted(tags)[:12])
         raise ConfigError(f"--tag {tag}: no run has this scalar (runs have: {some})")
     return out
+
+
+def final_of(evaluation: dict[str, Any], tag: str) -> float | None:
+    """The figure of a final evaluation (``summary.json``) that an ``eval/`` tag plots:
+    ``eval/episode_return_sum`` -> the return summed over agents, ``..._mean`` -> averaged
+    over them, ``eval/<group>/...`` -> the group's; None for other tags."""
+    parts = tag.split("/")
+    if parts[0] != "eval" or not parts[-1].startswith("episode_return_"):
+        return None
+    kind = parts[-1].removeprefix("episode_")  # return_sum / return_mean
+    if len(parts) == 3:
+        group = (evaluation.get("groups") or {}).get(parts[1])
+        return None if group is None else float(group[kind])
+    return float(evaluation["return_mean"] if kind == "return_sum"
+                 else evaluation["episode_return_mean"]["mean"])
 
 
 def band(curves: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -161,11 +178,9 @@ def final_table(groups: dict[str, list[Run]], rng: np.random.Generator) -> list[
         else:
             interval = "-"
         rand = [r.random for r in members if r.random is not None]
+        random_cell = f"{np.mean(rand):.2f}" if rand else "-"
         rows.append((float(x.mean()), f"| {name} | {len(x)} | {x.mean():.2f} | {x.std():.2f} | "
-                     f"{iqm(x):.2f} | {interval} | "
-                     f"{np.mean(rand):.2f} |" if rand else
-                     f"| {name} | {len(x)} | {x.mean():.2f} | {x.std():.2f} | {iqm(x):.2f} | "
-                     f"{interval} | - |"))
+                                      f"{iqm(x):.2f} | {interval} | {random_cell} |"))
     rows.sort(key=lambda r: -r[0])
     head = ["| configuration | seeds | mean | std | IQM | IQM 95% CI | random policy |",
             "|---|---|---|---|---|---|---|"]
@@ -236,10 +251,13 @@ def main(argv: list[str] | None = None) -> None:
     rng = np.random.default_rng(args.seed)
     out = args.out or args.dirs[0] / "plots" / re.sub(r"[^\w.-]+", "_", args.tag)
     title = args.title or f"{args.tag} (mean over seeds, 95% bootstrap CI)"
-    written = plot(groups, args.tag, args.x, title, out, rng)
-    table = final_table(groups, rng)
-    what = ("the final evaluation of each run (summary.json)" if args.tag.startswith("eval/")
-            else f"last value of {args.tag}")
+    try:
+        written = plot(groups, args.tag, args.x, title, out, rng)
+        table = final_table(groups, rng)
+    except ImportError as e:
+        fail(f"{e}; install the extra: pip install 'ppo_cli[plot]'")
+    what = ("the final evaluation of each run (summary.json)"
+            if all(r.random is not None for r in found) else f"the last value of {args.tag}")
     text = "\n".join([f"Final score per configuration: {what}, over seeds.", "", *table, ""])
     md = out.with_suffix(".md")
     md.write_text(text)

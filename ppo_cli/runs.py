@@ -57,14 +57,16 @@ def read_overrides(run_dir: Path) -> list[str]:
 
 
 def checkpoint_path(run_dir: Path, which: str = "best") -> Path:
-    """``best`` / ``last`` of a run dir, or a checkpoint file; ConfigError naming what is
+    """``best`` / ``last`` of a run dir, a file name in its ``checkpoints/``
+    (``iter_000050.pt``, or ``iter_000050``), or a checkpoint file; ConfigError naming what is
     missing. ``best`` falls back to ``last`` for a run that never evaluated."""
     run_dir = Path(run_dir)
     if which not in CHECKPOINTS:
-        path = Path(which).expanduser()
-        if not path.is_file():
-            raise ConfigError(f"checkpoint={which!r}: no such file")
-        return path
+        for path in (run_dir / "checkpoints" / which, run_dir / "checkpoints" / f"{which}.pt",
+                     Path(which).expanduser()):
+            if path.is_file():
+                return path
+        raise ConfigError(f"checkpoint={which!r}: no such file (nor in {run_dir}/checkpoints)")
     if not run_dir.is_dir():
         raise ConfigError(f"{run_dir}: not a run directory")
     names = [which] + (["last"] if which == "best" else [])

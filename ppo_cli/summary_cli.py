@@ -24,22 +24,25 @@ HIDDEN = ("progress", "hydra.")  # overrides that do not tell configurations apa
 
 
 def job_dirs(sweep: Path) -> list[Path]:
-    return sorted(p for p in sweep.iterdir() if p.is_dir() and (
-        runs.is_run(p) or (p / "status.json").is_file()))
+    """The dirs below ``sweep`` that hold a job: its status or its summary (a job dir may be
+    nested where an override value holds a ``/``)."""
+    found = {p.parent for name in ("status.json", "summary.json") for p in sweep.rglob(name)}
+    return sorted(found - {sweep})
 
 
-def row(job: Path) -> dict[str, Any]:
+def row(job: Path, sweep: Path) -> dict[str, Any]:
     from ppo_cli.sweeps import read_status
 
     status = read_status(job) or {}
     overrides = [o for o in (status.get("overrides") or runs.read_overrides(job))
                  if not o.startswith(HIDDEN)]
-    out: dict[str, Any] = {"job": job.name, "overrides": " ".join(overrides),
+    out: dict[str, Any] = {"job": str(job.relative_to(sweep)), "overrides": " ".join(overrides),
                            "status": status.get("status", "unfinished"),
                            "error": status.get("error", "")}
     if (job / "summary.json").is_file():
         s = runs.read_summary(job)
-        out.update(status="finished", final_mean=s["final_eval"]["return_mean"],
+        out.update(status="refused" if out["status"] == "refused" else "finished",
+                   final_mean=s["final_eval"]["return_mean"],
                    final_std=s["final_eval"]["return_std"],
                    best_eval=(s["best_eval"] or {}).get("return_mean"),
                    env_steps=s["total_timesteps"], wall_time_s=s["wall_time_s"], sps=s["sps"])
@@ -83,7 +86,7 @@ def main(argv: list[str] | None = None) -> None:
     if not args.sweep.is_dir():
         print(f"ppo-summary: error: {args.sweep}: not a directory", file=sys.stderr)
         raise SystemExit(2)
-    rows = [row(j) for j in job_dirs(args.sweep)]
+    rows = [row(j, args.sweep) for j in job_dirs(args.sweep)]
     if not rows:
         print(f"ppo-summary: error: {args.sweep}: no job dirs (run dirs or status.json)",
               file=sys.stderr)

@@ -5,8 +5,9 @@ first failed job. Here a job never raises: :func:`run_job` records what happened
 ``status.json`` (``finished`` with the objective, or ``failed`` with the error line) and gives
 the sweeper the objective, NaN for a failed job (Optuna counts it as a failed trial). A sweep
 run again in the same ``hydra.sweep.dir`` skips its finished jobs and resumes killed ones from
-their ``checkpoints/last.pt``. :class:`SweepEnd` (a Hydra callback) then says how many jobs
-finished and failed, and makes the command exit 1 if any failed.
+their ``checkpoints/last.pt``; a job dir that holds a run of another config, or that another
+process is running, is ``refused`` and left as it is. :class:`SweepEnd` (a Hydra callback)
+then says how many jobs finished and failed, and makes the command exit 1 if any failed.
 """
 
 from __future__ import annotations
@@ -14,7 +15,9 @@ from __future__ import annotations
 import json
 import logging
 import math
+import os
 import shutil
+import socket
 import sys
 import time
 from collections.abc import Callable
@@ -22,6 +25,8 @@ from pathlib import Path
 from typing import Any
 
 from hydra.experimental.callback import Callback
+
+from ppo_cli.errors import ConfigError
 
 STATUS = "status.json"
 log = logging.getLogger("ppo_cli")
@@ -46,32 +51,113 @@ def objective(summary: dict[str, Any]) -> float:
     return float(summary["final_eval"]["return_mean"])
 
 
-def prepare(run_dir: Path) -> str:
-    """What to do with a job dir of a sweep run again: ``skip`` (finished), ``resume`` (killed
-    after a checkpoint) or ``start`` (new, or killed before its first checkpoint: the partial
-    events and checkpoints of that attempt are removed)."""
-    if (run_dir / "summary.json").is_file():
-        return "skip"
-    if (run_dir / "checkpoints" / "last.pt").is_file():
-        return "resume"
+# keys a rerun may change without making it another run
+FREE_KEYS = ("resume", "progress", "device", "torch_threads")
+
+
+def _differs(saved: dict[str, Any], wanted: dict[str, Any], prefix: str = "") -> str | None:
+    """The first key whose value differs between two configs (as plain dicts), as text."""
+    for key in sorted(set(saved) | set(wanted)):
+        if not prefix and key in FREE_KEYS:
+            continue
+        a, b = saved.get(key), wanted.get(key)
+        if isinstance(a, dict) and isinstance(b, dict):
+            found = _differs(a, b, f"{prefix}{key}.")
+            if found:
+                return found
+        elif a != b:
+            return f"{prefix}{key}={a!r} there, {b!r} here"
+    return None
+
+
+def _clear(run_dir: Path) -> None:
     for stale in run_dir.glob("events.out.tfevents.*"):
         stale.unlink()
     shutil.rmtree(run_dir / "checkpoints", ignore_errors=True)
-    return "start"
 
 
-def run_job(run_dir: Path, overrides: list[str], job: Callable[[str], dict[str, Any]]) -> float:
-    """Run one job of a sweep (``job(action)`` trains and returns the summary); never
-    raises for the job's own failure."""
-    action = prepare(run_dir)
-    if action == "skip":
-        from ppo_cli.runs import read_summary
+def prepare(run_dir: Path, config: Callable[[], dict[str, Any]]) -> str:
+    """What to do with a job dir of a sweep run again: ``skip`` (finished), ``resume`` (killed
+    after a checkpoint) or ``start`` (new, failed, or killed before its first checkpoint: the
+    events and checkpoints of that attempt are removed). A dir that holds a run of another
+    config (``config()``: this job's) is refused, and nothing in it is touched."""
+    last = run_dir / "checkpoints" / "last.pt"
+    if last.is_file():
+        from ppo_cli.runs import load_checkpoint
 
-        summary = read_summary(run_dir)
-        log.info(f"ppo-train: {run_dir}: finished in an earlier run of this sweep; skipped")
-        return objective(summary)
+        found = _differs(load_checkpoint(last)["config"], config())
+        if found:
+            raise ConfigError(f"{run_dir}: holds a run of another config ({found}); give "
+                              "this sweep another hydra.sweep.dir")
+    status = read_status(run_dir) or {}
+    if (run_dir / "summary.json").is_file():
+        return "skip"
+    if status.get("status") == "failed" or not last.is_file():
+        _clear(run_dir)
+        return "start"
+    return "resume"
+
+
+class JobLock:
+    """``.ppo_job.lock`` in a job dir while a process runs the job: a second process (the same
+    sweep started twice, or two jobs that map to one dir) is refused instead of sharing it. A
+    lock left by a killed process on this host is taken over."""
+
+    def __init__(self, run_dir: Path):
+        self.path = run_dir / ".ppo_job.lock"
+
+    def __enter__(self) -> JobLock:
+        me = f"{socket.gethostname()} {os.getpid()}"
+        for _ in range(2):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            except FileExistsError:
+                host, _, pid = self.path.read_text().partition(" ")
+                if host == socket.gethostname() and pid.isdigit() and _alive(int(pid)):
+                    raise ConfigError(f"{self.path.parent}: in use by process {pid} (the same "
+                                      "job running twice?)") from None
+                self.path.unlink(missing_ok=True)  # left by a killed process
+                continue
+            with os.fdopen(fd, "w") as f:
+                f.write(me)
+            return self
+        raise ConfigError(f"{self.path.parent}: cannot take its job lock")
+
+    def __exit__(self, *exc: object) -> None:
+        self.path.unlink(missing_ok=True)
+
+
+def _alive(pid: int) -> bool:
     try:
-        summary = job(action)
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def run_job(run_dir: Path, overrides: list[str], config: Callable[[], dict[str, Any]],
+            job: Callable[[str], dict[str, Any]]) -> float:
+    """Run one job of a sweep (``job(action)`` trains and returns the summary; ``config()``
+    is the job's config as a dict); never raises for the job's own failure."""
+    try:
+        with JobLock(run_dir):
+            action = prepare(run_dir, config)
+            if action == "skip":
+                from ppo_cli.runs import read_summary
+
+                log.info(f"ppo-train: {run_dir}: finished in an earlier run of this sweep; "
+                         "skipped")
+                summary = read_summary(run_dir)
+                write_status(run_dir, status="finished", objective=objective(summary),
+                             overrides=overrides)
+                return objective(summary)
+            summary = job(action)
+    except ConfigError as e:  # the dir holds another run, or is in use: nothing is touched
+        print(f"ppo-train: error: {e}", file=sys.stderr)
+        write_status(run_dir, status="refused", error=str(e), overrides=overrides)
+        return math.nan
     except SystemExit as e:  # a one-line error already printed; exit code 2 or 1
         error = getattr(e, "message", None) or f"exit code {e.code}"
         write_status(run_dir, status="failed", error=error, overrides=overrides)
@@ -95,13 +181,13 @@ class SweepEnd(Callback):
     def on_multirun_end(self, config: Any, **kwargs: Any) -> None:
         sweep_dir = Path(str(config.hydra.sweep.dir))
         statuses = [(p.parent, read_status(p.parent))
-                    for p in sorted(sweep_dir.glob(f"*/{STATUS}"))]
-        failed = [(d, s) for d, s in statuses if s and s["status"] == "failed"]
+                    for p in sorted(sweep_dir.rglob(STATUS))]
+        failed = [(d, s) for d, s in statuses if s and s["status"] in ("failed", "refused")]
         done = len(statuses) - len(failed)
         print(f"ppo-train: sweep {sweep_dir}: {done} jobs finished, {len(failed)} failed"
               + (f"; ppo-summary {sweep_dir} shows them" if failed else ""))
         for d, s in failed:
-            print(f"ppo-train: failed job {d.name}: {s['error']}",
+            print(f"ppo-train: failed job {d.relative_to(sweep_dir)}: {s['error']}",
                   file=sys.stderr)
         if failed:
             raise SystemExit(1)

@@ -132,7 +132,13 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
     start_iteration, global_step = 0, 0
 
     if init is not None and resume_from is None:
-        progress.init_from = init(learners)
+        try:
+            progress.init_from = init(learners)
+        except BaseException:
+            envs.close()
+            for env in eval_envs:
+                env.close()
+            raise
     if resume_from is not None:
         for learner in learners:
             learner.load_state_dict(resume_from["groups"][learner.group.name])
@@ -259,7 +265,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
                              if p.is_file()), None)
                 raise RunError(f"{tag('losses', bad[0], name)} is {stats[bad[0]]} at iteration "
                                f"{iteration} (env step {global_step}); the update stopped there",
-                               kept)
+                               kept, resumable=False)
             for k in ("policy_loss", "value_loss", "entropy", "approx_kl", "clipfrac",
                       "explained_variance"):
                 writer.add_scalar(tag("losses", k, name), stats[k], global_step)

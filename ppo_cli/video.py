@@ -55,22 +55,25 @@ def has_ffmpeg() -> bool:
     return True
 
 
-def write(frames: list[np.ndarray], stem: Path, fps: int) -> Path:
-    """``stem.mp4`` (``stem.gif`` where no ffmpeg is present); returns the path written."""
+def suffix() -> str:
+    """``.mp4`` where imageio-ffmpeg's ffmpeg is present, else ``.gif``."""
+    return ".mp4" if has_ffmpeg() else ".gif"
+
+
+def write(frames: list[np.ndarray], path: Path, fps: int) -> Path:
+    """Write ``path`` (MP4 or GIF, by its suffix)."""
     try:
         import imageio.v3 as iio
     except ImportError:
         raise ConfigError("video=true: needs imageio; install the extra: "
                           "pip install 'ppo_cli[video]'") from None
-    stem.parent.mkdir(parents=True, exist_ok=True)
-    if has_ffmpeg():
-        path = stem.with_suffix(".mp4")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix == ".mp4":
         # even sizes for H.264; macro_block_size=1 keeps the frames' own size where they are
         h, w = frames[0].shape[:2]
         frames = [f[: h - h % 2, : w - w % 2] for f in frames]
         iio.imwrite(path, np.stack(frames), fps=fps, codec="libx264", macro_block_size=1,
                     plugin="FFMPEG")
     else:
-        path = stem.with_suffix(".gif")
-        iio.imwrite(path, np.stack(frames), duration=1000 / fps, loop=0)
+        iio.imwrite(path, np.stack(frames), duration=1000 / fps, loop=0, extension=".gif")
     return path

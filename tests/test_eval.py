@@ -64,11 +64,29 @@ def test_eval_matches_the_runs_final_evaluation_and_writes_json_and_video(
 def test_a_second_evaluation_never_overwrites_the_first(cartpole_run: Path) -> None:
     from ppo_cli.eval_cli import run
 
-    args = EvalArgs(run_dir=str(cartpole_run), checkpoint="best", episodes=2)
-    first, second = run(args), run(args)
-    assert first["json"] != second["json"]
-    assert Path(first["json"]).is_file() and Path(second["json"]).is_file()
+    args = EvalArgs(run_dir=str(cartpole_run), checkpoint="best", episodes=2, video=True,
+                    video_episodes=1)
+    first, second = run(args), run(args)  # within the same second: the same time stamp
+    for key in ("json", "video"):
+        assert first[key] != second[key]
+        assert Path(first[key]).is_file() and Path(second[key]).is_file()
     assert json.loads(Path(first["json"]).read_text())["checkpoint"].endswith("best.pt")
+
+
+def test_random_policy_on_a_runs_env(cartpole_run: Path) -> None:
+    from ppo_cli.eval_cli import run
+
+    report = run(EvalArgs(run_dir=str(cartpole_run), policy="random", episodes=5))
+    assert report["policy"] == "random" and report["checkpoint"] is None
+    assert report["result"] == report["random_policy"]
+
+
+def test_a_preset_replaces_the_runs_env(spread_run: Path) -> None:
+    """env=simple on a Simple Spread run: the preset's env, not Simple Spread's kwargs merged
+    into it (N=3 would not build simple); its spaces then differ from the trained ones."""
+    p = run_tool("ppo-eval", [str(spread_run), "env=simple"], spread_run)
+    assert p.returncode == 2
+    assert "agents ['agent_0'] differ from the trained agents" in p.stderr
 
 
 def test_random_policy_on_an_mpe_preset_with_video(tmp_path: Path) -> None:
@@ -89,8 +107,8 @@ def test_gif_where_no_ffmpeg(tmp_path: Path, monkeypatch) -> None:
     monkeypatch.setattr(video, "has_ffmpeg", lambda: False)
     rng = np.random.default_rng(0)
     frames = [rng.integers(0, 255, (32, 48, 3), dtype=np.uint8) for _ in range(4)]
-    path = video.write(frames, tmp_path / "clip", fps=10)
-    assert path.suffix == ".gif"
+    assert video.suffix() == ".gif"
+    path = video.write(frames, tmp_path / f"clip{video.suffix()}", fps=10)
     back = frames_of(path)
     assert back.shape[0] == 4 and back.shape[1:3] == (32, 48)
 
@@ -148,6 +166,7 @@ def test_bad_input_one_line(tmp_path: Path, cartpole_run: Path) -> None:
         ([str(cartpole_run), "episodes=abc"], "episodes='abc': expected an integer"),
         ([str(cartpole_run), "deterministic=maybe"], "expected true or false"),
         ([str(cartpole_run), "checkpoint=/nope.pt"], "checkpoint='/nope.pt': no such file"),
+        ([str(cartpole_run), "video=true", "video.fps=x"], "video.fps='x': expected an integer"),
         ([], "a run dir is required with policy=trained"),
     ]
     for args, needle in cases:

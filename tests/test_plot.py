@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ppo_cli.plot_cli import ema, iqm
+from ppo_cli.plot_cli import ema, final_of, iqm
 from tests.conftest import run_cli, run_tool
 
 TINY = ["total_timesteps=2048", "env.num_envs=4", "algo.num_steps=64", "eval.every=2",
@@ -92,3 +92,13 @@ def test_ema_matches_tensorboard_smoothing() -> None:
 
 def test_iqm_is_the_mean_of_the_middle_half() -> None:
     assert iqm(np.array([0.0, 1.0, 2.0, 3.0, 100.0, -100.0, 4.0, 5.0])) == pytest.approx(2.5)
+
+
+def test_the_table_reads_the_final_figure_the_tag_plots() -> None:
+    final = {"return_mean": -60.0, "episode_return_mean": {"mean": -20.0, "std": 1.0},
+             "groups": {"adversary": {"return_sum": 5.0, "return_mean": 2.5}}}
+    assert final_of(final, "eval/episode_return_sum") == -60.0
+    assert final_of(final, "eval/episode_return_mean") == -20.0
+    assert final_of(final, "eval/adversary/episode_return_mean") == 2.5
+    assert final_of(final, "eval/nobody/episode_return_sum") is None
+    assert final_of(final, "losses/entropy") is None

@@ -131,6 +131,7 @@ def test_nan_loss_in_the_cli_is_one_line(tmp_path: Path) -> None:
     (line,) = p.stderr.strip().splitlines()
     assert line.startswith("ppo-train: error: losses/policy_loss is nan at iteration 1 "
                            "(env step 256)")
+    assert "resume=" not in line  # a resume would meet the same NaN
 
 
 def test_a_missing_plugin_names_its_extra(monkeypatch) -> None:
@@ -214,3 +215,41 @@ def test_sweep_presets_compose(tmp_path: Path) -> None:
     slurm = yaml.safe_load((config_dir() / "hydra" / "launcher" / "slurm.yaml").read_text())
     assert {"partition", "timeout_min", "cpus_per_task", "gpus_per_node", "mem_gb",
             "array_parallelism"} <= set(slurm)
+
+
+def test_a_rerun_with_another_config_is_refused_and_touches_nothing(tmp_path: Path) -> None:
+    """The same job dir for another config (as an experiment's fixed s<seed> dirs give)."""
+    sweep = tmp_path / "sw"
+    fixed = [f"hydra.sweep.dir={sweep}", "hydra.sweep.subdir=s1"]
+    assert run_cli(["-m", "seed=1", *TINY, *fixed], tmp_path).returncode == 0
+    job = sweep / "s1"
+    files = [p for p in job.rglob("*") if ".hydra" not in p.parts and p.name != "status.json"]
+    before = {p: p.stat().st_mtime_ns for p in files}
+    p = run_cli(["-m", "seed=1", *[a for a in TINY if not a.startswith("total_")],
+                 "total_timesteps=768", *fixed], tmp_path)
+    assert p.returncode == 1
+    assert "holds a run of another config (total_timesteps=512 there, 768 here); give this " \
+           "sweep another hydra.sweep.dir" in p.stderr
+    assert {p: p.stat().st_mtime_ns for p in files} == before
+    assert json.loads((job / "summary.json").read_text())["total_timesteps"] == 512
+    assert json.loads((job / "status.json").read_text())["status"] == "refused"
+    # the sweep's own command again: skipped, and its status is the run's again
+    p = run_cli(["-m", "seed=1", *TINY, *fixed], tmp_path)
+    assert p.returncode == 0 and "skipped" in p.stdout
+    assert json.loads((job / "status.json").read_text())["status"] == "finished"
+
+
+def test_a_job_dir_in_use_is_refused_and_a_stale_lock_taken_over(tmp_path: Path) -> None:
+    import socket
+
+    from ppo_cli.sweeps import JobLock
+
+    (tmp_path / ".ppo_job.lock").write_text(f"{socket.gethostname()} {os.getpid()}")
+    with pytest.raises(ConfigError, match=f"in use by process {os.getpid()}"):
+        JobLock(tmp_path).__enter__()
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    (tmp_path / ".ppo_job.lock").write_text(f"{socket.gethostname()} {dead.pid}")
+    with JobLock(tmp_path):
+        assert (tmp_path / ".ppo_job.lock").read_text().endswith(f" {os.getpid()}")
+    assert not (tmp_path / ".ppo_job.lock").exists()
