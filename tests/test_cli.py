@@ -58,7 +58,7 @@ EVAL_KEYS = {"episodes", "return_mean", "return_std", "episode_return_sum",
 SUMMARY_KEYS = {"env", "env_preset", "algo", "seed", "agents", "parameter_sharing", "groups",
                 "total_timesteps", "wall_time_s", "sps", "eval_time_s", "final_eval",
                 "random_policy", "best_eval", "target_return", "reached", "reached_time_s",
-                "evals", "checkpoints"}
+                "evals", "init_from", "checkpoints"}
 
 
 def test_run_writes_events_checkpoints_and_summary(tmp_path: Path) -> None:
@@ -69,6 +69,7 @@ def test_run_writes_events_checkpoints_and_summary(tmp_path: Path) -> None:
     summary = read_summary(run)
     assert json.loads((run / "summary.json").read_text()) == summary
     assert SUMMARY_KEYS <= set(summary) <= SUMMARY_KEYS | {"num_iterations"}
+    assert summary["init_from"] is None  # no transfer
     assert summary["env"] == "CartPole-v1" and summary["env_preset"] == "cartpole"
     assert summary["algo"] == "ppo" and summary["seed"] == 1
     assert summary["agents"] == ["agent_0"] and summary["parameter_sharing"] == "group"
