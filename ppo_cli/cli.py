@@ -73,6 +73,11 @@ def _check_presets(overrides: list[str]) -> None:
             continue
         known = presets(group)
         for choice in value.split(","):
+            if choice == "null" and group in ("env", "algo", "model"):
+                raise ConfigError(f"{group}=null: a preset is required (available: "
+                                  f"{', '.join(known)})")
+            if choice == "null":
+                raise ConfigError(f"{group}=null: none is the default; leave {group} out")
             if choice not in known and choice != "null":
                 raise ConfigError(
                     f"{group}={choice!r}: unknown preset (available: {', '.join(known)})")
@@ -124,7 +129,7 @@ def _compose(overrides: list[str]) -> Any:
     try:
         with initialize_config_dir(str(config_dir()), version_base=None):
             return compose("config", overrides=overrides)
-    except (HydraException, OmegaConfBaseException) as e:
+    except (HydraException, OmegaConfBaseException, ValueError) as e:
         lines = [line.strip() for line in str(e).splitlines() if line.strip()]
         raise ConfigError(": ".join(lines[:2])) from None
 

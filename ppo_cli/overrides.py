@@ -202,6 +202,9 @@ def check_overrides(overrides: list[str]) -> list[str]:
                 or key in GROUPS):
             out.append(text)
             continue
+        if key in OPEN and o.type != OverrideType.DEL and not isinstance(o.value(), dict):
+            raise ConfigError(f"{key}={text.split('=', 1)[-1]}: expected a mapping; set "
+                              f"its entries, such as {key}.<name>=<value>")
         if any(key == p or key.startswith(p + ".") for p in OPEN):
             out.append(text)
             continue

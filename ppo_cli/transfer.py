@@ -36,6 +36,8 @@ from ppo_cli.learner import GroupLearner
 
 
 def source_checkpoint(init_from: str, which: str) -> Path:
+    if not init_from.strip():
+        raise ConfigError("init_from='': give a run dir or a checkpoint file")
     path = Path(init_from).expanduser()
     if path.is_file():
         return path
