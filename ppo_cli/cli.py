@@ -259,11 +259,13 @@ def run(cfg: Any) -> float:
     from hydra.core.hydra_config import HydraConfig
     from hydra.types import RunMode
 
+    from ppo_cli.sweeps import objective
+    from ppo_cli.sweeps import run_job as sweep_job
+
     hc = HydraConfig.get()
     run_dir = Path(hc.runtime.output_dir)
     if hc.mode != RunMode.MULTIRUN:
-        return objective_of(run_job(cfg, run_dir, "start"))
-    from ppo_cli.sweeps import run_job as sweep_job
+        return objective(run_job(cfg, run_dir, "start"))
 
     def config() -> dict[str, Any]:
         from ppo_cli.config import from_omegaconf
@@ -272,12 +274,6 @@ def run(cfg: Any) -> float:
 
     return sweep_job(run_dir, list(hc.overrides.task), config,
                      lambda action: run_job(cfg, run_dir, action))
-
-
-def objective_of(summary: dict[str, Any]) -> float:
-    from ppo_cli.sweeps import objective
-
-    return objective(summary)
 
 
 def run_job(cfg: Any, run_dir: Path, action: str) -> dict[str, Any]:
