@@ -200,22 +200,19 @@ def run(args: EvalArgs) -> dict[str, Any]:
                 Path("outputs") / "eval" / f"{stamp}_{cfg.env.name}_random").resolve()
     env_cfg = cfg.env
 
-    probe = make_env(env_cfg)
-    agents, spaces = list(probe.agents), [probe.action_spaces[a] for a in probe.agents]
-    groups = make_groups(probe.agents, probe.observation_spaces, probe.action_spaces,
-                         cfg.algo.parameter_sharing, cfg.algo.groups)
-    probe.close()
-    use_agents = data is not None and args.policy == "trained"
-    trained = runs.load_agents(data, env_cfg) if use_agents and data is not None else None
-    if trained is None:
-        ckpt_path = None  # policy=random on a run's env
-    policy = (trained.policy(args.deterministic) if trained is not None
-              else random_policy(spaces, args.seed))
-    if trained is not None:
-        groups = trained.groups
-
     envs = [make_env(env_cfg) for _ in range(min(10, args.episodes))]
     try:
+        first = envs[0]
+        agents, spaces = list(first.agents), [first.action_spaces[a] for a in first.agents]
+        trained = (runs.load_agents(data, env_cfg)
+                   if data is not None and args.policy == "trained" else None)
+        if trained is None:
+            ckpt_path = None  # policy=random on a run's env
+            groups = make_groups(first.agents, first.observation_spaces, first.action_spaces,
+                                 cfg.algo.parameter_sharing, cfg.algo.groups)
+            policy = random_policy(spaces, args.seed)
+        else:
+            groups, policy = trained.groups, trained.policy(args.deterministic)
         result = evaluate(policy, envs, args.episodes, args.seed)
         baseline = evaluate(random_policy(spaces, args.seed), envs, args.episodes, args.seed)
     finally:
