@@ -69,7 +69,6 @@ class GroupLearner:
                              dtype=torch.float32 if continuous else torch.long)
         self.logprobs = zeros(T, E, A)
         self.values = zeros(T, E, A)  # in return units (denormalized)
-        self.raw_values = zeros(T, E, A)  # the critic's own outputs
         self.final_values = zeros(T, E, A)  # bootstrap values of truncated agents
         self.masks = (zeros(T, E, A, self.n_actions, dtype=torch.bool)
                       if has_action_mask and discrete else None)
@@ -111,11 +110,10 @@ class GroupLearner:
                                           device=self.device)
         self.next_mask = self.legal(mask)
 
-    def values_of(self, obs: torch.Tensor, state: torch.Tensor
-                  ) -> tuple[torch.Tensor, torch.Tensor]:
-        """(value in return units, the critic's raw output)."""
+    def values_of(self, obs: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """Values in return units (the critic's outputs, denormalized under value_norm)."""
         v = self.agent.value(self.agent.critic_input(obs, state))
-        return (self.value_norm.denormalize(v) if self.value_norm is not None else v), v
+        return self.value_norm.denormalize(v) if self.value_norm is not None else v
 
     # -- rollout --------------------------------------------------------------------------------
 
@@ -129,13 +127,13 @@ class GroupLearner:
         action = dist.sample()
         self.actions[t] = action
         self.logprobs[t] = dist.log_prob(action)
-        self.values[t], self.raw_values[t] = self.values_of(self.next_obs, self.next_state)
+        self.values[t] = self.values_of(self.next_obs, self.next_state)
         return action.cpu().numpy()
 
     @torch.no_grad()
     def bootstrap(self, t: int, final_obs: np.ndarray, final_state: np.ndarray) -> None:
         """Values of the observation that truncated step ``t``'s trajectories."""
-        self.final_values[t] = self.values_of(*self.inputs(final_obs, final_state, None))[0]
+        self.final_values[t] = self.values_of(*self.inputs(final_obs, final_state, None))
 
     # -- update ---------------------------------------------------------------------------------
 
@@ -153,7 +151,7 @@ class GroupLearner:
             term = torch.as_tensor(terminated[:, :, self.rows], device=dev)
             trunc = torch.as_tensor(truncated[:, :, self.rows], device=dev)
             episode_end = term | trunc | torch.as_tensor(done, device=dev)[..., None]
-            last_values = self.values_of(self.next_obs, self.next_state)[0]
+            last_values = self.values_of(self.next_obs, self.next_state)
             next_values = torch.cat([self.values[1:], last_values[None]])
             next_values = torch.where(trunc, self.final_values, next_values)
             advantages, returns = compute_gae(rew, self.values, next_values, term,
@@ -163,11 +161,12 @@ class GroupLearner:
             flat_values = self.values.reshape(-1)
             ev = explained_variance(flat_values, flat_returns, mask)
             if self.value_norm is not None:
-                # the critic learns normalized targets; value clipping is centred on its own
-                # old outputs, as in the official MAPPO code
+                # the critic learns normalized targets; the old values that value clipping is
+                # centred on are normalized with the same (updated) statistics as the targets,
+                # so that the clip window is around the old prediction in the targets' units
                 self.value_norm.update(flat_returns[mask > 0])
                 flat_returns = self.value_norm.normalize(flat_returns)
-                flat_values = self.raw_values.reshape(-1)
+                flat_values = self.value_norm.normalize(flat_values)
             n = mask.shape[0]
             batch = Batch(
                 actor_in=self.agent.actor_input(self.obs).reshape(n, -1),

@@ -74,7 +74,6 @@ def _fill_absent_rows_with_garbage(learner: GroupLearner, rewards: np.ndarray) -
     learner.actions[absent] = torch.randint(0, 3, learner.actions[absent].shape, generator=g)
     learner.logprobs[absent] = junk(learner.logprobs[absent])
     learner.values[absent] = junk(learner.values[absent])
-    learner.raw_values[absent] = junk(learner.raw_values[absent])
     rewards[absent.numpy()] = 1e3
 
 

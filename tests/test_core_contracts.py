@@ -81,7 +81,9 @@ def test_values_and_gae_are_in_return_units_under_value_normalization(monkeypatc
                                   "var": torch.tensor(9.0, dtype=torch.float64),
                                   "count": 1e6})
     rollout(g)
-    torch.testing.assert_close(g.values, 10.0 + 3.0 * g.raw_values)
+    with torch.no_grad():
+        raw = g.agent.value(g.agent.critic_input(g.obs, g.state))
+    torch.testing.assert_close(g.values, 10.0 + 3.0 * raw)
     rng = np.random.default_rng(2)
     rewards = rng.normal(size=(T, E, A)).astype(np.float32)
     term = np.zeros((T, E, A), bool)
@@ -94,6 +96,27 @@ def test_values_and_gae_are_in_return_units_under_value_normalization(monkeypatc
                           torch.as_tensor(term), 0.9, 0.8)
     batch = captured_batch(g, monkeypatch, rewards, term, trunc, done)
     torch.testing.assert_close(batch.advantages, want.reshape(-1))
+
+
+def test_clipped_value_loss_sees_old_values_and_targets_in_the_same_normalization(
+        monkeypatch) -> None:
+    """Under value normalization the old values that value clipping is centred on are
+    normalized with the statistics the targets use (after this rollout's update), not the
+    ones the critic had when it made them: otherwise the clip window sits beside the target."""
+    g = learner(value_norm=True, clip_vloss=True, critic="global")
+    assert g.value_norm is not None
+    g.value_norm.load_state_dict({"mean": torch.tensor(0.0, dtype=torch.float64),
+                                  "var": torch.tensor(1.0, dtype=torch.float64),
+                                  "count": 10.0})
+    rollout(g)
+    stored = g.values.clone()  # in return units
+    rng = np.random.default_rng(3)
+    rewards = (rng.normal(size=(T, E, A)) * 5 + 20).astype(np.float32)  # moves the statistics
+    flags = (np.zeros((T, E, A), bool), np.zeros((T, E, A), bool), np.zeros((T, E), bool))
+    batch = captured_batch(g, monkeypatch, rewards, *flags)
+    mean, std = g.value_norm.mean.float(), g.value_norm.var.float().sqrt()
+    assert abs(float(mean)) > 1.0  # the update did move the statistics
+    torch.testing.assert_close(batch.values * std + mean, stored.reshape(-1))
 
 
 def test_gae_stops_at_an_episode_end_that_no_agent_flag_marks(monkeypatch) -> None:
