@@ -323,18 +323,30 @@ def run_job(cfg: Any, run_dir: Path, action: str) -> dict[str, Any]:
         what = first if isinstance(e, RunError) else f"{type(e).__name__}: {first}"
         log.error(f"ppo-train: error: {what}; traceback in {logfile}{where}", exc_info=e)
         raise JobFailed(EXIT_FAILED, what) from None
-    final, rand = summary["final_eval"], summary["random_policy"]
-    log.info(
-        f"final evaluation over {final['episodes']} episodes: return "
-        f"{final['return_mean']:.2f} ± {final['return_std']:.2f} (random policy "
-        f"{rand['return_mean']:.2f} ± {rand['return_std']:.2f}); run dir: {run_dir}"
-    )
+    log.info(final_line(summary, run_dir))
     if len(summary["groups"]) > 1:
         for name, g in summary["groups"].items():
             log.info(f"  group {name} ({', '.join(g['agents'])}): return {g['return_sum']:.2f} "
                      f"summed over its agents; {g['vs_random_return_sum']:.2f} with the others "
                      f"acting at random (random policy {g['random_return_sum']:.2f})")
     return summary
+
+
+def final_line(summary: dict[str, Any], run_dir: Path) -> str:
+    """The run's last line: the last policy (headline mode first, then the other), the best
+    policy and the random policy, over the final evaluation's episodes."""
+    final, rand, best = summary["final_eval"], summary["random_policy"], summary["best_final_eval"]
+    other = "sampled" if final["mode"] == "greedy" else "greedy"
+    alt = summary[f"final_eval_{other}"]
+
+    def fig(e: dict[str, Any]) -> str:
+        return f"{e['return_mean']:.2f} ± {e['return_std']:.2f}"
+
+    best_part = (f"; best policy (env step {best['step']}) {fig(best)} ({best['mode']})"
+                 if best else "")
+    return (f"final evaluation over {final['episodes']} episodes: return {fig(final)} "
+            f"({final['mode']}; {fig(alt)} {other}){best_part}; random policy {fig(rand)}; "
+            f"run dir: {run_dir}")
 
 
 def _overridden() -> list[str]:

@@ -128,7 +128,12 @@ class EvalConfig:
     episodes: int = 10
     # episodes of the final evaluation (and of the random-policy baseline)
     final_episodes: int = 100
-    # greedy actions (argmax / mean) instead of sampling
+    # episodes that score a best-policy candidate: a periodic evaluation whose return beats the
+    # best score so far is extended to this many episodes (the same seeds as the final
+    # evaluation's first ones), and best.pt is kept only if that longer score beats the best
+    best_episodes: int = 50
+    # the headline evaluation: greedy actions (argmax / mean) instead of sampling; the final
+    # evaluation of the last policy is also run the other way (summary.json keeps both)
     deterministic: bool = True
     # env copies stepped side by side during evaluation
     num_envs: int = 10
@@ -229,6 +234,7 @@ POSITIVE: tuple[str, ...] = (
     "algo.clip_reward",
     "eval.episodes",
     "eval.final_episodes",
+    "eval.best_episodes",
     "eval.num_envs",
     "total_timesteps",
     "torch_threads",

@@ -37,6 +37,11 @@ class EvalResult:
         """The headline figure: mean over episodes of the return summed over agents."""
         return float(np.mean(self.return_sum))
 
+    def __add__(self, other: EvalResult) -> EvalResult:
+        """This evaluation's episodes followed by ``other``'s."""
+        return EvalResult(self.return_sum + other.return_sum, self.return_mean + other.return_mean,
+                          self.length + other.length, self.agent_returns + other.agent_returns)
+
     def group_returns(self, group: Group) -> dict[str, float]:
         return group_returns(np.asarray(self.agent_returns), group)
 

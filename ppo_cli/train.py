@@ -25,7 +25,7 @@ from ppo_cli.config import TrainConfig
 from ppo_cli.envs import make_env, make_vector_env
 from ppo_cli.errors import ConfigError, EnvError, RemoteError, RunError
 from ppo_cli.evaluate import EvalResult, Policy, evaluate, group_returns, random_policy
-from ppo_cli.groups import make_groups
+from ppo_cli.groups import Group, make_groups
 from ppo_cli.learner import GroupLearner, joint_actions, learners_policy
 from ppo_cli.normalization import RewardScaler
 
@@ -94,6 +94,18 @@ def _best_on_disk(path: Path, best: dict[str, Any] | None) -> dict[str, Any] | N
     return best
 
 
+def eval_record(result: EvalResult, step: int, groups: Sequence[Group]) -> dict[str, Any]:
+    """A periodic evaluation's (or the best policy's) entry in ``Progress``; per-group returns
+    where there are several groups."""
+    record: dict[str, Any] = {"step": step, "return_mean": result.mean,
+                              "return_std": float(np.std(result.return_sum)),
+                              "episode_return_mean": float(np.mean(result.return_mean)),
+                              "episodes": len(result.return_sum)}
+    if len(groups) > 1:
+        record["groups"] = {g.name: result.group_returns(g) for g in groups}
+    return record
+
+
 def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = None,
           on_start: Callable[[], None] | None = None,
           init: Callable[[Sequence[GroupLearner]], dict[str, Any]] | None = None
@@ -115,8 +127,9 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
     T, E = a.num_steps, cfg.env.num_envs
 
     envs = make_vector_env(cfg.env)
+    ev = cfg.eval
     eval_envs = [make_env(cfg.env) for _ in range(
-        min(cfg.eval.num_envs, max(cfg.eval.episodes, cfg.eval.final_episodes)))]
+        min(ev.num_envs, max(ev.episodes, ev.final_episodes, ev.best_episodes)))]
     A = envs.num_agents
     groups = make_groups(envs.agents, envs.observation_spaces, envs.action_spaces,
                          a.parameter_sharing, a.groups)
@@ -180,12 +193,14 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
         return EnvError(f"env.id={cfg.env.id!r}: {call} raised {what} (at env step {at_step})",
                         last if last.is_file() else None)
 
-    def run_eval(episodes: int, policy: Policy | None = None) -> EvalResult:
+    def run_eval(episodes: int, policy: Policy | None = None, first: int = 0,
+                 deterministic: bool = ev.deterministic) -> EvalResult:
+        """Episodes ``first .. first + episodes - 1`` of the seeded evaluation episodes."""
         for learner in learners:
             learner.train(False)
-        pol = policy or learners_policy(learners, A, cfg.eval.deterministic)
+        pol = policy or learners_policy(learners, A, deterministic)
         try:
-            result = evaluate(pol, eval_envs, episodes, cfg.eval.seed)
+            result = evaluate(pol, eval_envs, episodes, ev.seed + first)
         except Exception as e:
             raise env_failed(e, "an evaluation env", global_step) from e
         for learner in learners:
@@ -288,20 +303,16 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
                     for k, v in group_returns(per_agent, g).items():
                         writer.add_scalar(f"charts/{g.name}/episode_{k}", v, global_step)
 
-        if cfg.eval.every and iteration % cfg.eval.every == 0:
+        if ev.every and iteration % ev.every == 0:
             eval_start = time.time()
-            result = run_eval(cfg.eval.episodes)
-            progress.eval_time_s += time.time() - eval_start
-            record: dict[str, Any] = {"step": global_step, "return_mean": result.mean,
-                      "return_std": float(np.std(result.return_sum)),
-                      "episode_return_mean": float(np.mean(result.return_mean))}
+            result = run_eval(ev.episodes)
+            record = eval_record(result, global_step, groups)
             progress.evals.append(record)
             writer.add_scalar("eval/episode_return_sum", result.mean, global_step)
             writer.add_scalar("eval/episode_return_mean", record["episode_return_mean"],
                               global_step)
             writer.add_scalar("eval/episode_length", float(np.mean(result.length)), global_step)
             if len(learners) > 1:
-                record["groups"] = {g.name: result.group_returns(g) for g in groups}
                 for g in groups:
                     for k, v in record["groups"][g.name].items():
                         writer.add_scalar(f"eval/{g.name}/episode_{k}", v, global_step)
@@ -310,10 +321,15 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
                 progress.reached = global_step
                 progress.reached_time_s = wall_before + time.time() - loop_start
             if progress.best is None or result.mean > progress.best["return_mean"]:
-                progress.best = record
-                progress.wall_time_s = wall_before + time.time() - loop_start
-                checkpoint.save(ckpt_dir / "best.pt", payload(iteration))
-            bar.set_postfix(sps=f"{sps:.0f}", eval=f"{result.mean:.1f}")
+                # a candidate: scored on eval.best_episodes episodes before it replaces the best
+                if ev.best_episodes > ev.episodes:
+                    result = result + run_eval(ev.best_episodes - ev.episodes, first=ev.episodes)
+                if progress.best is None or result.mean > progress.best["return_mean"]:
+                    progress.best = eval_record(result, global_step, groups)
+                    progress.wall_time_s = wall_before + time.time() - loop_start
+                    checkpoint.save(ckpt_dir / "best.pt", payload(iteration))
+            progress.eval_time_s += time.time() - eval_start
+            bar.set_postfix(sps=f"{sps:.0f}", eval=f"{record['return_mean']:.1f}")
         else:
             bar.set_postfix(sps=f"{sps:.0f}", eval=(f"{progress.evals[-1]['return_mean']:.1f}"
                                                      if progress.evals else "-"))
@@ -331,15 +347,31 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
     progress.wall_time_s = wall_before + train_time
     checkpoint.save(ckpt_dir / "last.pt", payload(num_iterations))
 
-    final = run_eval(cfg.eval.final_episodes)
-    writer.add_scalar("eval/final_episode_return_sum", final.mean, global_step)
-    final_summary = final.summary(groups)
+    # the last policy, both greedy and sampled (the headline is the mode eval.deterministic
+    # names; the other is run second)
+    mode = "greedy" if ev.deterministic else "sampled"
+    finals: dict[str, dict[str, Any]] = {}
+    for m in sorted(("greedy", "sampled"), key=lambda m: m != mode):
+        result = run_eval(ev.final_episodes, deterministic=m == "greedy")
+        finals[m] = {**result.summary(groups), "mode": m}
+        writer.add_scalar(f"eval/final_{m}_episode_return_sum", result.mean, global_step)
+    final_summary = finals[mode]
+    writer.add_scalar("eval/final_episode_return_sum", final_summary["return_mean"], global_step)
     vs_random: dict[str, dict[str, float]] = {}
     if len(learners) > 1:  # each group's own policy, the other agents acting at random
         for g, learner in zip(groups, learners, strict=True):
             others = random_policy(agent_spaces, cfg.seed)  # the same stream for each group
             mixed = learners_policy([learner], A, cfg.eval.deterministic, others)
             vs_random[g.name] = run_eval(cfg.eval.final_episodes, mixed).group_returns(g)
+    # the best policy, again over the final evaluation's episodes (headline mode)
+    best_final: dict[str, Any] | None = None
+    if progress.best is not None and (ckpt_dir / "best.pt").is_file():
+        saved = checkpoint.load(ckpt_dir / "best.pt")["groups"]
+        for learner in learners:
+            learner.load_state_dict(saved[learner.group.name])
+        best = run_eval(ev.final_episodes)
+        best_final = {**best.summary(groups), "mode": mode, "step": progress.best["step"]}
+        writer.add_scalar("eval/best_final_episode_return_sum", best.mean, global_step)
     writer.close()
     envs.close()
     for env in eval_envs:
@@ -368,7 +400,14 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
         "sps": (global_step - steps_before)
         / max(train_time - (progress.eval_time_s - eval_before), 1e-9),
         "eval_time_s": progress.eval_time_s,
+        # the last policy over eval.final_episodes: the headline (eval.deterministic's mode),
+        # and greedy and sampled
         "final_eval": final_summary,
+        "final_eval_greedy": finals["greedy"],
+        "final_eval_sampled": finals["sampled"],
+        # best.pt's policy (the best periodic evaluation, scored on eval.best_episodes) over
+        # the final evaluation's episodes, headline mode; null without periodic evaluations
+        "best_final_eval": best_final,
         "random_policy": progress.random_policy,
         "best_eval": progress.best,
         "target_return": cfg.eval.target_return,

@@ -54,16 +54,19 @@ def checkpoint_policy(ckpt: dict) -> Policy:
 
 EVAL_KEYS = {"episodes", "return_mean", "return_std", "episode_return_sum",
              "episode_return_mean", "episode_length_mean", "groups"}
+RECORD_KEYS = {"step", "return_mean", "return_std", "episode_return_mean", "episodes"}
 # every key README.md's "Run outputs" lists for summary.json (num_iterations is extra)
 SUMMARY_KEYS = {"env", "env_preset", "algo", "seed", "agents", "parameter_sharing", "groups",
                 "total_timesteps", "wall_time_s", "sps", "eval_time_s", "final_eval",
+                "final_eval_greedy", "final_eval_sampled", "best_final_eval",
                 "random_policy", "best_eval", "target_return", "reached", "reached_time_s",
                 "evals", "init_from", "checkpoints"}
 
 
 def test_run_writes_events_checkpoints_and_summary(tmp_path: Path) -> None:
     run = tmp_path / "run"
-    out = run_cli([*with_args(TINY, "eval.every=1"), f"hydra.run.dir={run}"], cwd=tmp_path)
+    out = run_cli([*with_args(TINY, "eval.every=1", "eval.best_episodes=4"),
+                   f"hydra.run.dir={run}"], cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     assert "final evaluation over 3 episodes" in out.stdout
     summary = read_summary(run)
@@ -77,8 +80,10 @@ def test_run_writes_events_checkpoints_and_summary(tmp_path: Path) -> None:
     assert summary["wall_time_s"] > summary["eval_time_s"] > 0.0 and summary["sps"] > 0.0
 
     final, rand = summary["final_eval"], summary["random_policy"]
-    for part in (final, rand):
-        assert set(part) == EVAL_KEYS
+    assert final == summary["final_eval_greedy"]  # the headline: eval.deterministic=true
+    assert final["mode"] == "greedy" and summary["final_eval_sampled"]["mode"] == "sampled"
+    for part in (final, rand, summary["final_eval_sampled"]):
+        assert set(part) == EVAL_KEYS | ({"mode"} if part is not rand else set())
         assert part["episodes"] == 3
         assert part["episode_return_sum"] == {"mean": part["return_mean"],
                                               "std": part["return_std"]}
@@ -94,10 +99,11 @@ def test_run_writes_events_checkpoints_and_summary(tmp_path: Path) -> None:
 
     evals = summary["evals"]
     assert [e["step"] for e in evals] == [256, 512, 768, 1024]  # eval.every=1
-    assert all(set(e) == {"step", "return_mean", "return_std", "episode_return_mean"}
-               for e in evals)
+    assert all(set(e) == RECORD_KEYS and e["episodes"] == 2 for e in evals)
+    # the best policy is scored on eval.best_episodes episodes, at one of the evaluations
     best = summary["best_eval"]
-    assert best == max(evals, key=lambda e: e["return_mean"])  # the first of the best
+    assert set(best) == RECORD_KEYS and best["episodes"] == 4
+    assert best["step"] in [e["step"] for e in evals]
     # configs/tuned/ppo_cartpole.yaml sets the target; 475 is out of reach in 1024 steps
     assert summary["target_return"] == 475.0
     assert summary["reached"] is None and summary["reached_time_s"] is None
@@ -130,10 +136,18 @@ def test_run_writes_events_checkpoints_and_summary(tmp_path: Path) -> None:
     assert best_ckpt["global_step"] == best["step"]
     assert best_ckpt["iteration"] == best["step"] // 256
     assert best_ckpt["progress"]["best"] == best
-    assert best_ckpt["progress"]["evals"][-1] == best
+    assert best_ckpt["progress"]["evals"][-1]["step"] == best["step"]
     envs = [make_env(EnvConfig()) for _ in range(3)]  # CartPole-v1, as the run's eval envs
-    again = evaluate(checkpoint_policy(best_ckpt), envs, 2, 0)  # eval.episodes, eval.seed
+    again = evaluate(checkpoint_policy(best_ckpt), envs, 4, 0)  # eval.best_episodes, eval.seed
     assert again.mean == best["return_mean"]
+    # its evaluation's own figure is the first eval.episodes of those episodes
+    assert best_ckpt["progress"]["evals"][-1]["return_mean"] == np.mean(again.return_sum[:2])
+    # and at the end it is evaluated again over the final evaluation's episodes
+    best_final = summary["best_final_eval"]
+    assert best_final["step"] == best["step"] and best_final["mode"] == "greedy"
+    assert set(best_final) == EVAL_KEYS | {"mode", "step"} and best_final["episodes"] == 3
+    assert evaluate(checkpoint_policy(best_ckpt), envs, 3, 0).mean == best_final["return_mean"]
+    assert f"best policy (env step {best['step']}) {best_final['return_mean']:.2f}" in out.stdout
     # and last.pt's weights are those of the final evaluation
     assert evaluate(checkpoint_policy(last), envs, 3, 0).mean == final["return_mean"]
 
@@ -164,7 +178,7 @@ def test_multirun_sweep_writes_a_run_dir_per_job(tmp_path: Path) -> None:
         assert s["total_timesteps"] == 1024
         assert (d / "checkpoints" / "last.pt").is_file()
         # eval.every=0: no periodic evaluation, so no best.pt and no best_eval
-        assert s["best_eval"] is None and s["evals"] == []
+        assert s["best_eval"] is None and s["evals"] == [] and s["best_final_eval"] is None
         assert s["checkpoints"] == {"last": "checkpoints/last.pt", "best": None}
         assert not (d / "checkpoints" / "best.pt").exists()
         assert torch.load(d / "checkpoints" / "last.pt", weights_only=False)["config"][

@@ -186,3 +186,38 @@ def test_parse() -> None:
         parse(["run", "video.fps=0"])
     with pytest.raises(ConfigError, match="policy='best': must be trained or random"):
         parse(["run", "policy=best"])
+
+
+def test_best_policy_is_chosen_by_its_longer_score(tmp_path: Path, monkeypatch) -> None:
+    """A periodic evaluation that beats the best score is extended to eval.best_episodes
+    episodes, and replaces the best only if that longer score beats it: a lucky short
+    evaluation does not make best.pt. (evaluate is scripted: screens and extensions by seed.)"""
+    import ppo_cli.train as train_module
+    from ppo_cli.checkpoint import load
+    from ppo_cli.evaluate import EvalResult
+    from tests.conftest import tiny_cartpole
+
+    screens = iter([10.0, 8.0, 5.0, 9.0])  # the 2-episode periodic evaluations
+    extensions = iter([2.0, 0.0, 9.0])  # episodes 2-3 of the candidates (evaluations 1, 2, 4)
+    calls = []
+
+    def scripted(policy, envs, episodes, seed):
+        kind = {0: "screen", 2: "extension"}.get(seed, "other") if episodes == 2 else "other"
+        calls.append(kind)
+        value = {"screen": lambda: next(screens), "extension": lambda: next(extensions),
+                 "other": lambda: 0.0}[kind]()
+        return EvalResult([value] * episodes, [value] * episodes, [1] * episodes,
+                          [[value]] * episodes)
+
+    monkeypatch.setattr(train_module, "evaluate", scripted)
+    cfg = tiny_cartpole(**{"eval.every": 1, "eval.best_episodes": 4, "checkpoint.every": 0})
+    summary = train_module.train(cfg, tmp_path)
+    assert [c for c in calls if c != "other"] == [
+        "screen", "extension", "screen", "extension", "screen", "screen", "extension"]
+    steps = [e["step"] for e in summary["evals"]]
+    assert [e["return_mean"] for e in summary["evals"]] == [10.0, 8.0, 5.0, 9.0]
+    # evaluation 1 scores (10+10+2+2)/4 = 6; evaluation 2 (8+8+0+0)/4 = 4 stays out;
+    # evaluation 3 (5 < 6) is not a candidate; evaluation 4 scores 9
+    assert summary["best_eval"]["step"] == steps[3]
+    assert summary["best_eval"]["return_mean"] == 9.0 and summary["best_eval"]["episodes"] == 4
+    assert load(tmp_path / "checkpoints" / "best.pt")["global_step"] == steps[3]
