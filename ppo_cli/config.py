@@ -80,8 +80,16 @@ class AlgoConfig:
     ent_coef: float = 0.0
     # value loss coefficient
     vf_coef: float = 0.5
-    # global gradient-norm clipping
+    # gradient-norm clipping
     max_grad_norm: float = 0.5
+    # clip the actor's and the critic's gradients each to max_grad_norm on its own (as the
+    # official MAPPO code does) instead of one norm over both: with one norm, a large critic
+    # gradient (values in return units) shrinks the actor's step
+    separate_grad_clip: bool = False
+    # value loss: "mse" (0.5 (V - R)^2) or "huber" (quadratic within huber_delta of the
+    # target, linear beyond: the official MAPPO code's, delta 10)
+    value_loss: str = "mse"
+    huber_delta: float = 10.0
     # stop the epochs of an update once a minibatch's approx KL exceeds this; null = never
     target_kl: float | None = None
     # what the critic reads: "local" (each agent's observation: PPO, IPPO) or "global"
@@ -217,6 +225,7 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "algo.critic": ("local", "global"),
     "algo.reward": ("individual", "sum", "mean"),
     "algo.parameter_sharing": ("all", "group", "none"),
+    "algo.value_loss": ("mse", "huber"),
     "model.activation": ("tanh", "relu"),
     "device": ("auto", "cpu", "cuda"),
     "transfer.critic": ("copy", "fresh"),
@@ -230,6 +239,7 @@ POSITIVE: tuple[str, ...] = (
     "algo.update_epochs",
     "algo.adam_eps",
     "algo.max_grad_norm",
+    "algo.huber_delta",
     "algo.clip_obs",
     "algo.clip_reward",
     "eval.episodes",

@@ -154,6 +154,10 @@ class ActorCritic(nn.Module):
         )
         self.register_buffer("eye", torch.eye(num_agents), persistent=False)
 
+    def actor_parameters(self) -> list[nn.Parameter]:
+        """The actor's parameters (body and head); the critic's are ``self.critic``'s."""
+        return [*self.actor_body.parameters(), *self.head.parameters()]
+
     def _with_id(self, x: torch.Tensor) -> torch.Tensor:
         if not self.agent_id:
             return x

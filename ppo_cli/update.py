@@ -42,19 +42,31 @@ def policy_loss(
     return masked_mean(surrogate, mask), approx_kl, clipfrac
 
 
+def huber(error: torch.Tensor, delta: float) -> torch.Tensor:
+    """``0.5 e^2`` for ``|e| <= delta``, ``delta (|e| - delta / 2)`` beyond."""
+    a = error.abs()
+    return torch.where(a <= delta, 0.5 * error**2, delta * (a - 0.5 * delta))
+
+
 def value_loss(
     new_values: torch.Tensor,
     old_values: torch.Tensor,
     returns: torch.Tensor,
     clip_coef: float | None,
     mask: torch.Tensor,
+    huber_delta: float | None = None,
 ) -> torch.Tensor:
-    """``0.5 (V - R)^2``; with ``clip_coef``, the max with the loss of V clipped around old V."""
-    loss = (new_values - returns) ** 2
+    """``0.5 (V - R)^2`` (or its Huber form with ``huber_delta``); with ``clip_coef``, the max
+    with the loss of V clipped around old V."""
+
+    def loss_of(v: torch.Tensor) -> torch.Tensor:
+        return 0.5 * (v - returns) ** 2 if huber_delta is None else huber(v - returns, huber_delta)
+
+    loss = loss_of(new_values)
     if clip_coef is not None:
         clipped = old_values + (new_values - old_values).clamp(-clip_coef, clip_coef)
-        loss = torch.max(loss, (clipped - returns) ** 2)
-    return 0.5 * masked_mean(loss, mask)
+        loss = torch.max(loss, loss_of(clipped))
+    return masked_mean(loss, mask)
 
 
 def normalize(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -106,7 +118,10 @@ def ppo_update(
     vclip = clip_coef if algo.clip_vloss else None
     names = ("policy_loss", "value_loss", "entropy", "approx_kl", "clipfrac")
     stats: list[torch.Tensor] = []  # one row of the five per step; read back once at the end
-    params = list(agent.parameters())
+    delta = algo.huber_delta if algo.value_loss == "huber" else None
+    # one gradient norm over all parameters, or the actor's and the critic's each on its own
+    clip_groups = ([list(agent.actor_parameters()), list(agent.critic.parameters())]
+                   if algo.separate_grad_clip else [list(agent.parameters())])
     epochs = 0
     stop = False
     for _ in range(algo.update_epochs):
@@ -126,12 +141,13 @@ def ppo_update(
                 stop = True  # the policy moved far enough: skip this and later steps
                 break
             v_loss = value_loss(agent.value(batch.critic_in[idx]), batch.values[idx],
-                                batch.returns[idx], vclip, mask)
+                                batch.returns[idx], vclip, mask, delta)
             entropy = masked_mean(dist.entropy(), mask)
             loss = pg_loss - algo.ent_coef * entropy + algo.vf_coef * v_loss
             optimizer.zero_grad()
             loss.backward()
-            nn.utils.clip_grad_norm_(params, algo.max_grad_norm)
+            for part in clip_groups:
+                nn.utils.clip_grad_norm_(part, algo.max_grad_norm)
             optimizer.step()
             stats.append(torch.stack([pg_loss, v_loss, entropy, approx_kl, clipfrac]).detach())
         if stop:

@@ -20,7 +20,8 @@ from ppo_cli.update import Batch, explained_variance, ppo_update
 
 def reference_update(agent, opt, b: Batch, algo: AlgoConfig, clip: float, generator):
     """The PPO epochs written out: shuffled minibatches, normalized advantages, clipped
-    surrogate, clipped value loss, entropy bonus, one clip of the global gradient norm."""
+    surrogate, clipped value loss (squared, or torch's Huber loss), entropy bonus, one clip of
+    the global gradient norm (or one per network)."""
     n = b.mask.shape[0]
     size = n // algo.num_minibatches
     for _ in range(algo.update_epochs):
@@ -39,12 +40,24 @@ def reference_update(agent, opt, b: Batch, algo: AlgoConfig, clip: float, genera
             pg = torch.max(-adv * ratio, -adv * ratio.clamp(1 - clip, 1 + clip))
             v = agent.value(b.critic_in[i])
             v_clipped = b.values[i] + (v - b.values[i]).clamp(-clip, clip)
-            vl = 0.5 * torch.max((v - b.returns[i]) ** 2, (v_clipped - b.returns[i]) ** 2)
+            if algo.value_loss == "huber":
+                def hub(x):
+                    return torch.nn.functional.huber_loss(x, b.returns[i], reduction="none",
+                                                          delta=algo.huber_delta)
+                vl = torch.max(hub(v), hub(v_clipped))
+            else:
+                vl = 0.5 * torch.max((v - b.returns[i]) ** 2, (v_clipped - b.returns[i]) ** 2)
             ent = dist.entropy()
             loss = ((pg - algo.ent_coef * ent + algo.vf_coef * vl) * m).sum() / k
             opt.zero_grad()
             loss.backward()
-            torch.nn.utils.clip_grad_norm_(list(agent.parameters()), algo.max_grad_norm)
+            if algo.separate_grad_clip:
+                actor = [*agent.actor_body.parameters(), *agent.head.parameters()]
+                torch.nn.utils.clip_grad_norm_(actor, algo.max_grad_norm)
+                torch.nn.utils.clip_grad_norm_(list(agent.critic.parameters()),
+                                               algo.max_grad_norm)
+            else:
+                torch.nn.utils.clip_grad_norm_(list(agent.parameters()), algo.max_grad_norm)
             opt.step()
 
 
@@ -64,9 +77,11 @@ def _batch(n: int, seed: int) -> tuple[ActorCritic, Batch]:
     return agent, batch
 
 
-def test_update_equals_the_reference_epochs() -> None:
+@pytest.mark.parametrize("separate,loss", [(False, "mse"), (True, "mse"), (False, "huber")])
+def test_update_equals_the_reference_epochs(separate: bool, loss: str) -> None:
     algo = AlgoConfig(update_epochs=3, num_minibatches=4, clip_vloss=True, ent_coef=0.05,
-                      vf_coef=0.7, max_grad_norm=0.3, lr=3e-3)
+                      vf_coef=0.7, max_grad_norm=0.3, lr=3e-3, separate_grad_clip=separate,
+                      value_loss=loss, huber_delta=0.5)
     agent, batch = _batch(64, 0)
     ref = copy.deepcopy(agent)
     opt = torch.optim.Adam(agent.parameters(), lr=algo.lr, eps=1e-5)
@@ -80,6 +95,36 @@ def test_update_equals_the_reference_epochs() -> None:
     untouched, _ = _batch(64, 0)
     assert any(not torch.allclose(p, q) for p, q in zip(agent.parameters(),
                                                         untouched.parameters(), strict=True))
+
+
+def test_separate_clipping_keeps_the_actors_step_whatever_the_critics_gradient() -> None:
+    """One joint norm lets a large critic gradient shrink the actor's; clipped per network,
+    the actor's gradient is its own (here under the limit, so untouched)."""
+    agent, batch = _batch(64, 3)
+    batch.returns = batch.returns * 1000  # a critic gradient far above the limit
+    seen = {}
+
+    norms = {}
+    for separate in (False, True):
+        net = copy.deepcopy(agent)
+
+        class Probe(torch.optim.SGD):
+            def step(self, closure=None):  # type: ignore[override]
+                seen["actor"] = torch.cat([p.grad.reshape(-1) for p in net.actor_parameters()])
+                seen["critic"] = torch.cat([p.grad.reshape(-1)
+                                            for p in net.critic.parameters()])
+                return None
+
+        algo = AlgoConfig(update_epochs=1, num_minibatches=1, max_grad_norm=0.5,
+                          separate_grad_clip=separate)
+        ppo_update(net, Probe(net.parameters(), lr=0.0), batch, algo, 0.2,
+                   torch.Generator().manual_seed(0))
+        norms[separate] = (seen["actor"].norm().item(), seen["critic"].norm().item())
+    joint_actor, joint_critic = norms[False]
+    sep_actor, sep_critic = norms[True]
+    assert math.hypot(joint_actor, joint_critic) == pytest.approx(0.5, rel=1e-4)
+    assert sep_critic == pytest.approx(0.5, rel=1e-4)
+    assert 0.0 < sep_actor < 0.5 and sep_actor > 20 * joint_actor
 
 
 def test_update_lowers_the_value_loss_and_raises_the_entropy_bonus_term() -> None:
