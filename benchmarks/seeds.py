@@ -101,13 +101,15 @@ def table(name: str, overrides: list[str], summaries: list[dict[str, Any]],
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("name")
-    p.add_argument("overrides", nargs="*")
     p.add_argument("--seeds", default="0-9")
     p.add_argument("--out", type=Path, default=Path("outputs/seeds"))
     p.add_argument("--docs", type=Path, default=Path("docs/seeds"))
     p.add_argument("--target", type=float, default=None)
     p.add_argument("--reuse", action="store_true")
-    args = p.parse_args()
+    argv = sys.argv[1:]
+    cut = argv.index("--") if "--" in argv else len(argv)
+    args = p.parse_args(argv[:cut])
+    args.overrides = argv[cut + 1:]
     summaries = [run_seed(args.out / args.name / f"s{seed}", seed, args.overrides, args.reuse)
                  for seed in parse_seeds(args.seeds)]
     text = table(args.name, args.overrides, summaries, args.target)
