@@ -38,6 +38,8 @@ def test_presets_exist() -> None:
 
 def test_tuned_files_name_existing_presets() -> None:
     for name in presets("tuned"):
+        if name.startswith("_"):  # a shared base that tuned files chain, not a pair
+            continue
         algo, _, env = name.partition("_")
         assert algo in ALGOS and env in ENVS, name
 
@@ -55,13 +57,20 @@ def test_tuned_values_apply_to_their_pair_only() -> None:
     # a pair with no tuned file: the presets and the schema's defaults
     plain = compose_cfg(["env=cartpole", "algo=ippo"])
     assert (plain.env.vectorization, plain.env.num_envs) == ("sync", schema.env.num_envs)
-    assert plain.algo.lr == schema.algo.lr and plain.eval.target_return is None
+    assert plain.algo.lr == 7e-4 and plain.eval.target_return is None  # algo/mappo.yaml's
     assert plain.total_timesteps == schema.total_timesteps
-    # a tuned file that chains another (mappo_simple_tag -> mappo_simple_spread), then its own
+    # a tuned file that chains a shared base (mappo_simple_tag -> _mpe_150k), then its own
     tag = compose_cfg(["env=simple_tag", "algo=mappo"])
     assert (tag.algo.lr, tag.algo.num_steps, tag.algo.gamma, tag.algo.ent_coef) == (
         1e-3, 50, 0.95, 0.0)
     assert tag.model.activation == "relu"
+    # the base keeps the loss and clipping details these presets were measured with, whatever
+    # algo/mappo.yaml's own values are
+    for env in ("simple_tag", "simple_adversary", "simple_speaker_listener",
+                "simple_spread_continuous", "multiwalker"):
+        a = compose_cfg([f"env={env}", "algo=mappo"]).algo
+        assert (a.max_grad_norm, a.separate_grad_clip, a.value_loss, a.clip_vloss) == (
+            0.5, False, "mse", False), env
 
 
 def test_command_line_overrides_win_over_tuned_values() -> None:

@@ -88,3 +88,31 @@ def test_mappo_speaker_listener_groups_improve_over_random(tmp_path: Path) -> No
     assert listener["vs_random_return_sum"] > max(listener["random_return_sum"],
                                                   idle.mean / 2) + 10.0, groups
     assert speaker["vs_random_return_sum"] == pytest.approx(speaker["random_return_sum"])
+
+
+def test_mappo_without_a_tuned_preset_beats_random_greedy_and_sampled(tmp_path: Path) -> None:
+    """algo=mappo's own values (env=pettingzoo: no configs/tuned/ file applies) learn a small
+    PettingZoo env in 20k env steps, by greedy and by sampled evaluation; the run reports both,
+    and best.pt evaluated again over the final episodes."""
+    cfg = compose_cfg(["algo=mappo", "env=pettingzoo", "env.id=mpe2.simple_speaker_listener_v4",
+                       "env.kwargs.max_cycles=25", "total_timesteps=20000", "progress=false"])
+    assert cfg.algo.lr == 7e-4 and cfg.algo.num_minibatches == 1  # configs/algo/mappo.yaml
+    summary = train(cfg, tmp_path / "run")
+    greedy, sampled = summary["final_eval_greedy"], summary["final_eval_sampled"]
+    rand, best = summary["random_policy"], summary["best_final_eval"]
+    assert summary["final_eval"] == greedy and greedy["mode"] == "greedy"
+    assert sampled["mode"] == "sampled" and greedy["episodes"] == sampled["episodes"] == 100
+    idle = do_nothing_return(cfg).mean
+    # measured on these 100 episodes, summed over both agents: random -85.8 / -84.5 / -84.0
+    # (seeds 1 / 2 / 3), do-nothing -71.5; trained greedy -35.6 / -35.3 / -38.1, sampled
+    # -45.6 / -44.3 / -43.0. With the PPO preset's values in place of mappo.yaml's (seed 1):
+    # greedy -41.2, sampled -60.1. Bar -58 for both: 13.5 above do-nothing, 12 below the
+    # worst trained sampled figure
+    assert idle == pytest.approx(-71.5, abs=0.1) and rand["return_mean"] < idle
+    for part in (greedy, sampled):
+        assert part["return_mean"] > -58.0, (greedy, sampled, rand, idle)
+    # best.pt, scored on eval.best_episodes and evaluated again over the same 100 episodes
+    assert summary["best_eval"]["episodes"] == cfg.eval.best_episodes == 50
+    assert best["episodes"] == 100 and best["mode"] == "greedy"
+    assert best["step"] == summary["best_eval"]["step"]
+    assert best["return_mean"] > -58.0, best
