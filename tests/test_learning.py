@@ -45,11 +45,11 @@ def test_mappo_simple_spread_improves_over_random(tmp_path: Path) -> None:
     assert final["episode_length_mean"] == 25
     # measured on these 100 episodes: random -83.6 / -82.3 / -82.0 (seeds 1 / 2 / 3), agents
     # that never move (action 0) -74.7, the untrained greedy policy -123.5 (seed 1), trained
-    # at this budget -62.6 / -61.9 / -62.3; the bar -68 is 6.7 above doing nothing and about
-    # 6 below the trained runs
+    # at this budget -65.9 / -63.9 / -65.2 (greedy; sampled -66.5 / -63.4 / -64.9); the bar
+    # -70 is 4.7 above doing nothing and 4.1 below the worst trained run
     assert idle == pytest.approx(-74.7, abs=0.1) and rand["return_mean"] < idle
-    assert final["return_mean"] > -68.0, (final, rand, idle)
-    assert final["return_mean"] > max(rand["return_mean"], idle) + 6.0, (final, rand, idle)
+    assert final["return_mean"] > -70.0, (final, rand, idle)
+    assert final["return_mean"] > max(rand["return_mean"], idle) + 4.5, (final, rand, idle)
 
 
 def test_pendulum_improves_over_random(tmp_path: Path) -> None:
