@@ -66,9 +66,10 @@ def test_tuned_values_apply_to_their_pair_only() -> None:
     assert tag.model.activation == "relu"
     # the base keeps the loss and clipping details these presets were measured with, whatever
     # algo/mappo.yaml's own values are
-    for env in ("simple_tag", "simple_adversary", "simple_speaker_listener",
-                "simple_spread_continuous", "multiwalker"):
-        a = compose_cfg([f"env={env}", "algo=mappo"]).algo
+    for env, algo in (("simple_tag", "mappo"), ("simple_adversary", "mappo"),
+                      ("simple_speaker_listener", "mappo"), ("simple_spread_continuous", "mappo"),
+                      ("multiwalker", "mappo"), ("simple_spread", "ippo")):
+        a = compose_cfg([f"env={env}", f"algo={algo}"]).algo
         assert (a.max_grad_norm, a.separate_grad_clip, a.value_loss, a.clip_vloss) == (
             0.5, False, "mse", False), env
 

@@ -41,10 +41,10 @@ def reference_update(agent, opt, b: Batch, algo: AlgoConfig, clip: float, genera
             v = agent.value(b.critic_in[i])
             v_clipped = b.values[i] + (v - b.values[i]).clamp(-clip, clip)
             if algo.value_loss == "huber":
-                def hub(x):
-                    return torch.nn.functional.huber_loss(x, b.returns[i], reduction="none",
-                                                          delta=algo.huber_delta)
-                vl = torch.max(hub(v), hub(v_clipped))
+                huber = torch.nn.functional.huber_loss
+                vl = torch.max(huber(v, b.returns[i], reduction="none", delta=algo.huber_delta),
+                               huber(v_clipped, b.returns[i], reduction="none",
+                                     delta=algo.huber_delta))
             else:
                 vl = 0.5 * torch.max((v - b.returns[i]) ** 2, (v_clipped - b.returns[i]) ** 2)
             ent = dist.entropy()
@@ -109,16 +109,21 @@ def test_separate_clipping_keeps_the_actors_step_whatever_the_critics_gradient()
         net = copy.deepcopy(agent)
 
         class Probe(torch.optim.SGD):
+            """Records the clipped gradients of the actor and the critic instead of stepping."""
+
+            def __init__(self, model: ActorCritic):
+                super().__init__(model.parameters(), lr=0.0)
+                self.model = model
+
             def step(self, closure=None):  # type: ignore[override]
-                seen["actor"] = torch.cat([p.grad.reshape(-1) for p in net.actor_parameters()])
-                seen["critic"] = torch.cat([p.grad.reshape(-1)
-                                            for p in net.critic.parameters()])
+                m = self.model
+                seen["actor"] = torch.cat([p.grad.reshape(-1) for p in m.actor_parameters()])
+                seen["critic"] = torch.cat([p.grad.reshape(-1) for p in m.critic.parameters()])
                 return None
 
         algo = AlgoConfig(update_epochs=1, num_minibatches=1, max_grad_norm=0.5,
                           separate_grad_clip=separate)
-        ppo_update(net, Probe(net.parameters(), lr=0.0), batch, algo, 0.2,
-                   torch.Generator().manual_seed(0))
+        ppo_update(net, Probe(net), batch, algo, 0.2, torch.Generator().manual_seed(0))
         norms[separate] = (seen["actor"].norm().item(), seen["critic"].norm().item())
     joint_actor, joint_critic = norms[False]
     sep_actor, sep_critic = norms[True]
