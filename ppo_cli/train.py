@@ -211,7 +211,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
         on_start()
     if progress.random_policy is None:
         rand = random_policy(agent_spaces, cfg.seed)
-        progress.random_policy = run_eval(cfg.eval.final_episodes, rand).summary(groups)
+        progress.random_policy = run_eval(ev.final_episodes, rand).summary(groups)
 
     writer = SummaryWriter(str(run_dir), purge_step=global_step + 1 if resume_from else None)
     if resume_from is None:
@@ -316,7 +316,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
                 for g in groups:
                     for k, v in record["groups"][g.name].items():
                         writer.add_scalar(f"eval/{g.name}/episode_{k}", v, global_step)
-            target = cfg.eval.target_return
+            target = ev.target_return
             if target is not None and progress.reached is None and result.mean >= target:
                 progress.reached = global_step
                 progress.reached_time_s = wall_before + time.time() - loop_start
@@ -361,8 +361,8 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
     if len(learners) > 1:  # each group's own policy, the other agents acting at random
         for g, learner in zip(groups, learners, strict=True):
             others = random_policy(agent_spaces, cfg.seed)  # the same stream for each group
-            mixed = learners_policy([learner], A, cfg.eval.deterministic, others)
-            vs_random[g.name] = run_eval(cfg.eval.final_episodes, mixed).group_returns(g)
+            mixed = learners_policy([learner], A, ev.deterministic, others)
+            vs_random[g.name] = run_eval(ev.final_episodes, mixed).group_returns(g)
     # the best policy, again over the final evaluation's episodes (headline mode)
     best_final: dict[str, Any] | None = None
     if progress.best is not None and (ckpt_dir / "best.pt").is_file():
@@ -410,7 +410,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
         "best_final_eval": best_final,
         "random_policy": progress.random_policy,
         "best_eval": progress.best,
-        "target_return": cfg.eval.target_return,
+        "target_return": ev.target_return,
         "reached": progress.reached,
         "reached_time_s": progress.reached_time_s,
         "evals": progress.evals,
