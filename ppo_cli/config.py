@@ -21,15 +21,16 @@ from ppo_cli.errors import ConfigError
 class EnvConfig:
     # preset name, written into summary.json
     name: str = "cartpole"
-    # "gymnasium" or "pettingzoo"
+    # "gymnasium", "pettingzoo" or "vmas" (batched VMAS scenarios, see ppo_cli.envs.vmas_env)
     family: str = "gymnasium"
     # gymnasium: a registered id ("CartPole-v1") or a class path ("pkg.module:MyEnv");
     # pettingzoo: a module with parallel_env()/env() ("mpe2.simple_spread_v4") or a
-    # "pkg.module:factory" returning a ParallelEnv
+    # "pkg.module:factory" returning a ParallelEnv; vmas: a scenario name ("navigation")
     id: str = "CartPole-v1"
     # passed to the env constructor
     kwargs: dict[str, Any] = field(default_factory=dict)
-    # episode step limit added on top of the env's own (gymnasium TimeLimit); null = env's own
+    # episode step limit added on top of the env's own (gymnasium TimeLimit); null = env's own;
+    # vmas: the scenario's horizon (VMAS max_steps), required
     max_episode_steps: int | None = None
     # parallel env copies for training rollouts
     num_envs: int = 4
@@ -219,7 +220,7 @@ class TrainConfig:
 
 
 CHOICES: dict[str, tuple[str, ...]] = {
-    "env.family": ("gymnasium", "pettingzoo"),
+    "env.family": ("gymnasium", "pettingzoo", "vmas"),
     "env.vectorization": ("sync", "subprocess", "native"),
     "env.state": ("auto", "env", "concat"),
     "algo.critic": ("local", "global"),
@@ -350,6 +351,7 @@ REQUIRED_FORMS = {
                              "(env.id=your_pkg.your_module:YourEnv)",
     ("env.id", "pettingzoo"): "a PettingZoo env module (env.id=mpe2.simple_reference_v3) or a "
                               "factory path (env.id=your_pkg.your_module:make_env)",
+    ("env.id", "vmas"): "a VMAS scenario (env.id=navigation, balance, simple_spread, ...)",
 }
 
 

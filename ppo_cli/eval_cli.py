@@ -177,8 +177,7 @@ def table(rows: dict[str, dict[str, float]]) -> list[str]:
 
 def run(args: EvalArgs) -> dict[str, Any]:
     from ppo_cli import runs
-    from ppo_cli.envs import make_env
-    from ppo_cli.evaluate import evaluate, random_policy
+    from ppo_cli.evaluate import Evaluator, random_policy
     from ppo_cli.groups import make_groups
 
     stamp = time.strftime("%Y-%m-%d_%H-%M-%S")
@@ -200,9 +199,9 @@ def run(args: EvalArgs) -> dict[str, Any]:
                 Path("outputs") / "eval" / f"{stamp}_{cfg.env.name}_random").resolve()
     env_cfg = cfg.env
 
-    envs = [make_env(env_cfg) for _ in range(min(10, args.episodes))]
+    envs = Evaluator(env_cfg, min(10, args.episodes), args.episodes)
     try:
-        first = envs[0]
+        first = envs
         agents, spaces = list(first.agents), [first.action_spaces[a] for a in first.agents]
         trained = (runs.load_agents(data, env_cfg)
                    if data is not None and args.policy == "trained" else None)
@@ -213,11 +212,10 @@ def run(args: EvalArgs) -> dict[str, Any]:
             policy = random_policy(spaces, args.seed)
         else:
             groups, policy = trained.groups, trained.policy(args.deterministic)
-        result = evaluate(policy, envs, args.episodes, args.seed)
-        baseline = evaluate(random_policy(spaces, args.seed), envs, args.episodes, args.seed)
+        result = envs(policy, args.episodes, args.seed)
+        baseline = envs(random_policy(spaces, args.seed), args.episodes, args.seed)
     finally:
-        for env in envs:
-            env.close()
+        envs.close()
 
     name = "random" if trained is None else (
         f"{ckpt_path.stem if ckpt_path else 'ckpt'}_"

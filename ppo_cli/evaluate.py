@@ -31,6 +31,9 @@ class EvalResult:
     return_mean: list[float] = field(default_factory=list)  # per episode, mean over agents
     length: list[int] = field(default_factory=list)
     agent_returns: list[list[float]] = field(default_factory=list)  # per episode, per agent
+    # per episode: it ended at a terminal state (for VMAS: the scenario's done(), which in
+    # navigation, transport or dispersion is the task's success) rather than being cut off
+    terminated: list[bool] = field(default_factory=list)
 
     @property
     def mean(self) -> float:
@@ -40,7 +43,8 @@ class EvalResult:
     def __add__(self, other: EvalResult) -> EvalResult:
         """This evaluation's episodes followed by ``other``'s."""
         return EvalResult(self.return_sum + other.return_sum, self.return_mean + other.return_mean,
-                          self.length + other.length, self.agent_returns + other.agent_returns)
+                          self.length + other.length, self.agent_returns + other.agent_returns,
+                          self.terminated + other.terminated)
 
     def group_returns(self, group: Group) -> dict[str, float]:
         return group_returns(np.asarray(self.agent_returns), group)
@@ -56,6 +60,7 @@ class EvalResult:
             "episode_return_sum": stats(self.return_sum),
             "episode_return_mean": stats(self.return_mean),
             "episode_length_mean": float(np.mean(self.length)),
+            "terminated_rate": float(np.mean(self.terminated)) if self.terminated else None,
         }
         if groups:
             out["groups"] = {g.name: self.group_returns(g) for g in groups}
@@ -72,6 +77,7 @@ def evaluate(policy: Policy, envs: Sequence[AgentEnv], episodes: int, seed: int)
     queues = [list(range(k, episodes, P)) for k in range(P)]
     returns = np.zeros((episodes, len(envs[0].agents)))
     lengths = np.zeros(episodes, dtype=np.int64)
+    terminated = np.zeros(episodes, dtype=bool)
     current: dict[int, int] = {}
     obs = np.zeros((P, len(envs[0].agents), envs[0].obs_dim), dtype=np.float32)
     for k in range(P):
@@ -89,6 +95,7 @@ def evaluate(policy: Policy, envs: Sequence[AgentEnv], episodes: int, seed: int)
             returns[j] += s.reward
             lengths[j] += 1
             if s.done:
+                terminated[j] = bool(np.any(s.terminated))
                 if queues[k]:
                     current[k] = queues[k].pop(0)
                     obs[k] = envs[k].reset(seed=seed + current[k])[0]
@@ -101,7 +108,67 @@ def evaluate(policy: Policy, envs: Sequence[AgentEnv], episodes: int, seed: int)
         return_mean=returns.mean(axis=1).tolist(),
         length=lengths.tolist(),
         agent_returns=returns.tolist(),
+        terminated=terminated.tolist(),
     )
+
+
+def evaluate_batch(policy: Policy, venv: Any, episodes: int, seed: int, first: int = 0
+                   ) -> EvalResult:
+    """Episodes ``first .. first + episodes - 1`` on a batched env (VMAS) with at least
+    ``first + episodes`` slots: the batch is reset with ``seed`` and episode ``j`` is slot
+    ``j``'s first episode, so that it is the same episode whichever call plays it. All
+    episodes step as one batch; a slot's later episodes are not counted."""
+    if first + episodes > venv.num_envs:
+        raise ValueError(f"{first + episodes} episodes need as many slots; the env has "
+                         f"{venv.num_envs}")
+    A = venv.num_agents
+    returns = np.zeros((episodes, A))
+    lengths = np.zeros(episodes, dtype=np.int64)
+    terminated = np.zeros(episodes, dtype=bool)
+    pending = set(range(first, first + episodes))
+    obs = venv.reset([seed])[0]
+    while pending:
+        step = venv.step(policy(obs, None))
+        for e in step.episodes:
+            if e.index in pending:
+                pending.discard(e.index)
+                j = e.index - first
+                returns[j], lengths[j], terminated[j] = e.returns, e.length, e.terminated
+        obs = step.obs
+    return EvalResult(
+        return_sum=returns.sum(axis=1).tolist(),
+        return_mean=returns.mean(axis=1).tolist(),
+        length=lengths.tolist(),
+        agent_returns=returns.tolist(),
+        terminated=terminated.tolist(),
+    )
+
+
+class Evaluator:
+    """Seeded evaluation episodes of one env config: ``copies`` env copies stepping side by side
+    (:func:`evaluate`, episode ``j`` reset with ``seed + j``), or, for a batched family (VMAS),
+    one batch of ``slots`` copies on ``device`` (:func:`evaluate_batch`)."""
+
+    def __init__(self, env_cfg: Any, copies: int, slots: int, device: Any = "cpu"):
+        from ppo_cli.envs import is_batched, make_env, make_vector_env
+
+        self.batch = (make_vector_env(env_cfg, slots, device) if is_batched(env_cfg) else None)
+        self.copies = [] if self.batch is not None else [make_env(env_cfg)
+                                                           for _ in range(copies)]
+        first = self.batch if self.batch is not None else self.copies[0]
+        self.agents: list[str] = list(first.agents)
+        self.observation_spaces = first.observation_spaces
+        self.action_spaces = first.action_spaces
+
+    def __call__(self, policy: Policy, episodes: int, seed: int, first: int = 0) -> EvalResult:
+        """Episodes ``first .. first + episodes - 1`` of the evaluation seeded with ``seed``."""
+        if self.batch is not None:
+            return evaluate_batch(policy, self.batch, episodes, seed, first)
+        return evaluate(policy, self.copies, episodes, seed + first)
+
+    def close(self) -> None:
+        for env in [self.batch] if self.batch is not None else self.copies:
+            env.close()
 
 
 def random_policy(action_spaces: Sequence[gym.Space[Any]], seed: int) -> Policy:

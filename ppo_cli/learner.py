@@ -23,6 +23,15 @@ from ppo_cli.networks import ActorCritic
 from ppo_cli.normalization import ObsNormalizer, RunningMeanStd
 from ppo_cli.update import Batch, explained_variance, ppo_update
 
+# an env array: numpy from Python envs, a tensor (possibly on the run's device) from VMAS
+Array = np.ndarray | torch.Tensor
+
+
+def as_tensor(x: Array, device: torch.device) -> torch.Tensor:
+    """``x`` as a tensor on ``device``: no copy for a tensor already there, nor for a numpy
+    array on the CPU."""
+    return torch.as_tensor(x, device=device)
+
 
 def team_reward(reward: torch.Tensor, alive: torch.Tensor, mode: str) -> torch.Tensor:
     """A group's per-agent rewards ``[..., A]`` -> what each agent trains on: ``individual``,
@@ -46,6 +55,11 @@ class GroupLearner:
         T, E, A = a.num_steps, cfg.env.num_envs, len(group.indices)
         self.group, self.algo, self.device = group, a, device
         self.rows = np.asarray(group.indices)
+        lo, hi = int(self.rows[0]), int(self.rows[0]) + len(self.rows)
+        # the group's rows of the env arrays: a slice where they are contiguous (a view, no copy)
+        self.sel: slice | torch.Tensor = (
+            slice(lo, hi) if list(self.rows) == list(range(lo, hi))
+            else torch.as_tensor(self.rows, device=device))
         self.obs_dim = obs_dim
         self.agent = ActorCritic(obs_dim, state_dim, A, action_space, cfg.model,
                                  critic=a.critic, agent_id=a.agent_id).to(device)
@@ -68,8 +82,12 @@ class GroupLearner:
         self.actions = zeros(T, E, A, *self.act_shape,
                              dtype=torch.float32 if continuous else torch.long)
         self.logprobs = zeros(T, E, A)
-        self.values = zeros(T, E, A)  # in return units (denormalized)
+        # critic values in return units (denormalized), computed for the whole rollout in one
+        # batched pass after it (rollout_values), not at every step
+        self.values = zeros(T, E, A)
         self.final_values = zeros(T, E, A)  # bootstrap values of truncated agents
+        # (step, critic inputs of the observation that ended it) for steps that truncated
+        self._finals: list[tuple[int, torch.Tensor, torch.Tensor]] = []
         self.masks = (zeros(T, E, A, self.n_actions, dtype=torch.bool)
                       if has_action_mask and discrete else None)
         self.next_obs, self.next_state = self.obs[0], self.state[0]
@@ -78,48 +96,50 @@ class GroupLearner:
 
     # -- env arrays -> this group's network inputs -------------------------------------------
 
-    def rows_of(self, obs: np.ndarray) -> torch.Tensor:
-        """This group's rows of ``obs [..., A_all, D]``, without the padding: ``[..., A_g, d]``."""
-        return torch.as_tensor(obs[..., self.rows, :self.obs_dim], device=self.device)
+    def rows_of(self, obs: Array) -> torch.Tensor:
+        """This group's rows of ``obs [..., A_all, D]``, without the padding: ``[..., A_g, d]``
+        (a numpy array, or a tensor from an env that lives in torch)."""
+        return as_tensor(obs, self.device)[..., self.sel, :self.obs_dim]
 
-    def inputs(self, obs: np.ndarray, state: np.ndarray, alive: np.ndarray | None
+    def inputs(self, obs: Array, state: Array, alive: Array | None
                ) -> tuple[torch.Tensor, torch.Tensor]:
         """This group's rows of ``obs`` and the state ``[..., S]``, normalized
         where ``algo.norm_obs`` is on (statistics updated when ``alive`` is given: training
         data)."""
         o = self.rows_of(obs)
-        st = torch.as_tensor(state, device=self.device)
+        st = as_tensor(state, self.device)
         if self.obs_norm is None:
             return o, st
         update = alive is not None
-        mask = (torch.as_tensor(alive[..., self.rows], device=self.device)  # type: ignore[index]
-                if update else None)
+        mask = as_tensor(alive, self.device)[..., self.sel] if alive is not None else None
         return self.obs_norm.obs(o, mask, update), self.obs_norm.state(st, update)
 
-    def legal(self, mask: np.ndarray | None) -> torch.Tensor | None:
+    def legal(self, mask: Array | None) -> torch.Tensor | None:
         """This group's columns of the env's ``[..., A_all, n]`` action mask."""
         if mask is None or not self.n_actions:
             return None
-        return torch.as_tensor(mask[..., self.rows, :self.n_actions], device=self.device)
+        return as_tensor(mask, self.device)[..., self.sel, :self.n_actions]
 
-    def receive(self, obs: np.ndarray, state: np.ndarray, alive: np.ndarray,
-                mask: np.ndarray | None) -> None:
+    def receive(self, obs: Array, state: Array, alive: Array, mask: Array | None) -> None:
         """The env's next observation (training data: normalizer statistics are updated)."""
         self.next_obs, self.next_state = self.inputs(obs, state, alive)
-        self.next_alive = torch.as_tensor(alive[:, self.rows], dtype=torch.float32,
-                                          device=self.device)
+        self.next_alive = as_tensor(alive, self.device)[:, self.sel].float()
         self.next_mask = self.legal(mask)
 
     def values_of(self, obs: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         """Values in return units (the critic's outputs, denormalized under value_norm)."""
-        v = self.agent.value(self.agent.critic_input(obs, state))
+        if self.agent.global_critic and not self.agent.agent_id:  # once per step, not agent
+            v = self.agent.value(state).unsqueeze(-1).expand(*state.shape[:-1], len(self.rows))
+        else:
+            v = self.agent.value(self.agent.critic_input(obs, state))
         return self.value_norm.denormalize(v) if self.value_norm is not None else v
 
     # -- rollout --------------------------------------------------------------------------------
 
     @torch.no_grad()
-    def act(self, t: int) -> np.ndarray:
-        """Store the current observation at step ``t``, sample actions ``[E, A_g, ...]``."""
+    def act(self, t: int) -> torch.Tensor:
+        """Store the current observation at step ``t``, sample actions ``[E, A_g, ...]`` (on
+        the run's device; the critic's values come after the rollout, in rollout_values)."""
         self.obs[t], self.state[t], self.alive[t] = self.next_obs, self.next_state, self.next_alive
         if self.masks is not None and self.next_mask is not None:
             self.masks[t] = self.next_mask
@@ -127,18 +147,32 @@ class GroupLearner:
         action = dist.sample()
         self.actions[t] = action
         self.logprobs[t] = dist.log_prob(action)
-        self.values[t] = self.values_of(self.next_obs, self.next_state)
-        return action.cpu().numpy()
+        return action
 
     @torch.no_grad()
-    def bootstrap(self, t: int, final_obs: np.ndarray, final_state: np.ndarray) -> None:
-        """Values of the observation that truncated step ``t``'s trajectories."""
-        self.final_values[t] = self.values_of(*self.inputs(final_obs, final_state, None))
+    def bootstrap(self, t: int, final_obs: Array, final_state: Array) -> None:
+        """Keep the observation that truncated step ``t``'s trajectories, to bootstrap from."""
+        self._finals.append((t, *self.inputs(final_obs, final_state, None)))
+
+    @torch.no_grad()
+    def rollout_values(self) -> torch.Tensor:
+        """The critic's values of the whole rollout (``values``, ``final_values``) in one
+        batched pass each, and of the observation after it (returned). The weights and the
+        normalizers' statistics do not change during a rollout, so these are the values a
+        step-by-step evaluation would give."""
+        self.values[:] = self.values_of(self.obs, self.state)
+        self.final_values.zero_()
+        if self._finals:
+            steps = [t for t, _, _ in self._finals]
+            fv = self.values_of(torch.stack([o for _, o, _ in self._finals]),
+                                torch.stack([s for _, _, s in self._finals]))
+            self.final_values[steps] = fv
+        return self.values_of(self.next_obs, self.next_state)
 
     # -- update ---------------------------------------------------------------------------------
 
-    def update(self, rewards: np.ndarray, terminated: np.ndarray, truncated: np.ndarray,
-               done: np.ndarray, lr: float, clip_coef: float | None,
+    def update(self, rewards: Array, terminated: Array, truncated: Array,
+               done: Array, lr: float, clip_coef: float | None,
                generator: torch.Generator) -> dict[str, float]:
         """GAE and the PPO epochs on this group's rows of the rollout's ``[T, E, A_all]``
         rewards and flags (``done [T, E]``). Returns the update's statistics."""
@@ -146,16 +180,16 @@ class GroupLearner:
         for param_group in self.optimizer.param_groups:
             param_group["lr"] = lr
         with torch.no_grad():
-            rew = team_reward(torch.as_tensor(rewards[:, :, self.rows], device=dev),
-                              self.alive, a.reward)
-            term = torch.as_tensor(terminated[:, :, self.rows], device=dev)
-            trunc = torch.as_tensor(truncated[:, :, self.rows], device=dev)
-            episode_end = term | trunc | torch.as_tensor(done, device=dev)[..., None]
-            last_values = self.values_of(self.next_obs, self.next_state)
+            rew = team_reward(as_tensor(rewards, dev)[:, :, self.sel], self.alive, a.reward)
+            term = as_tensor(terminated, dev)[:, :, self.sel]
+            trunc = as_tensor(truncated, dev)[:, :, self.sel]
+            episode_end = term | trunc | as_tensor(done, dev)[..., None]
+            last_values = self.rollout_values()
             next_values = torch.cat([self.values[1:], last_values[None]])
             next_values = torch.where(trunc, self.final_values, next_values)
             advantages, returns = compute_gae(rew, self.values, next_values, term,
                                               episode_end, a.gamma, a.gae_lambda)
+            self._finals.clear()  # this rollout's; the next one collects its own
             mask = self.alive.reshape(-1)
             flat_returns = returns.reshape(-1)
             flat_values = self.values.reshape(-1)
@@ -168,9 +202,16 @@ class GroupLearner:
                 flat_returns = self.value_norm.normalize(flat_returns)
                 flat_values = self.value_norm.normalize(flat_values)
             n = mask.shape[0]
+            # a global critic without agent ids reads the same state for each agent of a
+            # step: the update runs it once per step, not once per agent
+            shared = (len(self.rows) if self.agent.global_critic and not self.agent.agent_id
+                      and len(self.rows) > 1 else 1)
+            critic_in = (self.state.reshape(n // shared, -1) if shared > 1 else
+                         self.agent.critic_input(self.obs, self.state).reshape(n, -1))
             batch = Batch(
                 actor_in=self.agent.actor_input(self.obs).reshape(n, -1),
-                critic_in=self.agent.critic_input(self.obs, self.state).reshape(n, -1),
+                critic_in=critic_in,
+                critic_shared=shared,
                 actions=self.actions.reshape(n, *self.act_shape),
                 logprobs=self.logprobs.reshape(-1),
                 advantages=advantages.reshape(-1),
@@ -214,12 +255,12 @@ class GroupLearner:
         self.agent.train(mode)
 
 
-def joint_actions(learners: Sequence[GroupLearner], per_group: Sequence[np.ndarray],
-                  num_agents: int, base: list[np.ndarray] | None = None) -> list[np.ndarray]:
+def joint_actions(learners: Sequence[GroupLearner], per_group: Sequence[Any],
+                  num_agents: int, base: list[Any] | None = None) -> list[Any]:
     """Each group's actions ``[E, A_g, ...]`` -> one array per agent ``[E, ...]``, in the
     env's agent order (what the env adapters take); agents outside ``learners`` keep their
     actions from ``base``."""
-    out: list[np.ndarray] = base if base is not None else [np.empty(0)] * num_agents
+    out: list[Any] = base if base is not None else [np.empty(0)] * num_agents
     for learner, actions in zip(learners, per_group, strict=True):
         for j, i in enumerate(learner.group.indices):
             out[i] = actions[:, j]

@@ -91,10 +91,10 @@ class RewardScaler:
 
     def __call__(self, reward: torch.Tensor, alive: torch.Tensor,
                  episode_end: torch.Tensor) -> torch.Tensor:
-        self.returns = self.returns * self.gamma + reward.to(torch.float64).cpu()
-        self.rms.update(self.returns[alive.cpu() > 0])
+        self.returns = self.returns.to(reward.device) * self.gamma + reward.to(torch.float64)
+        self.rms.update(self.returns[alive > 0])
         scaled = (reward / self.rms.std(reward)).clamp(-self.clip, self.clip)
-        self.returns[episode_end.cpu()] = 0.0
+        self.returns[episode_end] = 0.0
         return scaled
 
     def state_dict(self) -> dict[str, Any]:

@@ -22,11 +22,11 @@ from tqdm import tqdm
 
 from ppo_cli import checkpoint
 from ppo_cli.config import TrainConfig
-from ppo_cli.envs import make_env, make_vector_env
+from ppo_cli.envs import make_vector_env
 from ppo_cli.errors import ConfigError, EnvError, RemoteError, RunError
-from ppo_cli.evaluate import EvalResult, Policy, evaluate, group_returns, random_policy
+from ppo_cli.evaluate import EvalResult, Evaluator, Policy, group_returns, random_policy
 from ppo_cli.groups import Group, make_groups
-from ppo_cli.learner import GroupLearner, joint_actions, learners_policy
+from ppo_cli.learner import GroupLearner, as_tensor, joint_actions, learners_policy
 from ppo_cli.normalization import RewardScaler
 
 
@@ -126,10 +126,14 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
     a = cfg.algo
     T, E = a.num_steps, cfg.env.num_envs
 
-    envs = make_vector_env(cfg.env)
+    envs = make_vector_env(cfg.env, device=device)
     ev = cfg.eval
-    eval_envs = [make_env(cfg.env) for _ in range(
-        min(ev.num_envs, max(ev.episodes, ev.final_episodes, ev.best_episodes)))]
+    most = max(ev.episodes, ev.final_episodes, ev.best_episodes)
+    try:
+        evaluator = Evaluator(cfg.env, min(ev.num_envs, most), most, device)
+    except BaseException:
+        envs.close()
+        raise
     A = envs.num_agents
     groups = make_groups(envs.agents, envs.observation_spaces, envs.action_spaces,
                          a.parameter_sharing, a.groups)
@@ -149,8 +153,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
             progress.init_from = init(learners)
         except BaseException:
             envs.close()
-            for env in eval_envs:
-                env.close()
+            evaluator.close()
             raise
     if resume_from is not None:
         for learner in learners:
@@ -200,7 +203,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
             learner.train(False)
         pol = policy or learners_policy(learners, A, deterministic)
         try:
-            result = evaluate(pol, eval_envs, episodes, ev.seed + first)
+            result = evaluator(pol, episodes, ev.seed, first)
         except Exception as e:
             raise env_failed(e, "an evaluation env", global_step) from e
         for learner in learners:
@@ -217,11 +220,12 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
     if resume_from is None:
         writer.add_text("hyperparameters", hparams_markdown(cfg))
 
-    # env outputs of one rollout [T, E, A]; each learner keeps its own model inputs/outputs
-    rewards_np = np.zeros((T, E, A), dtype=np.float32)
-    term_np = np.zeros((T, E, A), dtype=bool)
-    trunc_np = np.zeros((T, E, A), dtype=bool)
-    done_np = np.zeros((T, E), dtype=bool)
+    # env outputs of one rollout [T, E, A], on the run's device; each learner keeps its own
+    # model inputs/outputs
+    rewards = torch.zeros((T, E, A), device=device)
+    terms = torch.zeros((T, E, A), dtype=torch.bool, device=device)
+    truncs = torch.zeros((T, E, A), dtype=torch.bool, device=device)
+    dones = torch.zeros((T, E), dtype=torch.bool, device=device)
 
     reset_seeds = [cfg.seed + i + 7919 * start_iteration for i in range(E)]
     try:
@@ -255,23 +259,23 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
             except Exception as e:
                 raise env_failed(e, "step()", global_step) from e
             global_step += E
-            rewards_np[t], term_np[t], trunc_np[t], done_np[t] = (
-                step.reward, step.terminated, step.truncated, step.done)
+            # numpy arrays (Python envs) are wrapped without a copy on the CPU; a VMAS env's
+            # tensors are on the device already
+            reward, trunc = as_tensor(step.reward, device), as_tensor(step.truncated, device)
+            rewards[t], terms[t], truncs[t], dones[t] = (
+                reward, as_tensor(step.terminated, device), trunc, as_tensor(step.done, device))
             if reward_scaler is not None:
-                ended = step.terminated | step.truncated | step.done[:, None]
-                rewards_np[t] = reward_scaler(torch.as_tensor(step.reward),
-                                              torch.as_tensor(alive, dtype=torch.float32),
-                                              torch.as_tensor(ended)).numpy()
+                ended = terms[t] | truncs[t] | dones[t][:, None]
+                rewards[t] = reward_scaler(reward, as_tensor(alive, device), ended)
             for learner in learners:
-                if step.truncated[:, learner.rows].any():
+                if trunc[:, learner.sel].any():
                     learner.bootstrap(t, step.final_obs, step.final_state)
                 learner.receive(step.obs, step.state, step.alive, envs.action_mask)
             alive = step.alive
             episodes += step.episodes
 
         for learner in learners:
-            stats = learner.update(rewards_np, term_np, trunc_np, done_np, lr_now, clip_now,
-                                   generator)
+            stats = learner.update(rewards, terms, truncs, dones, lr_now, clip_now, generator)
             name = learner.group.name
             bad = [k for k in ("policy_loss", "value_loss", "entropy")
                    if stats["epochs"] and not np.isfinite(stats[k])]
@@ -374,8 +378,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
         writer.add_scalar("eval/best_final_episode_return_sum", best.mean, global_step)
     writer.close()
     envs.close()
-    for env in eval_envs:
-        env.close()
+    evaluator.close()
     wall = wall_before + time.time() - loop_start
     summary = {
         "env": cfg.env.id,

@@ -98,6 +98,17 @@ class Batch:
     values: torch.Tensor
     mask: torch.Tensor
     action_mask: torch.Tensor | None = None  # [N, n] legal actions, where the env masks
+    # > 1: critic_in holds one row per env step, shared by that step's ``critic_shared``
+    # consecutive rows (a global critic without agent ids sees the same input for every agent
+    # of a step), so the critic runs once per step; minibatches then hold whole steps
+    critic_shared: int = 1
+
+    def values_of(self, agent: ActorCritic, steps: torch.Tensor | None) -> torch.Tensor:
+        """The critic's values of the rows of ``steps`` (groups of ``critic_shared`` rows; all
+        rows when None)."""
+        v = agent.value(self.critic_in if steps is None else self.critic_in[steps])
+        k = self.critic_shared
+        return v if k == 1 else v.unsqueeze(-1).expand(-1, k).reshape(-1)
 
 
 def ppo_update(
@@ -113,8 +124,10 @@ def ppo_update(
     Returns the means over all minibatch steps taken, ``epochs`` (full passes completed) and
     ``early_stop`` (1 when ``target_kl`` ended the update).
     """
-    n = batch.mask.shape[0]
+    k = batch.critic_shared
+    n = batch.mask.shape[0] // k  # minibatches are drawn over groups of k rows (one step)
     size = n // algo.num_minibatches
+    within = torch.arange(k, device=batch.mask.device)
     vclip = clip_coef if algo.clip_vloss else None
     names = ("policy_loss", "value_loss", "entropy", "approx_kl", "clipfrac")
     stats: list[torch.Tensor] = []  # one row of the five per step; read back once at the end
@@ -125,23 +138,31 @@ def ppo_update(
     epochs = 0
     stop = False
     for _ in range(algo.update_epochs):
-        perm = torch.randperm(n, generator=generator).to(batch.mask.device)
+        # one minibatch: the whole rollout, in its own order (a shuffle changes no sum but the
+        # rounding, and costs a gather of every row per epoch)
+        perm = (torch.randperm(n, generator=generator).to(batch.mask.device)
+                if algo.num_minibatches > 1 else None)
         for start in range(0, n, size):
-            idx = perm[start:start + size]
-            mask = batch.mask[idx]
-            legal = None if batch.action_mask is None else batch.action_mask[idx]
-            dist = agent.dist(batch.actor_in[idx], legal)
-            new_logprob = dist.log_prob(batch.actions[idx])
-            adv = batch.advantages[idx]
+            steps = perm[start:start + size] if perm is not None else None
+            idx = steps if k == 1 or steps is None else (steps[:, None] * k + within).reshape(-1)
+
+            def rows(x: torch.Tensor, idx: torch.Tensor | None = idx) -> torch.Tensor:
+                return x if idx is None else x[idx]
+
+            mask = rows(batch.mask)
+            legal = None if batch.action_mask is None else rows(batch.action_mask)
+            dist = agent.dist(rows(batch.actor_in), legal)
+            new_logprob = dist.log_prob(rows(batch.actions))
+            adv = rows(batch.advantages)
             if algo.norm_adv:
                 adv = normalize(adv, mask)
             pg_loss, approx_kl, clipfrac = policy_loss(
-                new_logprob, batch.logprobs[idx], adv, clip_coef, mask)
+                new_logprob, rows(batch.logprobs), adv, clip_coef, mask)
             if algo.target_kl is not None and approx_kl.item() > algo.target_kl:
                 stop = True  # the policy moved far enough: skip this and later steps
                 break
-            v_loss = value_loss(agent.value(batch.critic_in[idx]), batch.values[idx],
-                                batch.returns[idx], vclip, mask, delta)
+            v_loss = value_loss(batch.values_of(agent, steps), rows(batch.values),
+                                rows(batch.returns), vclip, mask, delta)
             entropy = masked_mean(dist.entropy(), mask)
             loss = pg_loss - algo.ent_coef * entropy + algo.vf_coef * v_loss
             optimizer.zero_grad()

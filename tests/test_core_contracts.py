@@ -58,6 +58,7 @@ def rollout(g: GroupLearner, seed: int = 1) -> None:
         g.receive(obs, obs.reshape(E, -1), np.ones((E, A), bool), None)
         if t < T:
             g.act(t)
+    g.rollout_values()  # what update() computes first; tests read the values before it
 
 
 def captured_batch(g: GroupLearner, monkeypatch, *flags: np.ndarray) -> Any:

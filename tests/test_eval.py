@@ -209,7 +209,9 @@ def test_best_policy_is_chosen_by_its_longer_score(tmp_path: Path, monkeypatch) 
         return EvalResult([value] * episodes, [value] * episodes, [1] * episodes,
                           [[value]] * episodes)
 
-    monkeypatch.setattr(train_module, "evaluate", scripted)
+    import ppo_cli.evaluate as evaluate_module
+
+    monkeypatch.setattr(evaluate_module, "evaluate", scripted)  # what the Evaluator runs
     cfg = tiny_cartpole(**{"eval.every": 1, "eval.best_episodes": 4, "checkpoint.every": 0})
     summary = train_module.train(cfg, tmp_path)
     assert [c for c in calls if c != "other"] == [

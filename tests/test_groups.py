@@ -299,7 +299,7 @@ def test_groups_train_on_their_team_reward(tmp_path: Path, tiny, monkeypatch, mo
     original_update, original_gae = GroupLearner.update, learner_module.compute_gae
 
     def update(self, rewards, *args, **kwargs):
-        captured.append((self.group.name, rewards.copy(), torch.empty(0)))
+        captured.append((self.group.name, rewards.numpy().copy(), torch.empty(0)))
         return original_update(self, rewards, *args, **kwargs)
 
     def gae(rewards, *args, **kwargs):

@@ -129,8 +129,10 @@ def test_training_with_leaving_agents_runs_and_masks(tmp_path: Path, tiny,
         x[gone] = torch.as_tensor(rng.normal(0, 3, size=x[gone].shape), dtype=x.dtype)
         return x
 
-    noisy = Batch(**{**batch.__dict__, **{k: scramble(getattr(batch, k)) for k in (
-        "actor_in", "critic_in", "logprobs", "advantages", "returns", "values")}})
+    # a global critic reads one state row per step, which present agents share (critic_shared)
+    rows = ("actor_in", "logprobs", "advantages", "returns", "values") + (
+        ("critic_in",) if batch.critic_shared == 1 else ())
+    noisy = Batch(**{**batch.__dict__, **{k: scramble(getattr(batch, k)) for k in rows}})
     noisy.actions = batch.actions.clone()
     noisy.actions[gone] = 1 - noisy.actions[gone]
     results = []
@@ -230,3 +232,57 @@ def test_subprocess_vector_env_matches_sync() -> None:
     finally:
         a.close()
         b.close()
+
+
+MPE2_SCENARIOS = [
+    ("mpe2.simple_spread_v4", {"N": 3, "max_cycles": 25}),
+    ("mpe2.simple_spread_v4", {"N": 2, "max_cycles": 10, "continuous_actions": True}),
+    ("mpe2.simple_tag_v4", {"max_cycles": 25}),
+    ("mpe2.simple_speaker_listener_v4", {"max_cycles": 25}),
+    ("mpe2.simple_reference_v3", {"max_cycles": 25, "local_ratio": 0.5}),
+    ("mpe2.simple_world_comm_v3", {"max_cycles": 15}),
+    ("mpe2.collect_treasure_v1", {"max_cycles": 15}),
+]
+
+
+@pytest.mark.parametrize("env_id,kwargs", MPE2_SCENARIOS)
+def test_the_mpe2_fast_path_equals_parallel_env_step_for_step(env_id: str, kwargs: dict) -> None:
+    """mpe2 scenarios step through the raw env (FastMpe2Env); over seeded episodes of random
+    actions it gives what ``parallel_env()`` gives: observations, rewards, flags, live agents
+    and state, to the bit."""
+    import importlib
+
+    from ppo_cli.envs.mpe2_fast import FastMpe2Env
+    from ppo_cli.envs.pettingzoo_env import make_parallel
+
+    fast = make_parallel(env_id, kwargs)
+    assert isinstance(fast, FastMpe2Env)
+    ref = importlib.import_module(env_id).parallel_env(**kwargs)
+    spaces = {a: copy.deepcopy(ref.action_space(a)) for a in ref.possible_agents}
+    steps = 0
+    for episode in range(12):
+        for a, space in spaces.items():
+            space.seed(100 * episode + len(a))
+        got, want = fast.reset(seed=episode), ref.reset(seed=episode)
+        assert got[0].keys() == want[0].keys()
+        for a in want[0]:
+            assert np.array_equal(got[0][a], want[0][a])
+        assert np.array_equal(fast.state(), ref.state())
+        while ref.agents:
+            actions = {a: spaces[a].sample() for a in ref.agents}
+            got, want = fast.step(actions), ref.step(actions)
+            steps += 1
+            for g, w in zip(got, want, strict=True):  # obs, rewards, terms, truncs, infos
+                assert g.keys() == w.keys()
+                for a in w:
+                    assert np.array_equal(g[a], w[a]), (env_id, episode, a)
+            assert fast.agents == ref.agents
+            assert np.array_equal(fast.state(), ref.state())
+    assert steps >= 12 * 10
+
+
+def test_other_pettingzoo_envs_go_through_parallel_env() -> None:
+    from ppo_cli.envs.pettingzoo_env import make_parallel
+
+    env = make_parallel("pettingzoo.classic.rps_v2", {})
+    assert isinstance(env, aec_to_parallel_wrapper)

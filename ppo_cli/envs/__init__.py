@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+from typing import Any
 
 from ppo_cli.config import EnvConfig
 from ppo_cli.envs.base import AgentEnv
@@ -20,11 +21,32 @@ def make_env(cfg: EnvConfig) -> AgentEnv:
         from ppo_cli.envs.pettingzoo_env import PettingZooEnv
 
         return PettingZooEnv(cfg.id, dict(cfg.kwargs), cfg.state)
-    raise ConfigError(f"env.family={cfg.family!r}: must be gymnasium or pettingzoo")
+    if cfg.family == "vmas":
+        from ppo_cli.envs.vmas_env import VmasEnv
+
+        return VmasEnv(cfg.id, dict(cfg.kwargs), cfg.max_episode_steps)
+    raise ConfigError(f"env.family={cfg.family!r}: must be gymnasium, pettingzoo or vmas")
 
 
-def make_vector_env(cfg: EnvConfig, num_envs: int | None = None) -> VectorEnv:
+def is_batched(cfg: EnvConfig) -> bool:
+    """The env family simulates its copies as one batch (VMAS): training and evaluation run
+    on one batched env rather than on copies of a single env."""
+    return cfg.family == "vmas"
+
+
+def make_vector_env(cfg: EnvConfig, num_envs: int | None = None,
+                    device: Any = "cpu") -> VectorEnv:
+    """``num_envs`` (default ``env.num_envs``) copies of the configured env; a VMAS batch
+    lives on ``device`` (the other families' arrays are numpy, on the CPU)."""
     n = num_envs or cfg.num_envs
+    if cfg.family == "vmas":
+        if cfg.vectorization not in ("sync", "native"):
+            raise ConfigError(f"env.vectorization={cfg.vectorization!r}: a VMAS env is one "
+                              "batch already; leave env.vectorization at sync")
+        from ppo_cli.envs.vmas_env import VmasVectorEnv
+
+        return VmasVectorEnv(cfg.id, dict(cfg.kwargs), n, cfg.max_episode_steps,
+                             device)  # type: ignore[return-value]
     if cfg.vectorization == "native":
         if cfg.family != "gymnasium":
             raise ConfigError("env.vectorization='native': only for env.family=gymnasium")
@@ -37,5 +59,5 @@ def make_vector_env(cfg: EnvConfig, num_envs: int | None = None) -> VectorEnv:
     return SyncVectorEnv([make_env(cfg) for _ in range(n)])
 
 
-__all__ = ["AgentEnv", "SubprocVectorEnv", "SyncVectorEnv", "VectorEnv", "make_env",
-           "make_vector_env"]
+__all__ = ["AgentEnv", "SubprocVectorEnv", "SyncVectorEnv", "VectorEnv", "is_batched",
+           "make_env", "make_vector_env"]

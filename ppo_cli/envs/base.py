@@ -108,6 +108,12 @@ def action_shape(space: gym.Space[Any]) -> tuple[int, ...]:
     return ()
 
 
+def numpy_actions(actions: Sequence[Any]) -> list[np.ndarray]:
+    """Per-agent actions as numpy arrays (the trainer's are tensors, maybe on a GPU): what the
+    Python env adapters take. One copy per agent, not per env copy."""
+    return [x.cpu().numpy() if hasattr(x, "cpu") else np.asarray(x) for x in actions]
+
+
 def to_env_action(space: gym.Space[Any], action: np.ndarray) -> Any:
     """One agent's action as the env takes it. The trainer's actions are 0-based indices
     (Discrete, MultiDiscrete: the space's ``start`` is added here) or unclipped Gaussian

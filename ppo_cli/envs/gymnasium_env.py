@@ -17,6 +17,7 @@ from ppo_cli.envs.base import (
     check_obs_space,
     flatten_obs,
     mask_spec,
+    numpy_actions,
     split_obs,
     to_env_action,
 )
@@ -207,7 +208,7 @@ class GymnasiumNativeVectorEnv:
         return obs, obs[:, 0], np.ones((self.num_envs, 1), dtype=bool)
 
     def step(self, actions: Sequence[np.ndarray]) -> VecStep:
-        act = actions[0]
+        act = numpy_actions(actions)[0]
         if isinstance(self.action_space, gym.spaces.Box):
             act = np.clip(act, self.action_space.low, self.action_space.high)
         elif isinstance(self.action_space, gym.spaces.Discrete | gym.spaces.MultiDiscrete):

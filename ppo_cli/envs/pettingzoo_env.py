@@ -25,12 +25,15 @@ from ppo_cli.envs.base import (
     to_env_action,
 )
 from ppo_cli.envs.gymnasium_env import _construction_error, _import_attr
+from ppo_cli.envs.mpe2_fast import FastMpe2Env, raw_env_class
 from ppo_cli.envs.versions import sibling_modules
 from ppo_cli.errors import ConfigError
 
 
 def make_parallel(env_id: str, kwargs: dict[str, Any]) -> Any:
-    """Build a ParallelEnv from a module path (``mpe2.simple_spread_v4``) or a factory path."""
+    """Build a ParallelEnv from a module path (``mpe2.simple_spread_v4``) or a factory path;
+    an mpe2 scenario steps through :class:`~ppo_cli.envs.mpe2_fast.FastMpe2Env`, which equals
+    its ``parallel_env()`` step for step."""
     try:
         from pettingzoo import AECEnv, ParallelEnv
         from pettingzoo.utils.conversions import aec_to_parallel
@@ -39,6 +42,12 @@ def make_parallel(env_id: str, kwargs: dict[str, Any]) -> Any:
             f"env.family='pettingzoo': {e}; install the extra: pip install 'ppo_cli[pettingzoo]'"
         ) from None
 
+    raw = raw_env_class(env_id)
+    if raw is not None:  # an mpe2 scenario: its raw env, all agents stepped at once
+        try:
+            return FastMpe2Env(raw(**kwargs))
+        except Exception as e:
+            raise _construction_error(env_id, kwargs, e) from None
     if ":" in env_id:
         factory = _import_attr(env_id, "env.id")
     else:

@@ -18,7 +18,7 @@ from typing import Any, Protocol
 import gymnasium as gym
 import numpy as np
 
-from ppo_cli.envs.base import AgentEnv
+from ppo_cli.envs.base import AgentEnv, numpy_actions
 from ppo_cli.errors import RemoteError
 
 
@@ -30,19 +30,26 @@ class Episode:
     return_mean: float  # per-agent return, averaged over agents
     length: int  # env steps
     returns: np.ndarray  # [A] each agent's return
+    index: int = -1  # which env copy (slot) it ran in, where the vector env says
+    terminated: bool = False  # it ended at a terminal state (not cut off), where known
+
+
+# numpy arrays from the Python env families; torch tensors (on the run's device) from a batched
+# VMAS env
+Array = Any
 
 
 @dataclass
 class VecStep:
-    obs: np.ndarray  # [E, A, D] next observation (first of a new episode where done)
-    state: np.ndarray  # [E, S]
-    alive: np.ndarray  # [E, A]
-    reward: np.ndarray  # [E, A]
-    terminated: np.ndarray  # [E, A]
-    truncated: np.ndarray  # [E, A]
-    final_obs: np.ndarray  # [E, A, D] observation that ended the episode (= obs where not done)
-    final_state: np.ndarray  # [E, S]
-    done: np.ndarray  # [E]
+    obs: Array  # [E, A, D] next observation (first of a new episode where done)
+    state: Array  # [E, S]
+    alive: Array  # [E, A]
+    reward: Array  # [E, A]
+    terminated: Array  # [E, A]
+    truncated: Array  # [E, A]
+    final_obs: Array  # [E, A, D] observation that ended the episode (= obs where not done)
+    final_state: Array  # [E, S]
+    done: Array  # [E]
     episodes: list[Episode] = field(default_factory=list)
 
 
@@ -88,6 +95,7 @@ class SyncVectorEnv:
 
     def step(self, actions: Sequence[np.ndarray]) -> VecStep:
         """``actions[i]``: agent ``i``'s actions ``[E, ...]``."""
+        actions = numpy_actions(actions)
         E, A = self.num_envs, self.num_agents
         obs = np.empty((E, A, self.obs_dim), dtype=np.float32)
         state = np.empty((E, self.state_dim), dtype=np.float32)
@@ -113,6 +121,8 @@ class SyncVectorEnv:
                     return_mean=float(self._returns[i].mean()),
                     length=int(self._lengths[i]),
                     returns=self._returns[i].copy(),
+                    index=i,
+                    terminated=bool(s.terminated.any()),
                 ))
                 self._returns[i] = 0.0
                 self._lengths[i] = 0
@@ -199,6 +209,7 @@ class SubprocVectorEnv:
         return list(answers)
 
     def step(self, actions: Sequence[np.ndarray]) -> VecStep:
+        actions = numpy_actions(actions)
         for conn, lo, hi in zip(self._conns, self._bounds[:-1], self._bounds[1:], strict=True):
             conn.send(("step", [x[lo:hi] for x in actions]))
         return concat_steps(self._receive())

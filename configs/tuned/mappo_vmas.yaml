@@ -1,0 +1,5 @@
+# @package _global_
+# MAPPO on vmas: the batched VMAS settings of _vmas.yaml.
+defaults:
+  - _vmas
+  - _self_
