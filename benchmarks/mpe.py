@@ -77,10 +77,18 @@ def envs_table(tmp: Path, names: list[str], seeds: list[int], steps: int | None)
     print("\n".join(rows))
 
 
-def raw_env_sps(steps: int = 20_000) -> float:
+def raw_env_sps(steps: int = 20_000, fast: bool = False) -> float:
+    """simple_spread alone, random actions: its ``parallel_env()``, or (``fast``) the raw env
+    stepped for all agents at once, as the adapter runs it (ppo_cli.envs.mpe2_fast)."""
     from mpe2 import simple_spread_v4
 
-    env = simple_spread_v4.parallel_env(N=3, max_cycles=25, continuous_actions=False)
+    kwargs = {"N": 3, "max_cycles": 25, "continuous_actions": False}
+    if fast:
+        from ppo_cli.envs.mpe2_fast import FastMpe2Env
+
+        env: Any = FastMpe2Env(simple_spread_v4.raw_env(**kwargs))
+    else:
+        env = simple_spread_v4.parallel_env(**kwargs)
     rng = np.random.default_rng(0)
     env.reset(seed=0)
     t0 = time.time()
@@ -92,13 +100,18 @@ def raw_env_sps(steps: int = 20_000) -> float:
 
 
 def throughput(tmp: Path, steps: int) -> None:
-    print("| what | env steps/s |\n|---|---|")
-    print(f"| raw simple_spread, random actions, one process | {raw_env_sps():.0f} |")
+    raw = raw_env_sps()
+    print("| what | env steps/s | of the raw parallel_env |\n|---|---|---|")
+    print(f"| raw simple_spread parallel_env(), random actions, one process | {raw:.0f} | 100% |")
+    fast = raw_env_sps(fast=True)
+    print(f"| raw simple_spread, all agents stepped at once (the adapter's path) | {fast:.0f} | "
+          f"{fast / raw:.0%} |")
     for vec in ("sync", "subprocess"):
         s = train(config(["env=simple_spread", "algo=mappo", f"env.vectorization={vec}",
                           f"total_timesteps={steps}", "eval.every=0", "eval.final_episodes=10"]),
                   tmp / vec)
-        print(f"| MAPPO training, env.vectorization={vec} | {s['sps']:.0f} |", flush=True)
+        print(f"| MAPPO training, env.vectorization={vec} | {s['sps']:.0f} | "
+              f"{s['sps'] / raw:.0%} |", flush=True)
 
 
 def main() -> None:

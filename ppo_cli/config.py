@@ -67,6 +67,11 @@ class AlgoConfig:
     gae_lambda: float = 0.95
     # minibatches per epoch; must divide num_envs * num_steps
     num_minibatches: int = 4
+    # for a global critic without agent ids and a group of several agents: draw minibatches
+    # as whole env steps (every agent of a step together) rather than as agent rows, so that
+    # the critic runs once per step instead of once per agent (a full batch,
+    # num_minibatches=1, does so either way); no effect otherwise. The VMAS presets set it
+    minibatch_by_step: bool = False
     # passes over each rollout
     update_epochs: int = 4
     # normalize advantages per minibatch

@@ -199,7 +199,7 @@ def run(args: EvalArgs) -> dict[str, Any]:
                 Path("outputs") / "eval" / f"{stamp}_{cfg.env.name}_random").resolve()
     env_cfg = cfg.env
 
-    envs = Evaluator(env_cfg, min(10, args.episodes), args.episodes)
+    envs = Evaluator(env_cfg, min(10, args.episodes))
     try:
         first = envs
         agents, spaces = list(first.agents), [first.action_spaces[a] for a in first.agents]

@@ -114,27 +114,27 @@ def evaluate(policy: Policy, envs: Sequence[AgentEnv], episodes: int, seed: int)
 
 def evaluate_batch(policy: Policy, venv: Any, episodes: int, seed: int, first: int = 0
                    ) -> EvalResult:
-    """Episodes ``first .. first + episodes - 1`` on a batched env (VMAS) with at least
-    ``first + episodes`` slots: the batch is reset with ``seed`` and episode ``j`` is slot
-    ``j``'s first episode, so that it is the same episode whichever call plays it. All
-    episodes step as one batch; a slot's later episodes are not counted."""
-    if first + episodes > venv.num_envs:
-        raise ValueError(f"{first + episodes} episodes need as many slots; the env has "
-                         f"{venv.num_envs}")
-    A = venv.num_agents
+    """Episodes ``first .. first + episodes - 1`` on a batched env (VMAS) of ``B`` copies:
+    episode ``j`` is the first episode of copy ``j % B`` after the batch is reset with seed
+    ``seed + j // B``, so that it is the same episode whichever call plays it. The copies of
+    a block step as one batch; a copy's later episodes are not counted."""
+    B, A = venv.num_envs, venv.num_agents
     returns = np.zeros((episodes, A))
     lengths = np.zeros(episodes, dtype=np.int64)
     terminated = np.zeros(episodes, dtype=bool)
-    pending = set(range(first, first + episodes))
-    obs = venv.reset([seed])[0]
-    while pending:
-        step = venv.step(policy(obs, None))
-        for e in step.episodes:
-            if e.index in pending:
-                pending.discard(e.index)
-                j = e.index - first
-                returns[j], lengths[j], terminated[j] = e.returns, e.length, e.terminated
-        obs = step.obs
+    for block in range(first // B, (first + episodes - 1) // B + 1):
+        # this block's episodes: copy i plays episode block * B + i
+        pending = {j - block * B for j in range(max(first, block * B),
+                                                min(first + episodes, (block + 1) * B))}
+        obs = venv.reset([seed + block])[0]
+        while pending:
+            step = venv.step(policy(obs, None))
+            for e in step.episodes:
+                if e.index in pending:
+                    pending.discard(e.index)
+                    j = block * B + e.index - first
+                    returns[j], lengths[j], terminated[j] = e.returns, e.length, e.terminated
+            obs = step.obs
     return EvalResult(
         return_sum=returns.sum(axis=1).tolist(),
         return_mean=returns.mean(axis=1).tolist(),
@@ -144,15 +144,20 @@ def evaluate_batch(policy: Policy, venv: Any, episodes: int, seed: int, first: i
     )
 
 
+# copies of a batched evaluation env: episodes are played in blocks of this many
+EVAL_BLOCK = 100
+
+
 class Evaluator:
     """Seeded evaluation episodes of one env config: ``copies`` env copies stepping side by side
     (:func:`evaluate`, episode ``j`` reset with ``seed + j``), or, for a batched family (VMAS),
-    one batch of ``slots`` copies on ``device`` (:func:`evaluate_batch`)."""
+    one batch of ``EVAL_BLOCK`` copies on ``device`` (:func:`evaluate_batch`)."""
 
-    def __init__(self, env_cfg: Any, copies: int, slots: int, device: Any = "cpu"):
+    def __init__(self, env_cfg: Any, copies: int, device: Any = "cpu"):
         from ppo_cli.envs import is_batched, make_env, make_vector_env
 
-        self.batch = (make_vector_env(env_cfg, slots, device) if is_batched(env_cfg) else None)
+        self.batch = (make_vector_env(env_cfg, EVAL_BLOCK, device) if is_batched(env_cfg)
+                      else None)
         self.copies = [] if self.batch is not None else [make_env(env_cfg)
                                                            for _ in range(copies)]
         first = self.batch if self.batch is not None else self.copies[0]

@@ -152,7 +152,9 @@ class GroupLearner:
     @torch.no_grad()
     def bootstrap(self, t: int, final_obs: Array, final_state: Array) -> None:
         """Keep the observation that truncated step ``t``'s trajectories, to bootstrap from."""
-        self._finals.append((t, *self.inputs(final_obs, final_state, None)))
+        obs, state = self.inputs(final_obs, final_state, None)
+        # copies: an env may hand out views of buffers that its next step overwrites
+        self._finals.append((t, obs.clone(), state.clone()))
 
     @torch.no_grad()
     def rollout_values(self) -> torch.Tensor:
@@ -203,9 +205,10 @@ class GroupLearner:
                 flat_values = self.value_norm.normalize(flat_values)
             n = mask.shape[0]
             # a global critic without agent ids reads the same state for each agent of a
-            # step: the update runs it once per step, not once per agent
-            shared = (len(self.rows) if self.agent.global_critic and not self.agent.agent_id
-                      and len(self.rows) > 1 else 1)
+            # step: where minibatches hold whole steps, the update runs it once per step
+            by_step = a.num_minibatches == 1 or a.minibatch_by_step
+            shared = (len(self.rows) if by_step and self.agent.global_critic
+                      and not self.agent.agent_id and len(self.rows) > 1 else 1)
             critic_in = (self.state.reshape(n // shared, -1) if shared > 1 else
                          self.agent.critic_input(self.obs, self.state).reshape(n, -1))
             batch = Batch(

@@ -101,6 +101,10 @@ def eval_record(result: EvalResult, step: int, groups: Sequence[Group]) -> dict[
                               "return_std": float(np.std(result.return_sum)),
                               "episode_return_mean": float(np.mean(result.return_mean)),
                               "episodes": len(result.return_sum)}
+    # the share of episodes that ended in a terminal state rather than cut off (VMAS
+    # navigation: every agent on its goal)
+    record["terminated_rate"] = (float(np.mean(result.terminated)) if result.terminated
+                                 else None)
     if len(groups) > 1:
         record["groups"] = {g.name: result.group_returns(g) for g in groups}
     return record
@@ -130,7 +134,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
     ev = cfg.eval
     most = max(ev.episodes, ev.final_episodes, ev.best_episodes)
     try:
-        evaluator = Evaluator(cfg.env, min(ev.num_envs, most), most, device)
+        evaluator = Evaluator(cfg.env, min(ev.num_envs, most), device)
     except BaseException:
         envs.close()
         raise
@@ -316,6 +320,8 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
             writer.add_scalar("eval/episode_return_mean", record["episode_return_mean"],
                               global_step)
             writer.add_scalar("eval/episode_length", float(np.mean(result.length)), global_step)
+            if record["terminated_rate"] is not None:
+                writer.add_scalar("eval/terminated_rate", record["terminated_rate"], global_step)
             if len(learners) > 1:
                 for g in groups:
                     for k, v in record["groups"][g.name].items():

@@ -85,6 +85,18 @@ def explained_variance(values: torch.Tensor, returns: torch.Tensor, mask: torch.
     return float("nan") if var_y == 0 else float(1.0 - (y - v).var(unbiased=False) / var_y)
 
 
+def clip_grad_norm(params: list[nn.Parameter], max_norm: float) -> torch.Tensor:
+    """What ``torch.nn.utils.clip_grad_norm_`` does (gradients scaled by ``max_norm / (norm +
+    1e-6)`` where that is below 1), in four tensor ops: on the CPU, torch's own runs one norm
+    per parameter from Python, which costs more than the norms. Returns the total norm."""
+    grads = [p.grad for p in params if p.grad is not None]
+    if not grads:
+        return torch.zeros(())
+    total = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads, 2.0)), 2.0)
+    torch._foreach_mul_(grads, torch.clamp(max_norm / (total + 1e-6), max=1.0))
+    return total
+
+
 @dataclass
 class Batch:
     """One rollout as flat rows ``[N]`` (``N = T * E * A``); values in the critic's space."""
@@ -168,7 +180,7 @@ def ppo_update(
             optimizer.zero_grad()
             loss.backward()
             for part in clip_groups:
-                nn.utils.clip_grad_norm_(part, algo.max_grad_norm)
+                clip_grad_norm(part, algo.max_grad_norm)
             optimizer.step()
             stats.append(torch.stack([pg_loss, v_loss, entropy, approx_kl, clipfrac]).detach())
         if stop:

@@ -53,8 +53,9 @@ def checkpoint_policy(ckpt: dict) -> Policy:
 
 
 EVAL_KEYS = {"episodes", "return_mean", "return_std", "episode_return_sum",
-             "episode_return_mean", "episode_length_mean", "groups"}
-RECORD_KEYS = {"step", "return_mean", "return_std", "episode_return_mean", "episodes"}
+             "episode_return_mean", "episode_length_mean", "terminated_rate", "groups"}
+RECORD_KEYS = {"step", "return_mean", "return_std", "episode_return_mean", "episodes",
+               "terminated_rate"}
 # every key README.md's "Run outputs" lists for summary.json (num_iterations is extra)
 SUMMARY_KEYS = {"env", "env_preset", "algo", "seed", "agents", "parameter_sharing", "groups",
                 "total_timesteps", "wall_time_s", "sps", "eval_time_s", "final_eval",

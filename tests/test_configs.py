@@ -19,7 +19,8 @@ from tests.conftest import REPO, compose_cfg
 ENVS = presets("env")
 ALGOS = presets("algo")
 # presets that need a value from the command line
-REQUIRED = {"gym": ["env.id=Acrobot-v1"], "pettingzoo": ["env.id=mpe2.simple_v3"]}
+REQUIRED = {"gym": ["env.id=Acrobot-v1"], "pettingzoo": ["env.id=mpe2.simple_v3"],
+            "vmas": ["env.id=navigation"]}
 
 
 @pytest.mark.parametrize("algo", ALGOS)

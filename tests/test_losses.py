@@ -1,5 +1,6 @@
 """The clipped surrogate and value losses against hand-computed values."""
 
+import copy
 import math
 
 import pytest
@@ -71,3 +72,25 @@ def test_normalize_over_masked_rows_matches_torch():
     expected = (kept - kept.mean()) / (kept.std() + 1e-8)
     assert torch.allclose(normalize(x, m)[:3], expected)
     assert torch.allclose(normalize(kept, torch.ones(3)), expected)
+
+
+def test_clip_grad_norm_is_torchs() -> None:
+    """The four-op gradient clipping scales the gradients exactly as torch's own does, below,
+    at and above the limit."""
+    import torch
+    from torch import nn
+
+    from ppo_cli.update import clip_grad_norm
+
+    for max_norm in (0.05, 1.0, 1e3):
+        torch.manual_seed(0)
+        a = nn.Sequential(nn.Linear(5, 7), nn.Tanh(), nn.Linear(7, 3))
+        b = copy.deepcopy(a)
+        x = torch.randn(11, 5)
+        for net in (a, b):
+            net(x).square().sum().backward()
+        want = nn.utils.clip_grad_norm_(list(a.parameters()), max_norm)
+        got = clip_grad_norm(list(b.parameters()), max_norm)
+        torch.testing.assert_close(got, want, rtol=0, atol=0)
+        for pa, pb in zip(a.parameters(), b.parameters(), strict=True):
+            torch.testing.assert_close(pb.grad, pa.grad, rtol=0, atol=0)

@@ -14,7 +14,7 @@ from ppo_cli.envs import make_env
 from tests.conftest import compose_cfg
 
 # the open presets need an id from the command line: the README's examples
-EXAMPLE_IDS = {"gym": "Acrobot-v1", "pettingzoo": "mpe2.simple_reference_v3"}
+EXAMPLE_IDS = {"gym": "Acrobot-v1", "pettingzoo": "mpe2.simple_reference_v3", "vmas": "navigation"}
 
 
 def test_every_env_preset_is_covered() -> None:

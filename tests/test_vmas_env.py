@@ -111,8 +111,8 @@ def cfg_for(**algo: object) -> TrainConfig:
 def test_batched_values_give_the_step_by_step_advantages(monkeypatch, norm_obs: bool) -> None:
     """Values computed for the whole rollout after it (and bootstrap values of the truncated
     copies from their final observations) give the advantages of values computed at every
-    step, within float tolerance. The horizon of 10 truncates every copy twice in 25 steps
-    and some copies' package falls before it."""
+    step, within float tolerance. In 90 steps with a horizon of 40 copies are cut off, and
+    some copies' package falls before the horizon."""
     import ppo_cli.learner as learner_module
 
     cfg = cfg_for(norm_obs=norm_obs, num_steps=90)
@@ -176,8 +176,11 @@ def test_bad_vmas_input_is_one_line_before_training(tmp_path) -> None:
 
 
 def test_a_short_mappo_run_on_vmas_beats_random(tmp_path) -> None:
-    """MAPPO on VMAS navigation (2 agents) for a short budget. Measured: random policy
-    RANDOM_NAV, a policy that does nothing NOOP_NAV; the trained greedy policy LEARNED_NAV."""
+    """MAPPO on VMAS navigation (2 agents, 50-step horizon), 77k env steps in about 10 s.
+    Measured on seeds 1/2/3: random policy -0.38 / -0.34 / -0.18, a policy that does nothing
+    0.0; the trained greedy policy 2.78 / 2.80 / 2.17 (sampled 1.13 / 1.33 / 1.74), with both
+    agents on their goals in 19-38% of the episodes. The bars: greedy above 1.0, sampled above
+    0.5."""
     from ppo_cli.train import train
 
     cfg = TrainConfig(env=EnvConfig(name="vmas", family="vmas", id="navigation", num_envs=128,
@@ -189,4 +192,110 @@ def test_a_short_mappo_run_on_vmas_beats_random(tmp_path) -> None:
     cfg.eval.every = 0
     s = train(cfg, tmp_path / "run")
     assert s["random_policy"]["return_mean"] < 0.0
-    assert s["final_eval"]["return_mean"] > 0.0
+    assert s["final_eval_greedy"]["return_mean"] > 1.0
+    assert s["final_eval_sampled"]["return_mean"] > 0.5
+    assert s["final_eval_greedy"]["terminated_rate"] > 0.0
+
+
+def test_a_vmas_run_from_the_command_line_then_ppo_eval_with_video(tmp_path) -> None:
+    """ppo-train on a VMAS preset writes a run like any other; ppo-eval reproduces its final
+    evaluation (the same batched episodes) and records a video of a VMAS episode."""
+    import json
+    from pathlib import Path
+
+    from tests.conftest import run_tool
+    from tests.test_eval import assert_real_video
+
+    run_dir = tmp_path / "run"
+    r = run_cli(["algo=mappo", "env=vmas_navigation", "env.num_envs=16", "algo.num_steps=50",
+                 "total_timesteps=1600", "eval.every=1", "eval.final_episodes=20",
+                 "env.max_episode_steps=50", "device=cpu", f"hydra.run.dir={run_dir}"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["total_timesteps"] == 1600 and summary["env"] == "navigation"
+    assert summary["final_eval"]["episodes"] == 20 and summary["evals"][0]["episodes"] == 100
+    p = run_tool("ppo-eval", [str(run_dir), "checkpoint=last", "episodes=20", "video=true",
+                              "video.episodes=1"], tmp_path)
+    assert p.returncode == 0, p.stderr
+    (path,) = (run_dir / "evals").glob("last_greedy_*.json")
+    report = json.loads(path.read_text())
+    assert report["result"]["return_sum"]["mean"] == pytest.approx(
+        summary["final_eval"]["return_mean"])
+    assert_real_video(Path(report["video"]))
+
+
+def test_batched_evaluation_episodes_are_the_same_whichever_call_plays_them() -> None:
+    """Episode j is copy j % 100 of the batch reset with seed + j // 100: a later slice, or a
+    slice across two blocks, gives the same episodes as one long evaluation."""
+    from ppo_cli.evaluate import EVAL_BLOCK, Evaluator
+
+    cfg = EnvConfig(name="vmas", family="vmas", id="balance", max_episode_steps=60)
+    ev = Evaluator(cfg, copies=1)
+    assert ev.batch is not None and ev.batch.num_envs == EVAL_BLOCK
+
+    def lean(obs, masks):  # a deterministic policy that drops some packages: varied episodes
+        obs = torch.as_tensor(obs)
+        return [(obs[:, i, 0] > 0).long() * (1 + i) for i in range(obs.shape[1])]
+
+    whole = ev(lean, 150, seed=5)
+    assert len(set(whole.length)) > 1 and any(whole.terminated) and not all(whole.terminated)
+    for first, n in ((20, 10), (90, 30), (120, 30)):
+        part = ev(lean, n, seed=5, first=first)
+        assert part.return_sum == whole.return_sum[first:first + n], (first, n)
+        assert part.length == whole.length[first:first + n]
+    assert ev(lean, 10, seed=6).return_sum != whole.return_sum[:10]
+    ev.close()
+
+
+def test_the_vmas_rollout_makes_no_host_copies_per_step(tmp_path, monkeypatch) -> None:
+    """With VMAS the rollout stays in tensors on the run's device: two more iterations of 25
+    steps add no per-step ``.cpu()`` / ``.numpy()`` calls (on a GPU each would copy an array to
+    the host), only the per-iteration ones (episode statistics when the copies end together
+    at the horizon, the update's statistics). Not counted: the one scalar read per step that
+    remains, which copies VMAS's reset needs (``done.nonzero()``)."""
+    from ppo_cli.train import train
+
+    calls = {"n": 0}
+    for name in ("cpu", "numpy"):
+        original = getattr(torch.Tensor, name)
+
+        def counted(self, *a, _original=original, **k):
+            calls["n"] += 1
+            return _original(self, *a, **k)
+
+        monkeypatch.setattr(torch.Tensor, name, counted)
+
+    def run(iterations: int) -> int:
+        calls["n"] = 0
+        cfg = cfg_for(num_steps=25, num_minibatches=1, update_epochs=1)
+        cfg.env.max_episode_steps = 25
+        cfg.total_timesteps = E * 25 * iterations
+        cfg.eval.every, cfg.eval.final_episodes, cfg.progress = 0, 4, False
+        train(cfg, tmp_path / f"run{iterations}")
+        return calls["n"]
+
+    extra = run(4) - run(2)
+    assert 0 < extra <= 2 * 12, extra  # per iteration, not per step (50 more steps)
+
+
+def test_an_evaluation_env_does_not_reseed_the_training_env() -> None:
+    """VMAS keeps one random state per process; each adapter keeps its own, so that a seeded
+    reset of the evaluation env leaves the training env's episodes as they were."""
+    def first_resets(evaluate_between: bool) -> list[torch.Tensor]:
+        train_env = VmasVectorEnv("navigation", {}, 8, 5)
+        train_env.reset([11])
+        eval_env = VmasVectorEnv("navigation", {}, 4, 5)
+        out = []
+        for _ in range(3):
+            for a in random_actions(5, train_env.num_agents)[:5]:
+                s = train_env.step([x[:8] for x in a])
+            out.append(s.obs.clone())  # the first observation of the next episodes
+            if evaluate_between:
+                eval_env.reset([0])
+                eval_env.step([torch.zeros(4, dtype=torch.long)] * eval_env.num_agents)
+        return out
+
+    alone = first_resets(False)
+    for a, b in zip(alone, first_resets(True), strict=True):
+        assert torch.equal(a, b)
+    assert not torch.equal(alone[0], alone[1])  # the env's own stream moves on

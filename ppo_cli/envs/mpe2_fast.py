@@ -48,6 +48,11 @@ class FastMpe2Env:
         terminal = getattr(raw.scenario, "is_terminal", None)
         self._is_terminal = terminal if callable(terminal) else None
 
+    @property
+    def unwrapped(self) -> Any:
+        """mpe2's raw env (what ``parallel_env().unwrapped`` is)."""
+        return self.raw
+
     def observation_space(self, agent: str) -> Any:
         return self.raw.observation_space(agent)
 
@@ -82,6 +87,8 @@ class FastMpe2Env:
         obs = self._observe()
         if terminal or truncated:
             self.agents = []
+        if raw.render_mode == "human":  # as SimpleEnv.step does
+            raw.render()
         return obs, rewards, terminations, truncations, infos
 
     def state(self) -> np.ndarray:

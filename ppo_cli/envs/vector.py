@@ -7,6 +7,7 @@ next episode, as in Stable-Baselines3's VecEnv.
 
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing as mp
 import os
 import traceback
@@ -57,9 +58,12 @@ ARRAYS = ("obs", "state", "alive", "reward", "terminated", "truncated", "final_o
           "final_state", "done")
 
 
-def concat_steps(steps: Sequence[VecStep]) -> VecStep:
+def concat_steps(steps: Sequence[VecStep], offsets: Sequence[int]) -> VecStep:
+    """The workers' steps as one; ``offsets[k]``: the index of worker ``k``'s first copy."""
     arrays = {name: np.concatenate([getattr(s, name) for s in steps]) for name in ARRAYS}
-    return VecStep(**arrays, episodes=[e for s in steps for e in s.episodes])
+    episodes = [dataclasses.replace(e, index=e.index + int(lo))
+                for s, lo in zip(steps, offsets, strict=True) for e in s.episodes]
+    return VecStep(**arrays, episodes=episodes)
 
 
 class SyncVectorEnv:
@@ -212,7 +216,7 @@ class SubprocVectorEnv:
         actions = numpy_actions(actions)
         for conn, lo, hi in zip(self._conns, self._bounds[:-1], self._bounds[1:], strict=True):
             conn.send(("step", [x[lo:hi] for x in actions]))
-        return concat_steps(self._receive())
+        return concat_steps(self._receive(), [int(b) for b in self._bounds[:-1]])
 
     def close(self) -> None:
         for conn in self._conns:

@@ -14,9 +14,10 @@ the concatenation of the agents' observations (VMAS scenarios have no state of t
 
 from __future__ import annotations
 
+import contextlib
 import difflib
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -104,7 +105,17 @@ class VmasVectorEnv:
     def __init__(self, scenario: str, kwargs: dict[str, Any], num_envs: int,
                  max_steps: int | None, device: torch.device | str = "cpu"):
         self.device = torch.device(device)
-        self.env = make_vmas(scenario, kwargs, num_envs, max_steps, self.device)
+        try:
+            from vmas.simulator.environment import Environment
+        except ImportError:
+            self._shared: list[Any] = []  # make_vmas says what to install
+        else:
+            self._shared = Environment.vmas_random_state
+        self._state = list(self._shared)
+        self._cuda_state = (torch.cuda.get_rng_state(self.device)
+                            if self.device.type == "cuda" else None)
+        with self._own_rng():
+            self.env = make_vmas(scenario, kwargs, num_envs, max_steps, self.device)
         self.num_envs = num_envs
         self.agents = [a.name for a in self.env.agents]
         self.num_agents = len(self.agents)
@@ -132,6 +143,28 @@ class VmasVectorEnv:
         self._lengths = torch.zeros(E, dtype=torch.long, device=self.device)
         self._alive = torch.ones((E, A), dtype=torch.bool, device=self.device)
 
+    @contextlib.contextmanager
+    def _own_rng(self) -> Iterator[None]:
+        """This env's own random stream for VMAS's calls. VMAS keeps one (CPU torch, numpy,
+        random) state for every env of the process, and on a GPU draws from the device's
+        default generator, which the policy samples from too: without this, an evaluation
+        env's seeded reset would reseed the training env's episodes, and on a GPU the
+        policy's exploration."""
+        outer = list(self._shared)
+        self._shared[:] = self._state
+        outer_cuda = None
+        if self._cuda_state is not None:
+            outer_cuda = torch.cuda.get_rng_state(self.device)
+            torch.cuda.set_rng_state(self._cuda_state, self.device)
+        try:
+            yield
+        finally:
+            self._state = list(self._shared)
+            self._shared[:] = outer
+            if outer_cuda is not None:
+                self._cuda_state = torch.cuda.get_rng_state(self.device)
+                torch.cuda.set_rng_state(outer_cuda, self.device)
+
     def _arrays(self, obs: Sequence[torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         """(obs ``[E, A, D]``, padded on the right where agents' widths differ; state
         ``[E, S]``)."""
@@ -150,7 +183,8 @@ class VmasVectorEnv:
     def reset(self, seeds: Sequence[int | None]
               ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Reset every copy; VMAS seeds the whole batch with ``seeds[0]``."""
-        obs = self.env.reset(seed=seeds[0])
+        with self._own_rng():
+            obs = self.env.reset(seed=seeds[0])
         self._returns.zero_()
         self._lengths.zero_()
         o, s = self._arrays(obs)
@@ -169,7 +203,11 @@ class VmasVectorEnv:
         return out
 
     def step(self, actions: Sequence[Any]) -> VecStep:
-        obs, rew, term, trunc, _ = self.env.step(self.env_actions(actions))
+        with self._own_rng():
+            return self._step(self.env_actions(actions))
+
+    def _step(self, actions: list[torch.Tensor]) -> VecStep:
+        obs, rew, term, trunc, _ = self.env.step(actions)
         reward = torch.stack(list(rew), dim=-1)
         terminated = term.bool()
         truncated = trunc.bool() & ~terminated
@@ -238,7 +276,8 @@ class VmasEnv:
                     truncated=s.truncated[0].numpy(), done=done)
 
     def render(self) -> Any:
-        return self.batch.env.render(mode="rgb_array", env_index=0)
+        with self.batch._own_rng():
+            return self.batch.env.render(mode="rgb_array", env_index=0)
 
     def close(self) -> None:
         self.batch.close()
