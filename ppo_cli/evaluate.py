@@ -35,6 +35,14 @@ class EvalResult:
     # navigation, transport or dispersion is the task's success) rather than being cut off
     terminated: list[bool] = field(default_factory=list)
 
+    @classmethod
+    def of(cls, returns: np.ndarray, lengths: np.ndarray, terminated: np.ndarray
+           ) -> EvalResult:
+        """From per-episode, per-agent returns ``[N, A]``, lengths and terminal flags ``[N]``."""
+        return cls(return_sum=returns.sum(axis=1).tolist(),
+                   return_mean=returns.mean(axis=1).tolist(), length=lengths.tolist(),
+                   agent_returns=returns.tolist(), terminated=terminated.tolist())
+
     @property
     def mean(self) -> float:
         """The headline figure: mean over episodes of the return summed over agents."""
@@ -103,13 +111,7 @@ def evaluate(policy: Policy, envs: Sequence[AgentEnv], episodes: int, seed: int)
                     del current[k]
             else:
                 obs[k] = s.obs
-    return EvalResult(
-        return_sum=returns.sum(axis=1).tolist(),
-        return_mean=returns.mean(axis=1).tolist(),
-        length=lengths.tolist(),
-        agent_returns=returns.tolist(),
-        terminated=terminated.tolist(),
-    )
+    return EvalResult.of(returns, lengths, terminated)
 
 
 def evaluate_batch(policy: Policy, venv: Any, episodes: int, seed: int, first: int = 0
@@ -135,13 +137,7 @@ def evaluate_batch(policy: Policy, venv: Any, episodes: int, seed: int, first: i
                     j = block * B + e.index - first
                     returns[j], lengths[j], terminated[j] = e.returns, e.length, e.terminated
             obs = step.obs
-    return EvalResult(
-        return_sum=returns.sum(axis=1).tolist(),
-        return_mean=returns.mean(axis=1).tolist(),
-        length=lengths.tolist(),
-        agent_returns=returns.tolist(),
-        terminated=terminated.tolist(),
-    )
+    return EvalResult.of(returns, lengths, terminated)
 
 
 # copies of a batched evaluation env: episodes are played in blocks of this many
