@@ -199,23 +199,22 @@ def run(args: EvalArgs) -> dict[str, Any]:
                 Path("outputs") / "eval" / f"{stamp}_{cfg.env.name}_random").resolve()
     env_cfg = cfg.env
 
-    envs = Evaluator(env_cfg, min(10, args.episodes))
+    ev = Evaluator(env_cfg, min(10, args.episodes))
     try:
-        first = envs
-        agents, spaces = list(first.agents), [first.action_spaces[a] for a in first.agents]
+        agents, spaces = list(ev.agents), [ev.action_spaces[a] for a in ev.agents]
         trained = (runs.load_agents(data, env_cfg)
                    if data is not None and args.policy == "trained" else None)
         if trained is None:
             ckpt_path = None  # policy=random on a run's env
-            groups = make_groups(first.agents, first.observation_spaces, first.action_spaces,
+            groups = make_groups(ev.agents, ev.observation_spaces, ev.action_spaces,
                                  cfg.algo.parameter_sharing, cfg.algo.groups)
             policy = random_policy(spaces, args.seed)
         else:
             groups, policy = trained.groups, trained.policy(args.deterministic)
-        result = envs(policy, args.episodes, args.seed)
-        baseline = envs(random_policy(spaces, args.seed), args.episodes, args.seed)
+        result = ev(policy, args.episodes, args.seed)
+        baseline = ev(random_policy(spaces, args.seed), args.episodes, args.seed)
     finally:
-        envs.close()
+        ev.close()
 
     name = "random" if trained is None else (
         f"{ckpt_path.stem if ckpt_path else 'ckpt'}_"
