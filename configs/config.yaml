@@ -47,6 +47,5 @@ hydra:
       handlers: [console, errors, file]
   job:
     name: ppo_train
-    config:
-      override_dirname:
-        exclude_keys: [resume, progress, hparams_search, init_from]
+    # a job's dir name leaves out some keys (ppo_cli.config.JOB_NAME_EXCLUDED; ppo-train passes
+    # them as hydra.job.config.override_dirname.exclude_keys)

@@ -9,17 +9,15 @@ so a tool can read it without knowing how the run was made. Format 2 added ``gro
 
 from __future__ import annotations
 
-import os
 import random
-import tempfile
-from collections.abc import Callable
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
 import torch
 
 from ppo_cli.errors import ConfigError
+from ppo_cli.files import atomic_write
 
 FORMAT = "ppo_cli.checkpoint/2"
 
@@ -36,25 +34,6 @@ def set_rng_state(state: dict[str, Any]) -> None:
     random.setstate(state["python"])
     np.random.set_state(state["numpy"])
     torch.set_rng_state(state["torch"])
-
-
-def atomic_write(path: Path, write: Callable[[IO[Any]], None], binary: bool = True) -> None:
-    """``write`` into a temp file in the same folder, fsync, then rename over ``path``; a
-    failed write leaves ``path`` as it was and no temp file behind."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    umask = os.umask(0)
-    os.umask(umask)
-    try:
-        os.fchmod(fd, 0o666 & ~umask)  # mkstemp's 0600 -> what open() would have made
-        with os.fdopen(fd, "wb" if binary else "w") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def save(path: Path, payload: dict[str, Any]) -> None:

@@ -6,6 +6,7 @@ the typed schema), so bad input gives one line and exit code 2 without creating 
 
 from __future__ import annotations
 
+import logging
 import os
 import re
 import secrets
@@ -14,14 +15,16 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
+from ppo_cli.commands import EXIT_FAILED, CommandFailed, argv_of
+from ppo_cli.commands import fail as command_fail
+from ppo_cli.config import JOB_NAME_EXCLUDED, RESUME_CHANGEABLE
 from ppo_cli.errors import ConfigError, RunError
 from ppo_cli.overrides import GROUPS
 
 if TYPE_CHECKING:
-    from ppo_cli.config import TrainConfig
+    pass
 
-EXIT_BAD_INPUT = 2  # bad input: nothing was trained
-EXIT_FAILED = 1  # a run that started and failed (an env raised): see the run dir's log
+log = logging.getLogger(__name__)
 
 
 def config_dir() -> Path:
@@ -57,10 +60,7 @@ def register_schema() -> None:
 
 
 def fail(message: str) -> NoReturn:
-    from ppo_cli.sweeps import JobFailed
-
-    print(f"ppo-train: error: {message}", file=sys.stderr)
-    raise JobFailed(EXIT_BAD_INPUT, message)
+    command_fail("ppo-train", message)
 
 
 def _check_presets(overrides: list[str]) -> None:
@@ -187,9 +187,6 @@ def preflight(argv: list[str]) -> list[str]:
     return argv
 
 
-RESUME_CHANGEABLE = ("total_timesteps", "progress", "device", "torch_threads")
-
-
 def _holds_run(run_dir: Path) -> bool:
     return (run_dir / "checkpoints").is_dir() or (run_dir / "summary.json").exists()
 
@@ -238,21 +235,6 @@ def _preflight_resume(resume: str, argv: list[str], overrides: list[str]) -> lis
             "hydra.output_subdir=null"]
 
 
-def plan_line(cfg: TrainConfig, run_dir: Path, resume_at: int | None) -> str:
-    """The first line of a run: what it trains, how many env steps, and where it writes."""
-    steps = cfg.num_iterations * cfg.batch_size
-    what = (f"{cfg.env.id} (env={cfg.env.name}), algo={cfg.algo.name}, seed {cfg.seed}: "
-            f"{steps} env steps, {cfg.num_iterations} iterations of {cfg.batch_size} "
-            f"(env.num_envs={cfg.env.num_envs} x algo.num_steps={cfg.algo.num_steps})")
-    if steps != cfg.total_timesteps:
-        what += f"; total_timesteps={cfg.total_timesteps} rounded down to whole iterations"
-    if resume_at is not None:
-        what += f"; resuming at env step {resume_at}"
-    elif cfg.init_from is not None:
-        what += f"; weights from {cfg.init_from}"
-    return f"ppo-train: {what}; run dir: {run_dir}"
-
-
 def run(cfg: Any) -> float:
     """The Hydra task: returns the final evaluation return (the objective for a sweeper). In a
     multirun a failed job is recorded and the sweep goes on (:mod:`ppo_cli.sweeps`)."""
@@ -279,17 +261,13 @@ def run(cfg: Any) -> float:
 def run_job(cfg: Any, run_dir: Path, action: str) -> dict[str, Any]:
     """Train one job in ``run_dir`` (``action``: ``start``, or ``resume`` a sweep's killed
     job); one-line errors as ``SystemExit``. Returns the summary."""
-    import logging
-
     from hydra.core.hydra_config import HydraConfig
     from omegaconf import OmegaConf
 
     from ppo_cli import checkpoint
     from ppo_cli.config import from_omegaconf
-    from ppo_cli.sweeps import JobFailed
     from ppo_cli.train import train
 
-    log = logging.getLogger("ppo_cli")
     resume_from = None
     try:
         if cfg.resume or action == "resume":
@@ -302,13 +280,12 @@ def run_job(cfg: Any, run_dir: Path, action: str) -> dict[str, Any]:
                 raise ConfigError(f"{run_dir}: already holds a run (same name in the same "
                                   "second?); continue it with resume= or start again")
             tcfg = from_omegaconf(cfg)
-        plan = plan_line(tcfg, run_dir, resume_from["global_step"] if resume_from else None)
         init = None
         if tcfg.init_from is not None and resume_from is None:
             from ppo_cli.transfer import initializer
 
             init = initializer(tcfg)
-        summary = train(tcfg, run_dir, resume_from, on_start=lambda: log.info(plan), init=init)
+        summary = train(tcfg, run_dir, resume_from, init=init)
     except ConfigError as e:
         if resume_from is None:
             _remove_if_empty(run_dir)
@@ -322,7 +299,7 @@ def run_job(cfg: Any, run_dir: Path, action: str) -> dict[str, Any]:
         first = str(e).strip().splitlines()[0] if str(e).strip() else ""
         what = first if isinstance(e, RunError) else f"{type(e).__name__}: {first}"
         log.error(f"ppo-train: error: {what}; traceback in {logfile}{where}", exc_info=e)
-        raise JobFailed(EXIT_FAILED, what) from None
+        raise CommandFailed(EXIT_FAILED, what) from None
     log.info(final_line(summary, run_dir))
     if len(summary["groups"]) > 1:
         for name, g in summary["groups"].items():
@@ -386,18 +363,24 @@ def with_sweep_dir(argv: list[str]) -> list[str]:
     return [*argv, f"hydra.sweep.dir={sweep.dir}"]  # resolved now, with this id
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
+    """``ppo-train [OVERRIDE ...]`` (Hydra's flags too); ``argv`` default: ``sys.argv[1:]``."""
     import hydra
 
-    argv = sys.argv[1:]
+    args = argv_of(argv)
     try:
         register_schema()
-        argv = preflight(argv)
-        argv = with_sweep_dir(argv)
+        args = preflight(args)
+        args = with_sweep_dir(args)
     except ConfigError as e:
         fail(str(e))
-    sys.argv = [sys.argv[0], *argv]
-    hydra.main(version_base=None, config_path=str(config_dir()), config_name="config")(run)()
+    excluded = f"hydra.job.config.override_dirname.exclude_keys=[{','.join(JOB_NAME_EXCLUDED)}]"
+    saved, sys.argv = sys.argv, [sys.argv[0], *args, excluded]
+    try:
+        hydra.main(version_base=None, config_path=str(config_dir()),
+                   config_name="config")(run)()
+    finally:
+        sys.argv = saved
 
 
 if __name__ == "__main__":

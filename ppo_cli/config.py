@@ -7,7 +7,11 @@ values. Below the CLI, code sees only these dataclasses, never a ``DictConfig``.
 
 from __future__ import annotations
 
+import dataclasses
+import difflib
 import math
+import typing
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from typing import Any
 
@@ -257,6 +261,17 @@ POSITIVE: tuple[str, ...] = (
 )
 
 
+# Keys that do not define a run, listed once. Execution keys set how a run is executed, not
+# what it computes: a sweep's rerun job may differ in them, and ppo-plot and ppo-summary never
+# tell configurations apart by them.
+EXECUTION_KEYS = ("resume", "progress", "device", "torch_threads")
+# what a resume may change: the budget, and how the run is executed
+RESUME_CHANGEABLE = ("total_timesteps", *EXECUTION_KEYS[1:])
+# left out of a sweep job's dir name (Hydra's override_dirname): paths, and what does not
+# change the job
+JOB_NAME_EXCLUDED = ("resume", "progress", "hparams_search", "init_from")
+
+
 def _get(cfg: TrainConfig, key: str) -> Any:
     value: Any = cfg
     for part in key.split("."):
@@ -334,6 +349,55 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     return cfg
 
 
+# -- the schema's keys -------------------------------------------------------------------------
+
+
+def _leaves(schema: type, prefix: str = "") -> Iterator[tuple[str, Any]]:
+    hints = typing.get_type_hints(schema)
+    for f in dataclasses.fields(schema):
+        name = f"{prefix}{f.name}"
+        kind = hints[f.name]
+        if dataclasses.is_dataclass(kind):
+            yield from _leaves(kind, f"{name}.")  # type: ignore[arg-type]
+        else:
+            yield name, kind
+
+
+def schema_types() -> dict[str, Any]:
+    """Every leaf key of the schema (``algo.lr``) and its annotated type."""
+    return dict(_leaves(TrainConfig))
+
+
+def sections() -> set[str]:
+    return {k.rsplit(".", 1)[0] for k in schema_types() if "." in k}
+
+
+def closest_keys(key: str, n: int = 3) -> list[str]:
+    """The schema keys a mistyped ``key`` most likely meant: same last part first
+    (``lr`` -> ``algo.lr``), then the closest full keys and last parts."""
+    keys = list(schema_types())
+    last = key.rsplit(".", 1)[-1]
+    found = [k for k in keys if k.rsplit(".", 1)[-1] == last and k != key]
+    if len(last) >= 2:  # a part cut short: ent -> ent_coef
+        found += [k for k in keys if k.rsplit(".", 1)[-1].startswith(last)]
+    found += difflib.get_close_matches(key, keys, n=n, cutoff=0.8)
+    by_last: dict[str, list[str]] = {}
+    for k in keys:
+        by_last.setdefault(k.rsplit(".", 1)[-1], []).append(k)
+    for part in difflib.get_close_matches(last, list(by_last), n=n, cutoff=0.8):
+        found += by_last[part]
+    unique = list(dict.fromkeys(k for k in found if k != key))
+    prefix = key.rsplit(".", 1)[0] if "." in key else ""
+    unique.sort(key=lambda k: not (prefix and k.startswith(prefix + ".")))  # same section first
+    return unique[:n]
+
+
+def unknown_key(key: str) -> ConfigError:
+    near = closest_keys(key)
+    hint = f"; did you mean {' or '.join(near)}?" if near else ""
+    return ConfigError(f"{key}: unknown key{hint} (ppo-train --cfg job shows every key)")
+
+
 def _check_keys(data: Any, schema: type, prefix: str = "") -> None:
     """Reject keys the schema does not have (OmegaConf lets ``+key=`` additions through)."""
     if not isinstance(data, dict):
@@ -342,8 +406,6 @@ def _check_keys(data: Any, schema: type, prefix: str = "") -> None:
     for key, value in data.items():
         name = f"{prefix}{key}"
         if key not in known:
-            from ppo_cli.overrides import unknown_key
-
             raise unknown_key(name)
         sub = known[key].default_factory
         if is_dataclass(sub):

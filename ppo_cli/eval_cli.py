@@ -18,7 +18,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 from ppo_cli.errors import ConfigError
 
@@ -48,11 +48,6 @@ class EvalArgs:
     # an env preset (configs/env) to evaluate on instead of the run's env
     env: str | None = None
     env_overrides: list[str] = field(default_factory=list)
-
-
-def fail(message: str) -> NoReturn:
-    print(f"ppo-eval: error: {message}", file=sys.stderr)
-    raise SystemExit(2)
 
 
 def parse(argv: list[str]) -> EvalArgs:
@@ -141,32 +136,6 @@ def exclusive_path(folder: Path, stem: str, suffix: str) -> Path:
     raise ConfigError(f"{folder}: too many evaluations named {stem}")
 
 
-def stats(values: list[float]) -> dict[str, float]:
-    import numpy as np
-
-    x = np.asarray(values, dtype=float)
-    return {"mean": float(x.mean()), "std": float(x.std()), "min": float(x.min()),
-            "max": float(x.max())}
-
-
-def describe(result: Any, groups: list[Any]) -> dict[str, Any]:
-    """Per-episode returns -> mean, std, min, max of the return summed and averaged over the
-    agents, per group, and of the length."""
-    import numpy as np
-
-    out: dict[str, Any] = {"episodes": len(result.return_sum),
-                           "return_sum": stats(result.return_sum),
-                           "return_mean": stats(result.return_mean),
-                           "length": stats([float(n) for n in result.length])}
-    if len(groups) > 1:
-        per_agent = np.asarray(result.agent_returns)
-        out["groups"] = {g.name: {
-            "return_sum": stats(per_agent[:, list(g.indices)].sum(1).tolist()),
-            "return_mean": stats(per_agent[:, list(g.indices)].mean(1).tolist())}
-            for g in groups}
-    return out
-
-
 def table(rows: dict[str, dict[str, float]]) -> list[str]:
     lines = [f"  {'':<28}{'mean':>10}{'std':>10}{'min':>10}{'max':>10}"]
     for name, s in rows.items():
@@ -232,14 +201,14 @@ def run(args: EvalArgs) -> dict[str, Any]:
         "episodes": args.episodes,
         "seed": args.seed,
         "deterministic": args.deterministic,
-        "result": describe(result, groups),
-        "random_policy": describe(baseline, groups),
+        "result": result.summary(groups),
+        "random_policy": baseline.summary(groups),
         "video": None,
     }
     if args.video:
         report["video"] = str(record_video(policy, env_cfg, args, dest, name, stamp))
     path = exclusive_path(dest / "evals", f"{name}_{stamp}", ".json")
-    from ppo_cli.train import write_json
+    from ppo_cli.files import write_json
 
     write_json(path, report)
     report["json"] = str(path)
@@ -300,11 +269,12 @@ def print_report(report: dict[str, Any]) -> None:
     trained = report["checkpoint"] is not None
     rows: dict[str, dict[str, float]] = {}
     for label, part in (("trained", res), ("random", rnd)) if trained else (("random", rnd),):
-        rows[f"{label} return (sum)"] = part["return_sum"]
+        rows[f"{label} return (sum)"] = part["episode_return_sum"]
         if len(report["agents"]) > 1:
-            rows[f"{label} return (mean/agent)"] = part["return_mean"]
-        for g, figures in part.get("groups", {}).items():
-            rows[f"{label} {g} (sum)"] = figures["return_sum"]
+            rows[f"{label} return (mean/agent)"] = part["episode_return_mean"]
+        if len(part["groups"]) > 1:
+            for g, figures in part["groups"].items():
+                rows[f"{label} {g} (sum)"] = figures["episode_return_sum"]
     print("\n".join(table(rows)))
     if report["video"]:
         print(f"video: {report['video']}")
@@ -312,16 +282,10 @@ def print_report(report: dict[str, Any]) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    try:
-        args = parse(sys.argv[1:] if argv is None else argv)
-        report = run(args)
-    except ConfigError as e:
-        fail(str(e))
-    except Exception as e:  # an env that raised while it was evaluated
-        first = (str(e).strip().splitlines() or [""])[0]
-        print(f"ppo-eval: error: {type(e).__name__}: {first}", file=sys.stderr)
-        raise SystemExit(1) from None
-    print_report(report)
+    """``ppo-eval RUN_DIR [key=value ...]``; ``argv`` default: ``sys.argv[1:]``."""
+    from ppo_cli.commands import run_command
+
+    run_command("ppo-eval", lambda args: print_report(run(parse(args))), argv)
 
 
 if __name__ == "__main__":

@@ -10,7 +10,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from ppo_cli.envs.base import AgentEnv, sample_action
+from ppo_cli.envs.spaces import sample_action
+from ppo_cli.envs.types import AgentEnv
 from ppo_cli.groups import Group
 
 # (obs [P, A, D], legal-action mask [P, A, n] or None) -> one array [P, ...] per agent
@@ -57,21 +58,33 @@ class EvalResult:
     def group_returns(self, group: Group) -> dict[str, float]:
         return group_returns(np.asarray(self.agent_returns), group)
 
-    def summary(self, groups: Sequence[Group] = ()) -> dict[str, Any]:
+    def summary(self, groups: Sequence[Group] = (), step: int | None = None) -> dict[str, Any]:
+        """The one record of an evaluation, wherever it is kept (summary.json's final, best and
+        random-policy entries, periodic evaluations, ``ppo-eval``'s report): the headline
+        (``return_mean`` / ``return_std``: the return summed over agents, over episodes), the
+        spread of the return summed and averaged over agents, the mean length, and each
+        group's returns; ``step``: the env step of a periodic evaluation."""
         def stats(x: Sequence[float]) -> dict[str, float]:
-            return {"mean": float(np.mean(x)), "std": float(np.std(x))}
+            a = np.asarray(x, dtype=float)
+            return {"mean": float(a.mean()), "std": float(a.std()), "min": float(a.min()),
+                    "max": float(a.max())}
 
-        out = {
+        out: dict[str, Any] = {} if step is None else {"step": step}
+        out.update({
             "episodes": len(self.return_sum),
             "return_mean": self.mean,
             "return_std": float(np.std(self.return_sum)),
             "episode_return_sum": stats(self.return_sum),
             "episode_return_mean": stats(self.return_mean),
             "episode_length_mean": float(np.mean(self.length)),
+            # the share of episodes that ended in a terminal state rather than cut off (VMAS
+            # navigation: every agent on its goal)
             "terminated_rate": float(np.mean(self.terminated)) if self.terminated else None,
-        }
+        })
         if groups:
-            out["groups"] = {g.name: self.group_returns(g) for g in groups}
+            per_agent = np.asarray(self.agent_returns)
+            out["groups"] = {g.name: {**self.group_returns(g), "episode_return_sum": stats(
+                per_agent[:, list(g.indices)].sum(1).tolist())} for g in groups}
         return out
 
 

@@ -7,30 +7,18 @@ reads its agents' rows ``[:, indices, :obs_dim]`` of the env arrays, and the glo
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 import torch
 
 from ppo_cli.advantages import compute_gae
 from ppo_cli.config import TrainConfig
-from ppo_cli.envs.base import action_shape
-from ppo_cli.evaluate import Policy
+from ppo_cli.envs.spaces import action_shape
 from ppo_cli.groups import Group
-from ppo_cli.networks import ActorCritic
-from ppo_cli.normalization import ObsNormalizer, RunningMeanStd
+from ppo_cli.normalization import RunningMeanStd
+from ppo_cli.policy import Array, GroupPolicy, as_tensor
 from ppo_cli.update import Batch, explained_variance, ppo_update
-
-# an env array: numpy from Python envs, a tensor (possibly on the run's device) from VMAS
-Array = np.ndarray | torch.Tensor
-
-
-def as_tensor(x: Array, device: torch.device) -> torch.Tensor:
-    """``x`` as a tensor on ``device``: no copy for a tensor already there, nor for a numpy
-    array on the CPU."""
-    return torch.as_tensor(x, device=device)
 
 
 def team_reward(reward: torch.Tensor, alive: torch.Tensor, mode: str) -> torch.Tensor:
@@ -54,22 +42,16 @@ class GroupLearner:
         a = cfg.algo
         T, E, A = a.num_steps, cfg.env.num_envs, len(group.indices)
         self.group, self.algo, self.device = group, a, device
-        self.rows = np.asarray(group.indices)
-        lo, hi = int(self.rows[0]), int(self.rows[0]) + len(self.rows)
-        # the group's rows of the env arrays: a slice where they are contiguous (a view, no copy)
-        self.sel: slice | torch.Tensor = (
-            slice(lo, hi) if list(self.rows) == list(range(lo, hi))
-            else torch.as_tensor(self.rows, device=device))
-        self.obs_dim = obs_dim
-        self.agent = ActorCritic(obs_dim, state_dim, A, action_space, cfg.model,
-                                 critic=a.critic, agent_id=a.agent_id).to(device)
+        # the acting part (networks, observation statistics), shared with evaluation
+        self.policy = GroupPolicy(group, obs_dim, state_dim, action_space, cfg, device)
+        self.agent, self.obs_norm = self.policy.agent, self.policy.obs_norm
+        self.rows, self.sel, self.obs_dim = self.policy.rows, self.policy.sel, obs_dim
         # fused Adam: one kernel for all parameters (CPU and CUDA, torch >= 2.4)
         self.optimizer = torch.optim.Adam(self.agent.parameters(), lr=a.lr, eps=a.adam_eps,
                                           fused=True)
         self.value_norm = RunningMeanStd() if a.value_norm else None
-        self.obs_norm = ObsNormalizer(obs_dim, state_dim, a.clip_obs) if a.norm_obs else None
         discrete = isinstance(action_space, gym.spaces.Discrete)
-        self.n_actions = int(action_space.n) if discrete else 0  # type: ignore[attr-defined]
+        self.n_actions = self.policy.n_actions
 
         def zeros(*shape: int, dtype: torch.dtype = torch.float32) -> torch.Tensor:
             return torch.zeros(shape, dtype=dtype, device=device)
@@ -97,9 +79,8 @@ class GroupLearner:
     # -- env arrays -> this group's network inputs -------------------------------------------
 
     def rows_of(self, obs: Array) -> torch.Tensor:
-        """This group's rows of ``obs [..., A_all, D]``, without the padding: ``[..., A_g, d]``
-        (a numpy array, or a tensor from an env that lives in torch)."""
-        return as_tensor(obs, self.device)[..., self.sel, :self.obs_dim]
+        """This group's rows of ``obs [..., A_all, D]``, without the padding."""
+        return self.policy.rows_of(obs)
 
     def inputs(self, obs: Array, state: Array, alive: Array | None
                ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -116,9 +97,7 @@ class GroupLearner:
 
     def legal(self, mask: Array | None) -> torch.Tensor | None:
         """This group's columns of the env's ``[..., A_all, n]`` action mask."""
-        if mask is None or not self.n_actions:
-            return None
-        return as_tensor(mask, self.device)[..., self.sel, :self.n_actions]
+        return self.policy.legal(mask)
 
     def receive(self, obs: Array, state: Array, alive: Array, mask: Array | None) -> None:
         """The env's next observation (training data: normalizer statistics are updated)."""
@@ -229,15 +208,6 @@ class GroupLearner:
 
     # -- evaluation and checkpoints -------------------------------------------------------------
 
-    @torch.no_grad()
-    def policy_actions(self, obs: np.ndarray, mask: np.ndarray | None,
-                       deterministic: bool) -> np.ndarray:
-        """Actions ``[P, A_g, ...]`` for ``obs [P, A_all, D]`` (no statistics updated)."""
-        o = self.rows_of(obs)
-        if self.obs_norm is not None:
-            o = self.obs_norm.obs(o)
-        return self.agent.act(o, deterministic, self.legal(mask)).cpu().numpy()
-
     def state_dict(self) -> dict[str, Any]:
         return {
             "agents": list(self.group.agents),
@@ -248,37 +218,10 @@ class GroupLearner:
         }
 
     def load_state_dict(self, data: dict[str, Any]) -> None:
-        self.agent.load_state_dict(data["model"])
+        self.policy.load(data)
         self.optimizer.load_state_dict(data["optimizer"])
-        for part, key in ((self.value_norm, "value_norm"), (self.obs_norm, "obs_norm")):
-            if part is not None and data.get(key) is not None:
-                part.load_state_dict(data[key])
+        if self.value_norm is not None and data.get("value_norm") is not None:
+            self.value_norm.load_state_dict(data["value_norm"])
 
     def train(self, mode: bool = True) -> None:
-        self.agent.train(mode)
-
-
-def joint_actions(learners: Sequence[GroupLearner], per_group: Sequence[Any],
-                  num_agents: int, base: list[Any] | None = None) -> list[Any]:
-    """Each group's actions ``[E, A_g, ...]`` -> one array per agent ``[E, ...]``, in the
-    env's agent order (what the env adapters take); agents outside ``learners`` keep their
-    actions from ``base``."""
-    out: list[Any] = base if base is not None else [np.empty(0)] * num_agents
-    for learner, actions in zip(learners, per_group, strict=True):
-        for j, i in enumerate(learner.group.indices):
-            out[i] = actions[:, j]
-    return out
-
-
-def learners_policy(learners: Sequence[GroupLearner], num_agents: int, deterministic: bool,
-                    others: Policy | None = None) -> Policy:
-    """An evaluation policy from the groups' actors; agents of groups not in ``learners`` act
-    by ``others`` (the random policy, to evaluate one group against random opponents)."""
-
-    def act(obs: np.ndarray, masks: np.ndarray | None) -> list[np.ndarray]:
-        base = list(others(obs, masks)) if others is not None else None
-        return joint_actions(
-            learners, [g.policy_actions(obs, masks, deterministic) for g in learners],
-            num_agents, base)
-
-    return act
+        self.policy.train(mode)

@@ -8,14 +8,11 @@ means into the schema's type (``total_timesteps=1e5`` is the integer 100000).
 
 from __future__ import annotations
 
-import dataclasses
-import difflib
 import types
 import typing
-from collections.abc import Iterator
 from typing import Any
 
-from ppo_cli.config import TrainConfig, _get
+from ppo_cli.config import TrainConfig, _get, schema_types, sections, unknown_key
 from ppo_cli.errors import ConfigError
 
 # keys below these take any name: constructor arguments and explicit agent groups
@@ -24,52 +21,6 @@ OPEN = ("env.kwargs", "algo.groups", "env.obs_features", "env.state_features",
 # config groups (preset names, checked against configs/<group>/) and keys that are not runs'
 GROUPS = ("env", "algo", "model", "experiment", "tuned", "hparams_search")
 PASS_THROUGH = ("hydra",)
-
-
-def _leaves(schema: type, prefix: str = "") -> Iterator[tuple[str, Any]]:
-    hints = typing.get_type_hints(schema)
-    for f in dataclasses.fields(schema):
-        name = f"{prefix}{f.name}"
-        kind = hints[f.name]
-        if dataclasses.is_dataclass(kind):
-            yield from _leaves(kind, f"{name}.")  # type: ignore[arg-type]
-        else:
-            yield name, kind
-
-
-def schema_types() -> dict[str, Any]:
-    """Every leaf key of the schema (``algo.lr``) and its annotated type."""
-    return dict(_leaves(TrainConfig))
-
-
-def sections() -> set[str]:
-    return {k.rsplit(".", 1)[0] for k in schema_types() if "." in k}
-
-
-def closest_keys(key: str, n: int = 3) -> list[str]:
-    """The schema keys a mistyped ``key`` most likely meant: same last part first
-    (``lr`` -> ``algo.lr``), then the closest full keys and last parts."""
-    keys = list(schema_types())
-    last = key.rsplit(".", 1)[-1]
-    found = [k for k in keys if k.rsplit(".", 1)[-1] == last and k != key]
-    if len(last) >= 2:  # a part cut short: ent -> ent_coef
-        found += [k for k in keys if k.rsplit(".", 1)[-1].startswith(last)]
-    found += difflib.get_close_matches(key, keys, n=n, cutoff=0.8)
-    by_last: dict[str, list[str]] = {}
-    for k in keys:
-        by_last.setdefault(k.rsplit(".", 1)[-1], []).append(k)
-    for part in difflib.get_close_matches(last, list(by_last), n=n, cutoff=0.8):
-        found += by_last[part]
-    unique = list(dict.fromkeys(k for k in found if k != key))
-    prefix = key.rsplit(".", 1)[0] if "." in key else ""
-    unique.sort(key=lambda k: not (prefix and k.startswith(prefix + ".")))  # same section first
-    return unique[:n]
-
-
-def unknown_key(key: str) -> ConfigError:
-    near = closest_keys(key)
-    hint = f"; did you mean {' or '.join(near)}?" if near else ""
-    return ConfigError(f"{key}: unknown key{hint} (ppo-train --cfg job shows every key)")
 
 
 def _type_name(kind: Any) -> str:

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import re
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NoReturn
@@ -23,9 +22,13 @@ from typing import Any, NoReturn
 import numpy as np
 
 from ppo_cli import runs
+from ppo_cli.commands import argv_of
+from ppo_cli.commands import fail as command_fail
+from ppo_cli.config import EXECUTION_KEYS
 from ppo_cli.errors import ConfigError
 
-IGNORED = ("seed", "resume", "progress", "hydra")  # keys that never tell configurations apart
+# keys that never tell configurations apart
+IGNORED = ("seed", "hydra", *EXECUTION_KEYS)
 DEFAULT_TAG = "eval/episode_return_sum"
 
 
@@ -39,8 +42,7 @@ class Run:
 
 
 def fail(message: str) -> NoReturn:
-    print(f"ppo-plot: error: {message}", file=sys.stderr)
-    raise SystemExit(2)
+    command_fail("ppo-plot", message)
 
 
 def _overrides(path: Path) -> dict[str, str]:
@@ -234,7 +236,7 @@ def main(argv: list[str] | None = None) -> None:
                    help="output path without suffix (default: <first dir>/plots/<tag>)")
     p.add_argument("--title", default=None)
     p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
-    args = p.parse_args(sys.argv[1:] if argv is None else argv)
+    args = p.parse_args(argv_of(argv))
     try:
         if not 0 <= args.smooth < 1:
             raise ConfigError(f"--smooth {args.smooth}: must be in [0, 1)")

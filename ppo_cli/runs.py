@@ -15,7 +15,7 @@ from ppo_cli.errors import ConfigError
 
 if TYPE_CHECKING:
     from ppo_cli.config import EnvConfig, TrainConfig
-    from ppo_cli.envs.base import AgentEnv
+    from ppo_cli.envs.types import AgentEnv
     from ppo_cli.evaluate import Policy
     from ppo_cli.groups import Group
 
@@ -163,7 +163,7 @@ def load_agents(data: dict[str, Any], env_cfg: EnvConfig | None = None) -> Train
 
     from ppo_cli.envs import make_env
     from ppo_cli.groups import make_groups
-    from ppo_cli.learner import GroupLearner, learners_policy
+    from ppo_cli.policy import GroupPolicy, joint_policy
 
     cfg = run_config(data)
     if env_cfg is not None and env_cfg != cfg.env:
@@ -180,27 +180,21 @@ def load_agents(data: dict[str, Any], env_cfg: EnvConfig | None = None) -> Train
         a = cfg.algo
         groups = make_groups(env.agents, env.observation_spaces, env.action_spaces,
                              a.parameter_sharing, a.groups)
-        one = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, num_envs=1),
-                                  algo=dataclasses.replace(a, num_steps=1))
-        learners = []
+        policies = []
         for g in groups:
             if g.name not in data["groups"]:
                 raise ConfigError(f"checkpoint has no group {g.name!r} (it has "
                                   f"{', '.join(data['groups'])})")
-            learner = GroupLearner(g, env.obs_dims[g.indices[0]], env.state_dim,
-                                   env.action_spaces[g.agents[0]], env.has_action_mask, one,
-                                   torch.device("cpu"))
-            saved = data["groups"][g.name]
-            learner.agent.load_state_dict(saved["model"])
-            if learner.obs_norm is not None and saved.get("obs_norm") is not None:
-                learner.obs_norm.load_state_dict(saved["obs_norm"])
-            learner.train(False)
-            learners.append(learner)
+            policy = GroupPolicy(g, env.obs_dims[g.indices[0]], env.state_dim,
+                                 env.action_spaces[g.agents[0]], cfg, torch.device("cpu"))
+            policy.load(data["groups"][g.name])
+            policy.train(False)
+            policies.append(policy)
         num_agents = len(env.agents)
     finally:
         env.close()
 
     def policy_for(deterministic: bool) -> Policy:
-        return learners_policy(learners, num_agents, deterministic)
+        return joint_policy(policies, num_agents, deterministic)
 
     return TrainedAgents(policy_for, groups, cfg)

@@ -12,15 +12,17 @@ from __future__ import annotations
 import argparse
 import csv
 import statistics
-import sys
 from pathlib import Path
 from typing import Any
 
 from ppo_cli import runs
+from ppo_cli.commands import argv_of, fail
+from ppo_cli.config import EXECUTION_KEYS
 
 COLUMNS = ("job", "overrides", "status", "final_mean", "final_std", "best_eval", "env_steps",
            "wall_time_s", "sps", "error")
-HIDDEN = ("progress", "hydra.")  # overrides that do not tell configurations apart
+# overrides that do not tell configurations apart
+HIDDEN = ("hydra.", *EXECUTION_KEYS)
 
 
 def job_dirs(sweep: Path) -> list[Path]:
@@ -82,15 +84,12 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("sweep", type=Path, help="a sweep dir (hydra.sweep.dir)")
     p.add_argument("--out", type=Path, default=None,
                    help="output path without suffix (default: SWEEP/summary)")
-    args = p.parse_args(sys.argv[1:] if argv is None else argv)
+    args = p.parse_args(argv_of(argv))
     if not args.sweep.is_dir():
-        print(f"ppo-summary: error: {args.sweep}: not a directory", file=sys.stderr)
-        raise SystemExit(2)
+        fail("ppo-summary", f"{args.sweep}: not a directory")
     rows = [row(j, args.sweep) for j in job_dirs(args.sweep)]
     if not rows:
-        print(f"ppo-summary: error: {args.sweep}: no job dirs (run dirs or status.json)",
-              file=sys.stderr)
-        raise SystemExit(2)
+        fail("ppo-summary", f"{args.sweep}: no job dirs (run dirs or status.json)")
     out = args.out or args.sweep / "summary"
     out.parent.mkdir(parents=True, exist_ok=True)
     with out.with_suffix(".csv").open("w", newline="") as f:

@@ -26,10 +26,11 @@ from typing import Any
 
 from hydra.experimental.callback import Callback
 
+from ppo_cli.config import EXECUTION_KEYS
 from ppo_cli.errors import ConfigError
 
 STATUS = "status.json"
-log = logging.getLogger("ppo_cli")
+log = logging.getLogger(__name__)
 
 
 def read_status(run_dir: Path) -> dict[str, Any] | None:
@@ -41,7 +42,7 @@ def read_status(run_dir: Path) -> dict[str, Any] | None:
 
 
 def write_status(run_dir: Path, **fields: Any) -> None:
-    from ppo_cli.train import write_json
+    from ppo_cli.files import write_json
 
     write_json(Path(run_dir) / STATUS, {"time": time.strftime("%Y-%m-%dT%H:%M:%S"), **fields})
 
@@ -51,14 +52,12 @@ def objective(summary: dict[str, Any]) -> float:
     return float(summary["final_eval"]["return_mean"])
 
 
-# keys a rerun may change without making it another run
-FREE_KEYS = ("resume", "progress", "device", "torch_threads")
 
 
 def _differs(saved: dict[str, Any], wanted: dict[str, Any], prefix: str = "") -> str | None:
     """The first key whose value differs between two configs (as plain dicts), as text."""
     for key in sorted(set(saved) | set(wanted)):
-        if not prefix and key in FREE_KEYS:
+        if not prefix and key in EXECUTION_KEYS:
             continue
         a, b = saved.get(key), wanted.get(key)
         if isinstance(a, dict) and isinstance(b, dict):
@@ -155,7 +154,7 @@ def run_job(run_dir: Path, overrides: list[str], config: Callable[[], dict[str, 
                 return objective(summary)
             summary = job(action)
     except ConfigError as e:  # the dir holds another run, or is in use: nothing is touched
-        print(f"ppo-train: error: {e}", file=sys.stderr)
+        print(f"ppo-train: error: {e}", file=sys.stderr)  # the job goes on: no exit
         write_status(run_dir, status="refused", error=str(e), overrides=overrides)
         return math.nan
     except SystemExit as e:  # a one-line error already printed; exit code 2 or 1
@@ -164,14 +163,6 @@ def run_job(run_dir: Path, overrides: list[str], config: Callable[[], dict[str, 
         return math.nan
     write_status(run_dir, status="finished", objective=objective(summary), overrides=overrides)
     return objective(summary)
-
-
-class JobFailed(SystemExit):
-    """A job's one-line error, already printed; carries the line for status.json."""
-
-    def __init__(self, code: int, message: str):
-        super().__init__(code)
-        self.message = message
 
 
 class SweepEnd(Callback):

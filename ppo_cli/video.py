@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ppo_cli.envs.base import AgentEnv
+from ppo_cli.envs.types import AgentEnv
 from ppo_cli.errors import ConfigError
 from ppo_cli.evaluate import Policy
 

@@ -25,9 +25,10 @@ from ppo_cli.envs import make_env
 from ppo_cli.evaluate import Policy, evaluate
 from ppo_cli.networks import ActorCritic
 from ppo_cli.runs import read_scalars, read_summary
-from ppo_cli.train import _best_on_disk, train
+from ppo_cli.session import best_on_disk
+from ppo_cli.train import train
 from ppo_cli.update import Batch, ppo_update
-from tests.conftest import ppo_train_cmd, run_cli
+from tests.conftest import ppo_train_cmd, run_cli, run_cli_process
 
 TINY = ["total_timesteps=1024", "env.num_envs=4", "algo.num_steps=64", "eval.every=2",
         "eval.episodes=2", "eval.final_episodes=3", "checkpoint.every=2", "progress=false"]
@@ -54,19 +55,20 @@ def checkpoint_policy(ckpt: dict) -> Policy:
 
 EVAL_KEYS = {"episodes", "return_mean", "return_std", "episode_return_sum",
              "episode_return_mean", "episode_length_mean", "terminated_rate", "groups"}
-RECORD_KEYS = {"step", "return_mean", "return_std", "episode_return_mean", "episodes",
-               "terminated_rate"}
+RECORD_KEYS = EVAL_KEYS | {"step"}  # a periodic evaluation: the same record, at an env step
 # every key README.md's "Run outputs" lists for summary.json (num_iterations is extra)
-SUMMARY_KEYS = {"env", "env_preset", "algo", "seed", "agents", "parameter_sharing", "groups",
+SUMMARY_KEYS = {"status", "env", "env_preset", "algo", "seed", "agents", "parameter_sharing",
+                "groups",
                 "total_timesteps", "wall_time_s", "sps", "eval_time_s", "final_eval",
                 "final_eval_greedy", "final_eval_sampled", "best_final_eval",
                 "random_policy", "best_eval", "target_return", "reached", "reached_time_s",
                 "evals", "init_from", "checkpoints"}
 
 
+@pytest.mark.e2e
 def test_run_writes_events_checkpoints_and_summary(tmp_path: Path) -> None:
     run = tmp_path / "run"
-    out = run_cli([*with_args(TINY, "eval.every=1", "eval.best_episodes=4"),
+    out = run_cli_process([*with_args(TINY, "eval.every=1", "eval.best_episodes=4"),
                    f"hydra.run.dir={run}"], cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     assert "final evaluation over 3 episodes" in out.stdout
@@ -86,13 +88,15 @@ def test_run_writes_events_checkpoints_and_summary(tmp_path: Path) -> None:
     for part in (final, rand, summary["final_eval_sampled"]):
         assert set(part) == EVAL_KEYS | ({"mode"} if part is not rand else set())
         assert part["episodes"] == 3
-        assert part["episode_return_sum"] == {"mean": part["return_mean"],
-                                              "std": part["return_std"]}
+        spread = part["episode_return_sum"]
+        assert (spread["mean"], spread["std"]) == (part["return_mean"], part["return_std"])
+        assert spread["min"] <= spread["mean"] <= spread["max"]
         # one agent: the per-agent mean is the sum; CartPole pays 1 per step
         assert part["episode_return_mean"] == part["episode_return_sum"]
         assert part["return_mean"] == pytest.approx(part["episode_length_mean"])
         assert part["groups"] == {"agent": {"return_sum": part["return_mean"],
-                                            "return_mean": part["return_mean"]}}
+                                            "return_mean": part["return_mean"],
+                                            "episode_return_sum": spread}}
     assert summary["groups"] == {"agent": {
         "agents": ["agent_0"], "return_sum": final["return_mean"],
         "return_mean": final["return_mean"], "random_return_sum": rand["return_mean"],
@@ -163,10 +167,11 @@ def test_run_writes_events_checkpoints_and_summary(tmp_path: Path) -> None:
         (e["step"], e["return_mean"]) for e in evals]
 
 
+@pytest.mark.e2e
 def test_multirun_sweep_writes_a_run_dir_per_job(tmp_path: Path) -> None:
     """``ppo-train -m``: a 2-job sweep, each job a complete run in its own dir."""
     sweep = tmp_path / "sweep"
-    out = run_cli(["-m", "seed=1,2", *with_args(TINY, "checkpoint.every=0", "eval.every=0"),
+    out = run_cli_process(["-m", "seed=1,2", *with_args(TINY, "checkpoint.every=0", "eval.every=0"),
                    f"hydra.sweep.dir={sweep}"], cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     assert out.stdout.count("final evaluation over 3 episodes") == 2
@@ -247,9 +252,11 @@ def test_resume_missing_or_torn_checkpoint(tmp_path: Path) -> None:
     assert torn.read_bytes() == b"PK\x03\x04 half a file"  # nothing overwritten
 
 
+@pytest.mark.e2e
 def test_resume_after_kill_finishes_at_same_step_count(tmp_path: Path) -> None:
     run = tmp_path / "run"
-    args = ["total_timesteps=40960", "env.num_envs=4", "algo.num_steps=64", "eval.every=20",
+    total = 10240
+    args = [f"total_timesteps={total}", "env.num_envs=4", "algo.num_steps=64", "eval.every=20",
             "eval.episodes=2", "eval.final_episodes=3", "checkpoint.every=5",
             "progress=false", f"hydra.run.dir={run}"]
     proc = subprocess.Popen([*ppo_train_cmd(), *args], cwd=tmp_path,
@@ -264,18 +271,18 @@ def test_resume_after_kill_finishes_at_same_step_count(tmp_path: Path) -> None:
     proc.wait()
     assert not (run / "summary.json").exists(), "the run finished before it was killed"
     killed_at = torch.load(last, weights_only=False)["global_step"]
-    assert 0 < killed_at < 40960
+    assert 0 < killed_at < total
     config_before = (run / ".hydra" / "config.yaml").read_text()
 
     out = run_cli([f"resume={run}", "progress=false"], cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     summary = json.loads((run / "summary.json").read_text())
-    assert summary["total_timesteps"] == 40960
+    assert summary["total_timesteps"] == total
     assert (run / ".hydra" / "config.yaml").read_text() == config_before
     steps = [s for s, _ in read_scalars(run)["perf/sps"]]
     assert steps == sorted(set(steps)), "curves continue, with no step logged twice"
-    assert steps[0] == 256 and steps[-1] == 40960
-    assert len(steps) == 40960 // 256
+    assert steps[0] == 256 and steps[-1] == total
+    assert len(steps) == total // 256
 
 
 def test_existing_run_dir_is_not_overwritten_and_finished_run_needs_more_steps(
@@ -331,7 +338,7 @@ def test_checkpoint_save_is_atomic_when_writing_fails(tmp_path: Path, monkeypatc
 def test_summary_write_is_atomic_when_writing_fails(tmp_path: Path) -> None:
     """summary.json is written like a checkpoint: a failed dump keeps the old file and leaves
     no temp file behind."""
-    from ppo_cli.train import write_json
+    from ppo_cli.files import write_json
 
     path = tmp_path / "summary.json"
     write_json(path, {"x": 1})
@@ -341,21 +348,21 @@ def test_summary_write_is_atomic_when_writing_fails(tmp_path: Path) -> None:
     assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]
 
 
-def test_best_on_disk(tmp_path: Path) -> None:
+def testbest_on_disk(tmp_path: Path) -> None:
     """Resume keeps the better of last.pt's best record and the one best.pt holds."""
     best = tmp_path / "best.pt"
     mine = {"step": 512, "return_mean": 20.0}
-    assert _best_on_disk(best, mine) is mine  # no best.pt
-    assert _best_on_disk(best, None) is None
+    assert best_on_disk(best, mine) is mine  # no best.pt
+    assert best_on_disk(best, None) is None
     checkpoint.save(best, {"progress": {"best": {"step": 768, "return_mean": 30.0}}})
-    assert _best_on_disk(best, mine) == {"step": 768, "return_mean": 30.0}
-    assert _best_on_disk(best, None) == {"step": 768, "return_mean": 30.0}
-    assert _best_on_disk(best, {"step": 1024, "return_mean": 31.0})["step"] == 1024
-    assert _best_on_disk(best, {"step": 1024, "return_mean": 30.0})["step"] == 1024  # a tie
+    assert best_on_disk(best, mine) == {"step": 768, "return_mean": 30.0}
+    assert best_on_disk(best, None) == {"step": 768, "return_mean": 30.0}
+    assert best_on_disk(best, {"step": 1024, "return_mean": 31.0})["step"] == 1024
+    assert best_on_disk(best, {"step": 1024, "return_mean": 30.0})["step"] == 1024  # a tie
     checkpoint.save(best, {"progress": {"best": None}})
-    assert _best_on_disk(best, mine) is mine
+    assert best_on_disk(best, mine) is mine
     best.write_bytes(b"PK\x03\x04 torn")  # unreadable (copied half, say): ignored
-    assert _best_on_disk(best, mine) is mine
+    assert best_on_disk(best, mine) is mine
 
 
 def test_resume_removes_stale_temp_files_and_keeps_a_better_best(tmp_path: Path,

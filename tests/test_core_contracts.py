@@ -18,7 +18,7 @@ import ppo_cli.learner as learner_module
 from ppo_cli.advantages import compute_gae
 from ppo_cli.config import EnvConfig, ModelConfig, TrainConfig, validate
 from ppo_cli.envs import make_env, make_vector_env
-from ppo_cli.envs.base import Step
+from ppo_cli.envs.types import Step
 from ppo_cli.envs.vector import _ERROR, SyncVectorEnv, _worker
 from ppo_cli.groups import Group
 from ppo_cli.learner import GroupLearner

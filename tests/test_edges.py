@@ -58,7 +58,7 @@ def test_learner_updates_the_state_statistics_with_training_data() -> None:
     assert learner.obs_norm is not None
     assert learner.obs_norm.state_rms.count == pytest.approx(2 + 1e-4)
     assert learner.obs_norm.obs_rms.count == pytest.approx(2 + 1e-4)
-    learner.policy_actions(obs, None, True)  # evaluation: no update
+    learner.policy.act(obs, None, True)  # evaluation: no update
     assert learner.obs_norm.obs_rms.count == pytest.approx(2 + 1e-4)
 
 

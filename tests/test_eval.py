@@ -11,7 +11,7 @@ import pytest
 from ppo_cli.errors import ConfigError
 from ppo_cli.eval_cli import EvalArgs, parse
 from ppo_cli.train import train
-from tests.conftest import compose_cfg, run_tool
+from tests.conftest import compose_cfg, run_tool, run_tool_process
 
 
 def frames_of(path: Path) -> np.ndarray:
@@ -38,21 +38,23 @@ def cartpole_run(tmp_path_factory) -> Path:
     return run_dir
 
 
+@pytest.mark.e2e
 def test_eval_matches_the_runs_final_evaluation_and_writes_json_and_video(
         cartpole_run: Path) -> None:
     """The last checkpoint, greedy, on the run's own seeded episodes, gives exactly the run's
     final evaluation: the model and its saved observation statistics are the run's."""
     summary = json.loads((cartpole_run / "summary.json").read_text())
-    p = run_tool("ppo-eval", [str(cartpole_run), "checkpoint=last", "episodes=7", "seed=0",
+    p = run_tool_process("ppo-eval", [str(cartpole_run), "checkpoint=last", "episodes=7", "seed=0",
                               "video=true", "video.episodes=1", "video.fps=25"], cartpole_run)
     assert p.returncode == 0, p.stderr
     (path,) = (cartpole_run / "evals").glob("last_greedy_*.json")
     report = json.loads(path.read_text())
     final = summary["final_eval"]
-    assert report["result"]["return_sum"]["mean"] == pytest.approx(final["return_mean"])
-    assert report["result"]["return_sum"]["std"] == pytest.approx(final["return_std"])
+    assert report["result"]["episode_return_sum"]["mean"] == pytest.approx(final["return_mean"])
+    assert report["result"]["episode_return_sum"]["std"] == pytest.approx(final["return_std"])
     assert report["random_policy"]["episodes"] == 7
-    assert report["result"]["return_sum"]["min"] <= report["result"]["return_sum"]["max"]
+    spread = report["result"]["episode_return_sum"]
+    assert spread["min"] <= spread["max"]
     assert report["global_step"] == summary["total_timesteps"]
     assert f"{final['return_mean']:.2f}" in p.stdout
     video = Path(report["video"])
@@ -97,7 +99,7 @@ def test_random_policy_on_an_mpe_preset_with_video(tmp_path: Path) -> None:
     report = json.loads(path.read_text())
     assert report["env"] == "mpe2.simple_spread_v4" and report["checkpoint"] is None
     assert report["result"] == report["random_policy"]  # the same policy, the same episodes
-    assert report["result"]["return_sum"]["mean"] < -20
+    assert report["result"]["episode_return_sum"]["mean"] < -20
     assert_real_video(Path(report["video"]))
 
 

@@ -13,7 +13,7 @@ from gymnasium import spaces
 
 from ppo_cli import checkpoint
 from ppo_cli import learner as learner_module
-from ppo_cli import train as train_module
+from ppo_cli import session as session_module
 from ppo_cli.config import EnvConfig, ModelConfig
 from ppo_cli.envs import make_env, make_vector_env
 from ppo_cli.errors import ConfigError
@@ -158,6 +158,7 @@ def do_nothing(obs: np.ndarray, masks: np.ndarray | None) -> list[np.ndarray]:
             np.zeros((P, 2), np.float32)]
 
 
+@pytest.mark.slow
 def test_groups_learn_their_own_tasks(tmp_path: Path, tiny) -> None:
     """Both kinds of agents learn their task on MixedTeams within a few thousand steps.
 
@@ -379,7 +380,7 @@ def test_training_through_subprocess_vectorization_matches_sync(tmp_path: Path, 
         built.append(type(venv).__name__)
         return venv
 
-    monkeypatch.setattr(train_module, "make_vector_env", make)
+    monkeypatch.setattr(session_module, "make_vector_env", make)
     runs = []
     for vec in ("sync", "subprocess"):
         env = EnvConfig(**{**MIXED.__dict__, "num_envs": 3, "vectorization": vec,

@@ -8,7 +8,7 @@ import pytest
 import torch
 from torch.distributions import Categorical, Normal
 
-from ppo_cli.envs.base import action_shape, check_action_space, to_env_action
+from ppo_cli.envs.spaces import action_shape, check_action_space, to_env_action
 from ppo_cli.errors import ConfigError
 from ppo_cli.networks import CategoricalHead, GaussianHead, make_head
 
@@ -77,7 +77,7 @@ def test_multicategorical_head_sums_independent_categoricals() -> None:
 
 
 def test_discrete_start_offsets_are_applied_for_the_env() -> None:
-    from ppo_cli.envs.base import sample_action
+    from ppo_cli.envs.spaces import sample_action
 
     space = gym.spaces.Discrete(3, start=-1)
     assert to_env_action(space, np.array(0)) == -1

@@ -13,7 +13,8 @@ from ppo_cli.config import EnvConfig, TrainConfig
 from ppo_cli.envs import make_vector_env
 from ppo_cli.envs.vmas_env import VmasVectorEnv
 from ppo_cli.groups import make_groups
-from ppo_cli.learner import GroupLearner, joint_actions
+from ppo_cli.learner import GroupLearner
+from ppo_cli.policy import joint_actions
 from tests.conftest import run_cli
 
 # balance: with random actions no package falls within the horizon, so every copy is cut off
@@ -175,6 +176,7 @@ def test_bad_vmas_input_is_one_line_before_training(tmp_path) -> None:
         assert "Traceback" not in r.stderr
 
 
+@pytest.mark.slow
 def test_a_short_mappo_run_on_vmas_beats_random(tmp_path) -> None:
     """MAPPO on VMAS navigation (2 agents, 50-step horizon), 77k env steps in about 10 s.
     Measured on seeds 1/2/3: random policy -0.38 / -0.34 / -0.18, a policy that does nothing
@@ -208,7 +210,7 @@ def test_a_vmas_run_from_the_command_line_then_ppo_eval_with_video(tmp_path) -> 
 
     run_dir = tmp_path / "run"
     r = run_cli(["algo=mappo", "env=vmas_navigation", "env.num_envs=16", "algo.num_steps=50",
-                 "total_timesteps=1600", "eval.every=1", "eval.final_episodes=20",
+                 "total_timesteps=1600", "eval.every=2", "eval.final_episodes=20",
                  "env.max_episode_steps=50", "device=cpu", f"hydra.run.dir={run_dir}"], tmp_path)
     assert r.returncode == 0, r.stderr
     summary = json.loads((run_dir / "summary.json").read_text())
@@ -219,7 +221,7 @@ def test_a_vmas_run_from_the_command_line_then_ppo_eval_with_video(tmp_path) -> 
     assert p.returncode == 0, p.stderr
     (path,) = (run_dir / "evals").glob("last_greedy_*.json")
     report = json.loads(path.read_text())
-    assert report["result"]["return_sum"]["mean"] == pytest.approx(
+    assert report["result"]["episode_return_sum"]["mean"] == pytest.approx(
         summary["final_eval"]["return_mean"])
     assert_real_video(Path(report["video"]))
 

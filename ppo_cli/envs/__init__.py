@@ -1,4 +1,9 @@
-"""Env adapters (one per family) and vectorization; see :mod:`ppo_cli.envs.base`."""
+"""Envs, laid out by role: :mod:`~ppo_cli.envs.types` (the interface and its step types),
+:mod:`~ppo_cli.envs.spaces` (supported spaces and conversions), :mod:`~ppo_cli.envs.loading`
+(ids, class paths, versions), :mod:`~ppo_cli.envs.vector` (copies side by side or in worker
+processes), and one adapter file per family: :mod:`~ppo_cli.envs.gymnasium_env`,
+:mod:`~ppo_cli.envs.pettingzoo_env` (with :mod:`~ppo_cli.envs.mpe2_fast`) and
+:mod:`~ppo_cli.envs.vmas_env`. This module builds them from an :class:`EnvConfig`."""
 
 from __future__ import annotations
 
@@ -6,8 +11,8 @@ import functools
 from typing import Any
 
 from ppo_cli.config import EnvConfig
-from ppo_cli.envs.base import AgentEnv
-from ppo_cli.envs.vector import SubprocVectorEnv, SyncVectorEnv, VectorEnv
+from ppo_cli.envs.types import AgentEnv, VectorEnv
+from ppo_cli.envs.vector import SubprocVectorEnv, SyncVectorEnv
 from ppo_cli.errors import ConfigError
 
 

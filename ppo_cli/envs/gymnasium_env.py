@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib
 import warnings
 from collections.abc import Sequence
 from typing import Any
@@ -10,8 +9,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from ppo_cli.envs.base import (
-    Step,
+from ppo_cli.envs.loading import construction_error, import_attr, sibling_ids
+from ppo_cli.envs.spaces import (
     check_action_space,
     check_mask_space,
     check_obs_space,
@@ -21,37 +20,21 @@ from ppo_cli.envs.base import (
     split_obs,
     to_env_action,
 )
-from ppo_cli.envs.vector import Episode, VecStep
-from ppo_cli.envs.versions import sibling_ids, sibling_modules
+from ppo_cli.envs.types import Episode, Step, VecStep
 from ppo_cli.errors import ConfigError
-
-
-def _import_attr(path: str, key: str) -> Any:
-    """Resolve ``"pkg.module:name"``; raise ConfigError naming ``key`` when it does not exist."""
-    module_name, _, attr = path.partition(":")
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as e:
-        other = sibling_modules(module_name)
-        if other:
-            raise ConfigError(f"{key}={path!r}: {other}") from None
-        raise ConfigError(f"{key}={path!r}: cannot import module {module_name!r} ({e})") from None
-    if not hasattr(module, attr):
-        raise ConfigError(f"{key}={path!r}: module {module_name!r} has no attribute {attr!r}")
-    return getattr(module, attr)
 
 
 def make_gymnasium(env_id: str, kwargs: dict[str, Any], max_episode_steps: int | None) -> gym.Env:
     """Build a gymnasium env from a registered id or a ``pkg.module:EnvClass`` path."""
     _, sep, attr = env_id.partition(":")
     if sep and attr.isidentifier():
-        cls = _import_attr(env_id, "env.id")
+        cls = import_attr(env_id, "env.id")
         if not (isinstance(cls, type) and issubclass(cls, gym.Env)):
             raise ConfigError(f"env.id={env_id!r}: {cls!r} is not a gymnasium.Env subclass")
         try:
             env = cls(**kwargs)
         except Exception as e:
-            raise _construction_error(env_id, kwargs, e) from None
+            raise construction_error(env_id, kwargs, e) from None
         if max_episode_steps is not None:
             env = gym.wrappers.TimeLimit(env, max_episode_steps)
         return env
@@ -69,14 +52,7 @@ def make_gymnasium(env_id: str, kwargs: dict[str, Any], max_episode_steps: int |
     except ModuleNotFoundError as e:
         raise ConfigError(f"env.id={env_id!r}: cannot import its module ({e})") from None
     except Exception as e:
-        raise _construction_error(env_id, kwargs, e) from None
-
-
-def _construction_error(env_id: str, kwargs: dict[str, Any], e: Exception) -> ConfigError:
-    """Any error from an env's constructor, as one line naming the env and its kwargs."""
-    what = f"{type(e).__name__}: {e}".splitlines()[0]
-    return ConfigError(f"env.id={env_id!r} with env.kwargs={kwargs!r}: the env failed to "
-                       f"build ({what})")
+        raise construction_error(env_id, kwargs, e) from None
 
 
 class GymnasiumEnv:
@@ -102,7 +78,7 @@ class GymnasiumEnv:
         try:
             self.reset(seed=0)  # masks may come in info only: look once
         except Exception as e:
-            raise _construction_error(env_id, kwargs, e) from None
+            raise construction_error(env_id, kwargs, e) from None
         self.has_action_mask = self.action_mask is not None
         if self.has_action_mask:
             self._n_actions = check_mask_space(self.env.action_space, where)
@@ -174,7 +150,7 @@ class GymnasiumNativeVectorEnv:
         except ModuleNotFoundError as e:
             raise ConfigError(f"env.id={env_id!r}: cannot import its module ({e})") from None
         except Exception as e:
-            raise _construction_error(env_id, kwargs, e) from None
+            raise construction_error(env_id, kwargs, e) from None
         mode = self.env.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
         if mode != AutoresetMode.NEXT_STEP:
             raise ConfigError(f"env.vectorization='native': {env_id!r} autoresets in mode "

@@ -14,8 +14,9 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from ppo_cli.envs.base import (
-    Step,
+from ppo_cli.envs.loading import construction_error, import_attr, sibling_modules
+from ppo_cli.envs.mpe2_fast import FastMpe2Env, raw_env_class
+from ppo_cli.envs.spaces import (
     check_action_space,
     check_mask_space,
     check_obs_space,
@@ -24,9 +25,7 @@ from ppo_cli.envs.base import (
     split_obs,
     to_env_action,
 )
-from ppo_cli.envs.gymnasium_env import _construction_error, _import_attr
-from ppo_cli.envs.mpe2_fast import FastMpe2Env, raw_env_class
-from ppo_cli.envs.versions import sibling_modules
+from ppo_cli.envs.types import Step
 from ppo_cli.errors import ConfigError
 
 
@@ -47,9 +46,9 @@ def make_parallel(env_id: str, kwargs: dict[str, Any]) -> Any:
         try:
             return FastMpe2Env(raw(**kwargs))
         except Exception as e:
-            raise _construction_error(env_id, kwargs, e) from None
+            raise construction_error(env_id, kwargs, e) from None
     if ":" in env_id:
-        factory = _import_attr(env_id, "env.id")
+        factory = import_attr(env_id, "env.id")
     else:
         try:
             module = importlib.import_module(env_id)
@@ -68,7 +67,7 @@ def make_parallel(env_id: str, kwargs: dict[str, Any]) -> Any:
     try:
         env = factory(**kwargs)
     except Exception as e:
-        raise _construction_error(env_id, kwargs, e) from None
+        raise construction_error(env_id, kwargs, e) from None
     if isinstance(env, AECEnv) or (
         not isinstance(env, ParallelEnv) and hasattr(env, "agent_iter")
     ):
@@ -112,7 +111,7 @@ class PettingZooEnv:
         try:
             self.has_env_state = self._probe_state()
         except Exception as e:
-            raise _construction_error(env_id, kwargs, e) from None
+            raise construction_error(env_id, kwargs, e) from None
         if state == "env" and not self.has_env_state:
             raise ConfigError(
                 f"env.state='env': {env_id} has no state(); use env.state=concat (the "

@@ -12,50 +12,14 @@ import multiprocessing as mp
 import os
 import traceback
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
-from typing import Any, Protocol
+from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
-from ppo_cli.envs.base import AgentEnv, numpy_actions
+from ppo_cli.envs.spaces import numpy_actions
+from ppo_cli.envs.types import ARRAYS, AgentEnv, Episode, VecStep
 from ppo_cli.errors import RemoteError
-
-
-@dataclass
-class Episode:
-    """A finished training episode of one env copy."""
-
-    return_sum: float  # sum over agents and steps
-    return_mean: float  # per-agent return, averaged over agents
-    length: int  # env steps
-    returns: np.ndarray  # [A] each agent's return
-    index: int = -1  # which env copy (slot) it ran in, where the vector env says
-    terminated: bool = False  # it ended at a terminal state (not cut off), where known
-
-
-# numpy arrays from the Python env families; torch tensors (on the run's device) from a batched
-# VMAS env
-Array = Any
-
-
-@dataclass
-class VecStep:
-    obs: Array  # [E, A, D] next observation (first of a new episode where done)
-    state: Array  # [E, S]
-    alive: Array  # [E, A]
-    reward: Array  # [E, A]
-    terminated: Array  # [E, A]
-    truncated: Array  # [E, A]
-    final_obs: Array  # [E, A, D] observation that ended the episode (= obs where not done)
-    final_state: Array  # [E, S]
-    done: Array  # [E]
-    episodes: list[Episode] = field(default_factory=list)
-
-
-ARRAYS = ("obs", "state", "alive", "reward", "terminated", "truncated", "final_obs",
-          "final_state", "done")
 
 
 def concat_steps(steps: Sequence[VecStep], offsets: Sequence[int]) -> VecStep:
@@ -228,28 +192,3 @@ class SubprocVectorEnv:
             proc.join(timeout=5)
             if proc.is_alive():
                 proc.terminate()
-
-
-class VectorEnv(Protocol):
-    """What the trainer needs of a set of env copies."""
-
-    num_envs: int
-    agents: list[str]
-    num_agents: int
-    obs_dim: int  # width of the observation rows (the widest agent's; narrower ones padded)
-    obs_dims: list[int]  # each agent's own observation width
-    state_dim: int
-    observation_spaces: dict[str, gym.Space[Any]]
-    action_spaces: dict[str, gym.Space[Any]]
-    has_action_mask: bool
-    action_mask: np.ndarray | None  # [E, A, n] legal actions, after reset() / step()
-
-    def reset(self, seeds: Sequence[int | None]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Return (obs [E, A, D], state [E, S], alive [E, A])."""
-        ...
-
-    def step(self, actions: Sequence[np.ndarray]) -> VecStep:
-        """``actions[i]``: agent ``i``'s actions ``[E, ...]`` in the trainer's form."""
-        ...
-
-    def close(self) -> None: ...

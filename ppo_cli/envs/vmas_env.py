@@ -25,8 +25,8 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from ppo_cli.envs.base import Step, check_action_space, check_obs_space
-from ppo_cli.envs.vector import Episode, VecStep
+from ppo_cli.envs.spaces import check_action_space, check_obs_space
+from ppo_cli.envs.types import Episode, Step, VecStep
 from ppo_cli.errors import ConfigError
 
 # env.kwargs keys that configure VMAS's Environment rather than the scenario
@@ -246,7 +246,7 @@ class VmasVectorEnv:
 
 class VmasEnv:
     """One VMAS scenario copy (a batch of one, on the CPU) in the
-    :class:`~ppo_cli.envs.base.AgentEnv` interface: what ``ppo-eval``'s video and the
+    :class:`~ppo_cli.envs.types.AgentEnv` interface: what ``ppo-eval``'s video and the
     checkpoint loader use. Training and evaluation use :class:`VmasVectorEnv`."""
 
     has_env_state = False

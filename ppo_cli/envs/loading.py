@@ -1,4 +1,5 @@
-"""What an installed package has instead of an env version it lacks.
+"""Loading envs by name: ``pkg.module:attr`` class and factory paths, and what an installed
+package has instead of an env version it lacks.
 
 Env modules and ids carry a version (``mpe2.simple_spread_v3``, ``CartPole-v0``) that upstream
 bumps in minor releases; when the one a user asked for is gone, the error names the installed
@@ -11,6 +12,31 @@ import importlib
 import importlib.metadata
 import pkgutil
 import re
+from typing import Any
+
+from ppo_cli.errors import ConfigError
+
+
+def import_attr(path: str, key: str) -> Any:
+    """Resolve ``"pkg.module:name"``; raise ConfigError naming ``key`` when it does not exist."""
+    module_name, _, attr = path.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as e:
+        other = sibling_modules(module_name)
+        if other:
+            raise ConfigError(f"{key}={path!r}: {other}") from None
+        raise ConfigError(f"{key}={path!r}: cannot import module {module_name!r} ({e})") from None
+    if not hasattr(module, attr):
+        raise ConfigError(f"{key}={path!r}: module {module_name!r} has no attribute {attr!r}")
+    return getattr(module, attr)
+
+
+def construction_error(env_id: str, kwargs: dict[str, Any], e: Exception) -> ConfigError:
+    """Any error from an env's constructor, as one line naming the env and its kwargs."""
+    what = f"{type(e).__name__}: {e}".splitlines()[0]
+    return ConfigError(f"env.id={env_id!r} with env.kwargs={kwargs!r}: the env failed to "
+                       f"build ({what})")
 
 
 def package_version(module_name: str) -> str:

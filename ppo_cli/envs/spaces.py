@@ -1,71 +1,16 @@
-"""The array interface every env adapter provides, for one env copy.
-
-A single-agent env is the one-agent case: every adapter returns per-agent arrays of shape
-``[A, ...]`` and a global state of shape ``[S]``. The vector wrappers in
-:mod:`ppo_cli.envs.vector` stack copies into ``[E, A, ...]``.
+"""Spaces: which observation and action spaces the trainer takes, and the conversions between
+an env's own values and the trainer's arrays (flattened observations, 0-based actions, masks).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 from ppo_cli.errors import ConfigError
-
-
-@dataclass
-class Step:
-    """What one env copy returns from :meth:`AgentEnv.step`."""
-
-    obs: np.ndarray  # [A, D] float32, observation after the step (zeros for absent agents;
-    # an agent whose own observation is narrower than D is zero-padded on the right)
-    state: np.ndarray  # [S] float32
-    alive: np.ndarray  # [A] bool, agent present in the next observation
-    reward: np.ndarray  # [A] float32 (0 for agents that were not present)
-    terminated: np.ndarray  # [A] bool, agent's trajectory ended at a terminal state
-    truncated: np.ndarray  # [A] bool, agent's trajectory was cut off (bootstrap from obs)
-    done: bool  # the whole episode is over; the next call must be reset()
-    # observation / state to bootstrap truncated agents from, where it differs from obs/state
-    # (an agent truncated while the episode goes on has left obs already); None = obs/state
-    final_obs: np.ndarray | None = None
-    final_state: np.ndarray | None = None
-
-
-class AgentEnv(Protocol):
-    """One env copy in array form."""
-
-    agents: list[str]
-    obs_dim: int  # width of the observation rows: the widest agent's flattened observation
-    obs_dims: list[int]  # each agent's own flattened observation width, in ``agents`` order
-    state_dim: int
-    observation_spaces: dict[str, gym.Space[Any]]
-    action_spaces: dict[str, gym.Space[Any]]
-    has_env_state: bool
-    # the env supplies action masks (Discrete actions): ``action_mask`` is then the current
-    # ``[A, n]`` bool mask of legal actions (n: the largest Discrete action count; an agent's
-    # columns past its own count are False), updated by reset() and step()
-    has_action_mask: bool
-    action_mask: np.ndarray | None
-
-    def reset(self, seed: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Return (obs [A, D], state [S], alive [A])."""
-        ...
-
-    def step(self, actions: Sequence[np.ndarray]) -> Step:
-        """``actions[i]``: agent ``i``'s action in the trainer's form (see to_env_action)."""
-        ...
-
-    def render(self) -> Any:
-        """The env's own ``render()`` (an RGB array with ``render_mode="rgb_array"`` in
-        ``env.kwargs``)."""
-        ...
-
-    def close(self) -> None: ...
-
 
 SUPPORTED_OBS = "Box, Discrete, MultiDiscrete, MultiBinary and Dict/Tuple of these"
 SUPPORTED_ACTIONS = "Discrete, MultiDiscrete (1-D), Box (1-D, finite bounds)"

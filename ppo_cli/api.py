@@ -1,0 +1,82 @@
+"""The Python API: a run composed from the same YAML as ``ppo-train``, for notebooks and
+scripts.
+
+    import ppo_cli
+
+    summary = ppo_cli.run(["algo=mappo", "env=simple_spread", "total_timesteps=20000"],
+                          run_dir="outputs/spread_try")
+    print(summary["final_eval"]["return_mean"])
+
+The overrides are checked as on the command line (one-line :class:`ConfigError` naming the
+key); ``callbacks`` (:class:`ppo_cli.callbacks.Callback`) and ``loggers``
+(:class:`ppo_cli.loggers.Logger`) run beside the trainer's own. No Hydra job is started: the
+run writes its checkpoints, TensorBoard events and summary.json into ``run_dir`` and Python's
+logging gets its messages.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from ppo_cli.errors import ConfigError
+
+if TYPE_CHECKING:
+    from ppo_cli.callbacks import Callback
+    from ppo_cli.config import TrainConfig
+    from ppo_cli.loggers import Logger
+
+
+def compose(overrides: Sequence[str] = ()) -> TrainConfig:
+    """The typed config that ``ppo-train OVERRIDE...`` would train (presets, tuned files and
+    overrides composed by Hydra, then checked against the schema)."""
+    from ppo_cli import cli
+    from ppo_cli.config import from_omegaconf
+    from ppo_cli.overrides import check_overrides
+
+    checked = check_overrides(list(overrides))
+    for arg in checked:
+        if arg.lstrip("+").startswith("hydra"):
+            raise ConfigError(f"{arg}: Hydra's own keys are for the command line; "
+                              "ppo_cli.run takes run_dir")
+    cli.register_schema()
+    cli._check_presets(checked)
+    return from_omegaconf(cli._compose(checked))
+
+
+def run(overrides: Sequence[str] = (), run_dir: str | Path | None = None, *,
+        callbacks: Sequence[Callback] = (), loggers: Sequence[Logger] = ()) -> dict[str, Any]:
+    """Train the run that ``ppo-train OVERRIDE...`` would, in ``run_dir`` (required; a new
+    directory, or the run dir that ``resume=<run_dir>`` continues). Returns the summary
+    (summary.json's contents)."""
+    from ppo_cli import checkpoint, cli
+    from ppo_cli.train import train
+
+    if run_dir is None:
+        raise ConfigError("run_dir: required (where the run writes its checkpoints, events "
+                          "and summary.json)")
+    where = Path(run_dir).expanduser().resolve()
+    resume = next((o.split("=", 1)[1] for o in overrides if o.startswith("resume=")), None)
+    if resume not in (None, "null"):
+        if Path(str(resume)).expanduser().resolve() != where:
+            raise ConfigError(f"resume={resume}: continues run_dir={run_dir}; give the same "
+                              "directory to both")
+        data = checkpoint.load(where / "checkpoints" / "last.pt")
+        changes = {k: v for k, _, v in (o.partition("=") for o in overrides) if k != "resume"}
+        for key in changes:
+            if key not in cli.RESUME_CHANGEABLE:
+                raise ConfigError(f"resume={resume}: continues with the run's own config; only "
+                                  f"{', '.join(cli.RESUME_CHANGEABLE)} may change, not {key!r}")
+        cfg = cli._resume_config(data, changes, where)
+        return train(cfg, where, data, callbacks=callbacks, loggers=loggers)
+    if cli._holds_run(where):
+        raise ConfigError(f"run_dir={str(run_dir)!r}: already holds a run; continue it with "
+                          f"resume={run_dir} or choose another directory")
+    cfg = compose(overrides)
+    init = None
+    if cfg.init_from is not None:
+        from ppo_cli.transfer import initializer
+
+        init = initializer(cfg)
+    return train(cfg, where, init=init, callbacks=callbacks, loggers=loggers)

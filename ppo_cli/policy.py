@@ -1,0 +1,111 @@
+"""Acting, split from learning: one group's networks and observation statistics, no storage.
+
+A :class:`GroupPolicy` is what a trained group needs to act: its actor-critic, its observation
+normalizer and which rows of the env arrays are its agents'. The learner
+(:class:`ppo_cli.learner.GroupLearner`) holds one and adds the rollout storage, the optimizer
+and the update; ``ppo-eval``, video and :func:`ppo_cli.runs.load_agents` build one from a
+checkpoint without any of that. Recurrent state will live behind this seam.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, Protocol
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from ppo_cli.config import TrainConfig
+from ppo_cli.evaluate import Policy
+from ppo_cli.groups import Group
+from ppo_cli.networks import ActorCritic
+from ppo_cli.normalization import ObsNormalizer
+
+# an env array: numpy from Python envs, a tensor (possibly on the run's device) from VMAS
+Array = np.ndarray | torch.Tensor
+
+
+def as_tensor(x: Array, device: torch.device) -> torch.Tensor:
+    """``x`` as a tensor on ``device``: no copy for a tensor already there, nor for a numpy
+    array on the CPU."""
+    return torch.as_tensor(x, device=device)
+
+
+class GroupPolicy:
+    """One group's actor-critic and observation normalizer, reading the group's rows
+    ``[..., indices, :obs_dim]`` of the env arrays."""
+
+    def __init__(self, group: Group, obs_dim: int, state_dim: int,
+                 action_space: gym.Space[Any], cfg: TrainConfig, device: torch.device):
+        a = cfg.algo
+        self.group, self.device, self.obs_dim = group, device, obs_dim
+        self.rows = np.asarray(group.indices)
+        lo, hi = int(self.rows[0]), int(self.rows[0]) + len(self.rows)
+        # the group's rows of the env arrays: a slice where they are contiguous (a view, no copy)
+        self.sel: slice | torch.Tensor = (
+            slice(lo, hi) if list(self.rows) == list(range(lo, hi))
+            else torch.as_tensor(self.rows, device=device))
+        self.agent = ActorCritic(obs_dim, state_dim, len(self.rows), action_space, cfg.model,
+                                 critic=a.critic, agent_id=a.agent_id).to(device)
+        self.obs_norm = ObsNormalizer(obs_dim, state_dim, a.clip_obs) if a.norm_obs else None
+        discrete = isinstance(action_space, gym.spaces.Discrete)
+        self.n_actions = int(action_space.n) if discrete else 0  # type: ignore[attr-defined]
+
+    def rows_of(self, obs: Array) -> torch.Tensor:
+        """This group's rows of ``obs [..., A_all, D]``, without the padding: ``[..., A_g, d]``
+        (a numpy array, or a tensor from an env that lives in torch)."""
+        return as_tensor(obs, self.device)[..., self.sel, :self.obs_dim]
+
+    def legal(self, mask: Array | None) -> torch.Tensor | None:
+        """This group's columns of the env's ``[..., A_all, n]`` action mask."""
+        if mask is None or not self.n_actions:
+            return None
+        return as_tensor(mask, self.device)[..., self.sel, :self.n_actions]
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, mask: np.ndarray | None, deterministic: bool) -> np.ndarray:
+        """Actions ``[P, A_g, ...]`` for ``obs [P, A_all, D]`` (no statistics updated)."""
+        o = self.rows_of(obs)
+        if self.obs_norm is not None:
+            o = self.obs_norm.obs(o)
+        return self.agent.act(o, deterministic, self.legal(mask)).cpu().numpy()
+
+    def load(self, saved: dict[str, Any]) -> None:
+        """The acting part of a checkpoint's group entry: model weights, observation
+        statistics."""
+        self.agent.load_state_dict(saved["model"])
+        if self.obs_norm is not None and saved.get("obs_norm") is not None:
+            self.obs_norm.load_state_dict(saved["obs_norm"])
+
+    def train(self, mode: bool = True) -> None:
+        self.agent.train(mode)
+
+
+class HasGroup(Protocol):
+    group: Group
+
+
+def joint_actions(parts: Sequence[HasGroup], per_group: Sequence[Any], num_agents: int,
+                  base: list[Any] | None = None) -> list[Any]:
+    """Each group's actions ``[E, A_g, ...]`` -> one array per agent ``[E, ...]``, in the
+    env's agent order (what the env adapters take); agents outside ``parts`` keep their
+    actions from ``base``."""
+    out: list[Any] = base if base is not None else [np.empty(0)] * num_agents
+    for part, actions in zip(parts, per_group, strict=True):
+        for j, i in enumerate(part.group.indices):
+            out[i] = actions[:, j]
+    return out
+
+
+def joint_policy(policies: Sequence[GroupPolicy], num_agents: int, deterministic: bool,
+                 others: Policy | None = None) -> Policy:
+    """An evaluation policy from the groups' actors; agents of groups not in ``policies`` act
+    by ``others`` (the random policy, to evaluate one group against random opponents)."""
+
+    def act(obs: np.ndarray, masks: np.ndarray | None) -> list[np.ndarray]:
+        base = list(others(obs, masks)) if others is not None else None
+        return joint_actions(policies, [p.act(obs, masks, deterministic) for p in policies],
+                             num_agents, base)
+
+    return act

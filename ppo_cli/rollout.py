@@ -1,0 +1,81 @@
+"""Rollout collection: ``algo.num_steps`` env steps of every env copy.
+
+Each step: the learners act, the env steps, rewards are scaled (``algo.norm_reward``), the
+observations that truncated trajectories are kept to bootstrap from, and the learners receive
+the next observation. The env outputs of one rollout ``[T, E, A]`` live here on the run's
+device; each learner keeps its own model inputs and outputs. An env that raises becomes the
+run's one-line error with the last checkpoint (:meth:`ppo_cli.session.Run.env_failed`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+
+from ppo_cli.envs.types import Episode
+from ppo_cli.policy import as_tensor, joint_actions
+from ppo_cli.session import Run
+
+
+class Rollout:
+    """The env side of one rollout: rewards and end flags ``[T, E, A]``, done ``[T, E]``."""
+
+    def __init__(self, run: Run):
+        self.run = run
+        T, E, A = run.cfg.algo.num_steps, run.cfg.env.num_envs, run.envs.num_agents
+        device = run.device
+        self.rewards = torch.zeros((T, E, A), device=device)
+        self.terms = torch.zeros((T, E, A), dtype=torch.bool, device=device)
+        self.truncs = torch.zeros((T, E, A), dtype=torch.bool, device=device)
+        self.dones = torch.zeros((T, E), dtype=torch.bool, device=device)
+        self.alive: Any = None
+
+    @property
+    def flags(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(rewards, terminated, truncated, done): what the learners' update reads."""
+        return self.rewards, self.terms, self.truncs, self.dones
+
+    def reset(self) -> None:
+        """Reset every env copy (seeds that differ per copy and per resumed iteration) and hand
+        the first observations to the learners."""
+        run = self.run
+        seeds = [run.cfg.seed + i + 7919 * run.start_iteration
+                 for i in range(run.cfg.env.num_envs)]
+        try:
+            obs, state, self.alive = run.envs.reset(seeds)
+        except Exception as e:
+            raise run.env_failed(e, "reset()") from e
+        for learner in run.learners:
+            learner.receive(obs, state, self.alive, run.envs.action_mask)
+
+    def collect(self) -> list[Episode]:
+        """One rollout; returns the training episodes that ended in it."""
+        run, episodes = self.run, []
+        for t in range(run.cfg.algo.num_steps):
+            actions = joint_actions(run.learners, [g.act(t) for g in run.learners],
+                                    run.envs.num_agents)
+            try:
+                step = run.envs.step(actions)
+            except Exception as e:
+                raise run.env_failed(e, "step()") from e
+            run.global_step += run.cfg.env.num_envs
+            self._store(t, step)
+            episodes += step.episodes
+        return episodes
+
+    def _store(self, t: int, step: Any) -> None:
+        run, device = self.run, self.run.device
+        # numpy arrays (Python envs) are wrapped without a copy on the CPU; a VMAS env's
+        # tensors are on the device already
+        reward, trunc = as_tensor(step.reward, device), as_tensor(step.truncated, device)
+        self.rewards[t], self.terms[t], self.truncs[t], self.dones[t] = (
+            reward, as_tensor(step.terminated, device), trunc, as_tensor(step.done, device))
+        if run.reward_scaler is not None:
+            ended = self.terms[t] | self.truncs[t] | self.dones[t][:, None]
+            self.rewards[t] = run.reward_scaler(reward, as_tensor(self.alive, device), ended)
+        for learner in run.learners:
+            if trunc[:, learner.sel].any():
+                learner.bootstrap(t, step.final_obs, step.final_state)
+            learner.receive(step.obs, step.state, step.alive, run.envs.action_mask)
+        self.alive = step.alive

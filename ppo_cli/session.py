@@ -1,0 +1,273 @@
+"""A run: what it owns (envs, evaluator, learners, reward scaler, generator, loggers), the
+state of a fresh or resumed run (iteration, env steps, progress, clocks), and its one
+checkpoint format.
+
+:class:`Run` builds everything in the order that fixes the random streams (so a run is the
+same run whichever way it is started), closes it all at the end, restores a resumed run from
+its checkpoint, and turns an env that raised into the one-line :class:`EnvError` that names
+the last checkpoint.
+"""
+
+from __future__ import annotations
+
+import copy
+import random
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from ppo_cli import checkpoint
+from ppo_cli.config import TrainConfig
+from ppo_cli.envs import make_vector_env
+from ppo_cli.errors import ConfigError, EnvError, RemoteError
+from ppo_cli.evaluate import EvalResult, Evaluator, Policy
+from ppo_cli.groups import make_groups
+from ppo_cli.learner import GroupLearner
+from ppo_cli.loggers import Logger, Loggers, TensorBoardLogger
+from ppo_cli.normalization import RewardScaler
+from ppo_cli.policy import joint_policy
+
+# (the freshly built learners) -> what was done to them, for the summary (ppo_cli.transfer)
+Init = Callable[[Sequence[GroupLearner]], dict[str, Any]]
+
+
+@dataclass
+class Progress:
+    """What a run has seen so far; saved in every checkpoint."""
+
+    evals: list[dict[str, Any]] = field(default_factory=list)  # {step, return_mean, ...}
+    best: dict[str, Any] | None = None
+    reached: int | None = None
+    reached_time_s: float | None = None
+    random_policy: dict[str, Any] | None = None
+    wall_time_s: float = 0.0
+    eval_time_s: float = 0.0  # of wall_time_s, spent in periodic evaluations
+    init_from: dict[str, Any] | None = None  # what a transfer copied (ppo_cli.transfer)
+
+
+@dataclass
+class Clock:
+    """Wall time of this process's part of the run, beside what earlier parts (before a
+    resume) took."""
+
+    start: float = field(default_factory=time.time)
+    wall_before: float = 0.0  # wall time of the run before this process
+    eval_before: float = 0.0  # of which in periodic evaluations
+    steps_before: int = 0  # env steps done before this process
+
+    def restart(self) -> None:
+        """Start this process's clock now (the loop begins)."""
+        self.start = time.time()
+
+    def now(self) -> float:
+        """The run's wall time so far, earlier parts included."""
+        return self.wall_before + time.time() - self.start
+
+
+def resolve_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+def best_on_disk(path: Path, best: dict[str, Any] | None) -> dict[str, Any] | None:
+    """The best record that ``best.pt`` holds, where it is better than ``best``: a killed run
+    may have written a better best.pt after its last.pt."""
+    if not path.is_file():
+        return best
+    try:
+        on_disk = checkpoint.load(path)["progress"]["best"]
+    except ConfigError:
+        return best
+    if on_disk is not None and (best is None or on_disk["return_mean"] > best["return_mean"]):
+        return dict(on_disk)
+    return best
+
+
+class Run:
+    """Everything one training run owns, built in a fixed order; a context manager that
+    closes it."""
+
+    def __init__(self, cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = None,
+                 init: Init | None = None, loggers: Sequence[Logger] = ()):
+        self.cfg, self.run_dir, self.resumed = cfg, Path(run_dir), resume_from is not None
+        self.ckpt_dir = self.run_dir / "checkpoints"
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        torch.set_num_threads(cfg.torch_threads)
+        self.device = resolve_device(cfg.device)
+        seed_everything(cfg.seed)
+        self.envs = make_vector_env(cfg.env, device=self.device)
+        self._owned: list[Any] = [self.envs]
+        try:
+            self._build(init, resume_from)
+            self.logger = Loggers([TensorBoardLogger(self.run_dir, purge_step=(
+                self.global_step + 1 if self.resumed else None)), *loggers])
+        except BaseException:
+            self.close()
+            raise
+        self.clock = Clock(wall_before=self.progress.wall_time_s,
+                           eval_before=self.progress.eval_time_s, steps_before=self.global_step)
+        self.completed = (self.start_iteration, self.global_step)  # last iteration done
+        self.trained_s: float | None = None  # training time, once the loop is over
+
+    def _build(self, init: Init | None, resume_from: dict[str, Any] | None) -> None:
+        cfg, envs, ev = self.cfg, self.envs, self.cfg.eval
+        most = max(ev.episodes, ev.final_episodes, ev.best_episodes)
+        self.evaluator = Evaluator(cfg.env, min(ev.num_envs, most), self.device)
+        self._owned.append(self.evaluator)
+        a = cfg.algo
+        self.groups = make_groups(envs.agents, envs.observation_spaces, envs.action_spaces,
+                                  a.parameter_sharing, a.groups)
+        self.learners = [
+            GroupLearner(g, envs.obs_dims[g.indices[0]], envs.state_dim,
+                         envs.action_spaces[g.agents[0]], envs.has_action_mask, cfg,
+                         self.device)
+            for g in self.groups]
+        self.agent_spaces = [envs.action_spaces[name] for name in envs.agents]  # agent order
+        self.reward_scaler = (RewardScaler((cfg.env.num_envs, envs.num_agents), a.gamma,
+                                           a.clip_reward) if a.norm_reward else None)
+        self.generator = torch.Generator().manual_seed(cfg.seed)
+        self.progress = Progress()
+        self.start_iteration = self.iteration = self.global_step = 0
+        if init is not None and resume_from is None:
+            self.progress.init_from = init(self.learners)
+        if resume_from is not None:
+            self.restore(resume_from)
+
+    # -- the one checkpoint format ----------------------------------------------------------
+
+    def payload(self, iteration: int) -> dict[str, Any]:
+        """What a checkpoint holds (:mod:`ppo_cli.checkpoint`)."""
+        scaler = self.reward_scaler
+        return {
+            "config": self.cfg.to_dict(),
+            # per group: its agents, model, optimizer, value_norm and obs_norm state
+            "groups": {g.group.name: g.state_dict() for g in self.learners},
+            "reward_scaler": scaler.state_dict() if scaler is not None else None,
+            "iteration": iteration,
+            "global_step": self.global_step,
+            "rng": {**checkpoint.rng_state(), "generator": self.generator.get_state()},
+            "progress": self.progress.__dict__.copy(),
+            "agents": list(self.envs.agents),
+        }
+
+    def save(self, *names: str, iteration: int | None = None) -> None:
+        """``checkpoints/<name>.pt`` for each name, one payload of this run at ``iteration``
+        (default: the current one), written atomically; the progress carries the wall time
+        so far."""
+        self.progress.wall_time_s = self.clock.now()
+        data = self.payload(self.iteration if iteration is None else iteration)
+        for name in names:
+            checkpoint.save(self.ckpt_dir / f"{name}.pt", data)
+
+    def restore(self, data: dict[str, Any]) -> None:
+        """Continue from a loaded checkpoint of this run."""
+        for learner in self.learners:
+            learner.load_state_dict(data["groups"][learner.group.name])
+        if self.reward_scaler is not None and data.get("reward_scaler") is not None:
+            self.reward_scaler.load_state_dict(data["reward_scaler"])
+        checkpoint.set_rng_state(data["rng"])
+        self.generator.set_state(data["rng"]["generator"])
+        self.progress = Progress(**copy.deepcopy(data["progress"]))
+        self.start_iteration = self.iteration = data["iteration"]
+        self.global_step = data["global_step"]
+        for stale in self.ckpt_dir.glob(".*.tmp"):  # a save the kill interrupted
+            stale.unlink()
+        self.progress.best = best_on_disk(self.ckpt_dir / "best.pt", self.progress.best)
+
+    # -- the loop's schedule ----------------------------------------------------------------
+
+    @property
+    def grouped(self) -> bool:
+        """Several groups (tags and summaries then name each)."""
+        return len(self.learners) > 1
+
+    def iterations(self) -> Iterator[int]:
+        """The iterations left to do; ``iteration`` follows them."""
+        for iteration in range(self.start_iteration + 1, self.cfg.num_iterations + 1):
+            self.iteration = iteration
+            yield iteration
+
+    def schedule(self) -> tuple[float, float | None]:
+        """(learning rate, clip coefficient) of the current iteration (annealed linearly where
+        ``algo.anneal_lr`` / ``algo.anneal_clip``)."""
+        a = self.cfg.algo
+        frac = 1.0 - (self.iteration - 1.0) / self.cfg.num_iterations
+        lr = a.lr * frac if a.anneal_lr else a.lr
+        return lr, a.clip_coef * frac if (a.anneal_clip and a.clip_coef) else a.clip_coef
+
+    def train_time(self) -> float:
+        """This process's training time: wall time without its periodic evaluations (until
+        :meth:`end_training`)."""
+        if self.trained_s is not None:
+            return self.trained_s
+        evals = self.progress.eval_time_s - self.clock.eval_before
+        return time.time() - self.clock.start - evals
+
+    def sps(self) -> float:
+        """Env steps per second of this process's training (evaluations excluded)."""
+        return (self.global_step - self.clock.steps_before) / max(self.train_time(), 1e-9)
+
+    def end_training(self) -> None:
+        """The loop is over: stop the training clock and write last.pt."""
+        self.trained_s = self.train_time()
+        self.save("last")
+
+    # -- evaluation and env failures ----------------------------------------------------------
+
+    def evaluate(self, episodes: int, policy: Policy | None = None, first: int = 0,
+                 deterministic: bool | None = None) -> EvalResult:
+        """Episodes ``first .. first + episodes - 1`` of the seeded evaluation episodes, of
+        ``policy`` (default: the learners, greedy per ``eval.deterministic``)."""
+        ev = self.cfg.eval
+        for learner in self.learners:
+            learner.train(False)
+        det = ev.deterministic if deterministic is None else deterministic
+        pol = policy or joint_policy([g.policy for g in self.learners], self.envs.num_agents,
+                                     det)
+        try:
+            result = self.evaluator(pol, episodes, ev.seed, first)
+        except Exception as e:
+            raise self.env_failed(e, "an evaluation env") from e
+        for learner in self.learners:
+            learner.train(True)
+        return result
+
+    def env_failed(self, e: Exception, call: str) -> EnvError:
+        """An env raised: keep the last completed iteration in last.pt, and say what failed."""
+        at_step = self.global_step
+        iteration, steps = self.completed
+        if iteration > self.start_iteration:
+            self.global_step = steps
+            checkpoint.save(self.ckpt_dir / "last.pt", self.payload(iteration))
+        last = self.ckpt_dir / "last.pt"
+        what = (str(e) if isinstance(e, RemoteError) else f"{type(e).__name__}: {e}")
+        what = what.strip().splitlines()[0]
+        return EnvError(f"env.id={self.cfg.env.id!r}: {call} raised {what} (at env step "
+                        f"{at_step})", last if last.is_file() else None)
+
+    # -- closing --------------------------------------------------------------------------------
+
+    def close(self) -> None:
+        if hasattr(self, "logger"):
+            self.logger.close()
+        for part in self._owned:
+            part.close()
+        self._owned = []
+
+    def __enter__(self) -> Run:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
