@@ -11,6 +11,22 @@ import pytest
 from ppo_cli.config import TrainConfig, validate
 
 REPO = Path(__file__).resolve().parent.parent
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+
+
+# Hypothesis: the test command runs every example a property test asks for; the dev loop
+# (pytest -m "not slow") a tenth of them. HYPOTHESIS_PROFILE=full|dev chooses either way.
+PROFILE = {"name": "full"}
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    dev = "not slow" in (config.getoption("markexpr") or "")
+    PROFILE["name"] = os.environ.get("HYPOTHESIS_PROFILE", "dev" if dev else "full")
+
+
+def examples(n: int) -> int:
+    """How many examples a property test that asks for ``n`` runs under this profile."""
+    return n if PROFILE["name"] == "full" else max(10, n // 10)
 
 
 def ppo_train_cmd() -> list[str]:
@@ -22,24 +38,82 @@ def ppo_train_cmd() -> list[str]:
     return [found] if found else [sys.executable, "-m", "ppo_cli.cli"]
 
 
-def run_cli(args: list[str], cwd: Path, timeout: float = 300, **kw) -> subprocess.CompletedProcess:
+def run_cli_process(args: list[str], cwd: Path, timeout: float = 300, **kw
+                    ) -> subprocess.CompletedProcess:
+    """``ppo-train args`` as a process of its own: for what needs one (a kill, the launchers'
+    workers, the console script itself)."""
     env = {**os.environ, "HYDRA_FULL_ERROR": "0", "SDL_VIDEODRIVER": "dummy",
            "PYTHONPATH": str(REPO)}
     return subprocess.run([*ppo_train_cmd(), *args], cwd=cwd, capture_output=True, text=True,
                           timeout=timeout, env=env, **kw)
 
 
-def run_tool(tool: str, args: list[str], cwd: Path, timeout: float = 300
-             ) -> subprocess.CompletedProcess:
-    """``ppo-eval`` / ``ppo-plot`` / ``ppo-summary`` as a subprocess (the console script, else
-    the module)."""
+def run_tool_process(tool: str, args: list[str], cwd: Path, timeout: float = 300
+                     ) -> subprocess.CompletedProcess:
+    """``ppo-eval`` / ``ppo-plot`` / ``ppo-summary`` as a process of its own (the console
+    script, else the module)."""
     script = Path(sys.executable).parent / tool
-    module = {"ppo-eval": "ppo_cli.eval_cli", "ppo-plot": "ppo_cli.plot_cli",
-              "ppo-summary": "ppo_cli.summary_cli"}[tool]
+    module = TOOLS[tool]
     cmd = [str(script)] if script.exists() else [sys.executable, "-m", module]
     env = {**os.environ, "SDL_VIDEODRIVER": "dummy", "PYTHONPATH": str(REPO)}
     return subprocess.run([*cmd, *args], cwd=cwd, capture_output=True, text=True,
                           timeout=timeout, env=env)
+
+
+TOOLS = {"ppo-train": "ppo_cli.cli", "ppo-eval": "ppo_cli.eval_cli",
+         "ppo-plot": "ppo_cli.plot_cli", "ppo-summary": "ppo_cli.summary_cli"}
+
+
+def in_process(tool: str, args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    """A command's ``main(args)`` in this process, from ``cwd``, as a finished process would
+    report it: exit code, stdout and stderr (the same code runs as in the console script,
+    without paying the imports again)."""
+    import contextlib
+    import importlib
+    import io
+    import logging
+
+    from hydra.core.global_hydra import GlobalHydra
+
+    main = importlib.import_module(TOOLS[tool]).main
+    out, err = io.StringIO(), io.StringIO()
+    root = logging.getLogger()
+    handlers, level, environ, here = root.handlers[:], root.level, dict(os.environ), os.getcwd()
+    os.environ["HYDRA_FULL_ERROR"] = "0"
+    GlobalHydra.instance().clear()
+    code: int | str | None = 0
+    try:
+        os.chdir(cwd)
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                main([str(a) for a in args])
+            except SystemExit as e:
+                code = e.code
+    finally:
+        os.chdir(here)
+        os.environ.clear()
+        os.environ.update(environ)
+        for h in root.handlers[:]:  # Hydra's job logging: console, errors and the run's file
+            if h not in handlers:
+                root.removeHandler(h)
+                h.close()
+        root.handlers[:], root.level = handlers, level
+        GlobalHydra.instance().clear()
+    rc = code if isinstance(code, int) else (0 if code is None else 1)
+    if isinstance(code, str):
+        err.write(code + "\n")
+    return subprocess.CompletedProcess([tool, *args], rc, out.getvalue(), err.getvalue())
+
+
+def run_cli(args: list[str], cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
+    """``ppo-train args`` in this process (see :func:`in_process`)."""
+    return in_process("ppo-train", args, cwd)
+
+
+def run_tool(tool: str, args: list[str], cwd: Path, timeout: float = 300
+             ) -> subprocess.CompletedProcess:
+    """``ppo-eval`` / ``ppo-plot`` / ``ppo-summary`` in this process."""
+    return in_process(tool, args, cwd)
 
 
 def compose_cfg(overrides: list[str]) -> TrainConfig:
@@ -78,3 +152,4 @@ def tiny_cartpole(**overrides) -> TrainConfig:
 @pytest.fixture
 def tiny():
     return tiny_cartpole
+

@@ -21,7 +21,7 @@ from ppo_cli.config import CHOICES, EnvConfig
 from ppo_cli.envs import make_env
 from ppo_cli.errors import ConfigError
 from ppo_cli.overrides import schema_types
-from tests.conftest import compose_cfg, run_cli
+from tests.conftest import compose_cfg, examples, run_cli, run_cli_process
 
 
 def main_in_process(argv: list[str], monkeypatch: pytest.MonkeyPatch | None = None
@@ -155,11 +155,15 @@ def test_first_line_says_the_steps_run_and_the_log_holds_the_messages(tmp_path: 
     assert first in log and last in log and last.startswith("final evaluation over 3 episodes")
 
 
-@pytest.mark.parametrize("vectorization", ["sync", "subprocess"])
+@pytest.mark.parametrize("vectorization", [
+    "sync", pytest.param("subprocess", marks=pytest.mark.e2e)])
 def test_env_that_raises_in_training_gives_one_line_log_and_checkpoint(
         tmp_path: Path, vectorization: str) -> None:
+    """In process for sync copies; as a process of its own where the env raises in a worker
+    process (the worker's traceback must reach the run's log)."""
     run = tmp_path / "run"
-    out = run_cli([*TINY, "env=gym", "env.id=tests.envs_for_tests:FailingChainEnv",
+    runner = run_cli_process if vectorization == "subprocess" else run_cli
+    out = runner([*TINY, "env=gym", "env.id=tests.envs_for_tests:FailingChainEnv",
                    "env.kwargs.fail_at=200", "env.max_episode_steps=20", "total_timesteps=2048",
                    "checkpoint.every=0", f"env.vectorization={vectorization}",
                    "env.num_workers=2", f"hydra.run.dir={run}"], cwd=tmp_path)
@@ -231,7 +235,7 @@ def bad_override(draw: st.DrawFn) -> str:
     return f"{group}={draw(words.filter(lambda w: w not in cli.presets(group)))}"
 
 
-@settings(max_examples=250, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(250), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(bad=bad_override(), good=st.lists(st.sampled_from(
     ["seed=3", "algo.lr=1e-3", "env.num_envs=2", "progress=false"]), max_size=2))
 def test_fuzz_bad_overrides_give_one_line_and_exit_2(bad: str, good: list[str]) -> None:

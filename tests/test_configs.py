@@ -85,6 +85,7 @@ def test_command_line_overrides_win_over_tuned_values() -> None:
     assert cfg.env.vectorization == "native" and cfg.algo.num_steps == 16
 
 
+@pytest.mark.e2e
 def test_configs_found_after_a_non_editable_install(tmp_path: Path) -> None:
     """Slow-ish (about 10-20 s: builds and installs a wheel). The configs ship inside the
     package: a wheel installed into a plain folder finds its presets from any directory."""

@@ -13,6 +13,8 @@ from ppo_cli.evaluate import EvalResult, evaluate
 from ppo_cli.train import train
 from tests.conftest import compose_cfg
 
+pytestmark = pytest.mark.slow  # learning tests: the dev loop (pytest -m "not slow") skips them
+
 
 def test_default_cartpole_v1_reaches_475(tmp_path: Path) -> None:
     cfg = compose_cfg(["env=cartpole", "algo=ppo", "progress=false"])

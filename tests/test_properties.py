@@ -13,6 +13,7 @@ from hypothesis.extra.numpy import arrays
 from ppo_cli.advantages import compute_gae
 from ppo_cli.normalization import ObsNormalizer, RewardScaler, RunningMeanStd
 from ppo_cli.update import normalize
+from tests.conftest import examples
 
 floats = st.floats(-10.0, 10.0, allow_nan=False, width=32)
 
@@ -48,7 +49,7 @@ def rollouts(draw: st.DrawFn):
     return rewards, values, next_values, terminated, episode_end, gamma, lam
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=examples(200), deadline=None)
 @given(rollouts())
 def test_gae_equals_the_reference_loop(rollout) -> None:
     rewards, values, next_values, terminated, episode_end, gamma, lam = rollout
@@ -62,7 +63,7 @@ batches = st.lists(arrays(np.float64, st.tuples(st.integers(0, 20), st.just(3)),
                           elements=st.floats(-100, 100)), min_size=1, max_size=5)
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=examples(150), deadline=None)
 @given(batches)
 def test_running_mean_std_equals_numpy_over_all_batches(chunks: list[np.ndarray]) -> None:
     rms = RunningMeanStd((3,), epsilon=1e-4)
@@ -82,7 +83,7 @@ def test_running_mean_std_equals_numpy_over_all_batches(chunks: list[np.ndarray]
     assert rms.count == pytest.approx(n + eps)
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=examples(100), deadline=None)
 @given(st.lists(st.tuples(arrays(np.float32, (4, 2, 3), elements=floats),
                           arrays(np.bool_, (4, 2))), min_size=1, max_size=4))
 def test_observation_statistics_leave_out_absent_rows(steps) -> None:
@@ -104,7 +105,7 @@ def test_observation_statistics_leave_out_absent_rows(steps) -> None:
     torch.testing.assert_close(out, expected, rtol=1e-4, atol=1e-4)
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=examples(100), deadline=None)
 @given(st.integers(1, 30), st.floats(0.5, 0.999), st.integers(0, 2**31 - 1))
 def test_reward_scaler_divides_by_the_std_of_discounted_returns(steps: int, gamma: float,
                                                                  seed: int) -> None:
@@ -128,7 +129,7 @@ def test_reward_scaler_divides_by_the_std_of_discounted_returns(steps: int, gamm
         running[end] = 0.0
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=examples(100), deadline=None)
 @given(arrays(np.float32, st.integers(2, 40), elements=floats),
        st.integers(0, 2**31 - 1))
 def test_masked_advantage_normalization_ignores_padding(x: np.ndarray, seed: int) -> None:

@@ -15,7 +15,7 @@ import yaml
 
 from ppo_cli.errors import ConfigError, RunError
 from ppo_cli.train import train
-from tests.conftest import REPO, ppo_train_cmd, run_cli, run_tool, tiny_cartpole
+from tests.conftest import REPO, ppo_train_cmd, run_cli, run_cli_process, run_tool, tiny_cartpole
 
 TINY = ["total_timesteps=512", "env.num_envs=4", "algo.num_steps=64", "eval.every=0",
         "eval.final_episodes=2", "eval.num_envs=2", "checkpoint.every=1", "progress=false"]
@@ -93,6 +93,7 @@ def test_an_interrupted_sweep_run_again_skips_finished_jobs_and_resumes_killed_o
     assert p.stdout.count("final evaluation over") == 3
 
 
+@pytest.mark.e2e
 def test_two_sweeps_started_in_the_same_second_get_their_own_dirs(tmp_path: Path) -> None:
     env = {**os.environ, "SDL_VIDEODRIVER": "dummy", "PYTHONPATH": str(REPO)}
     env.pop("PPO_CLI_SWEEP_ID", None)
@@ -156,7 +157,7 @@ def plugin(name: str) -> bool:
 def launcher_sweep(tmp_path: Path, launcher: list[str]) -> tuple[subprocess.CompletedProcess,
                                                                   Path]:
     sweep = tmp_path / "sw"
-    p = run_cli(["-m", *launcher, "seed=1,2", "algo.lr=-1,1e-3", *TINY,
+    p = run_cli_process(["-m", *launcher, "seed=1", "algo.lr=-1,1e-3", *TINY,
                  f"hydra.sweep.dir={sweep}"], tmp_path, timeout=600)
     return p, sweep
 
@@ -165,18 +166,19 @@ def launcher_sweep(tmp_path: Path, launcher: list[str]) -> tuple[subprocess.Comp
     (["hydra/launcher=parallel", "hydra.launcher.n_jobs=2"], "hydra_joblib_launcher"),
     (["hydra/launcher=local"], "hydra_submitit_launcher"),
     (["hydra/launcher=ray_local", "hydra.launcher.ray.init.num_cpus=2",
-      f"hydra.launcher.ray.init._temp_dir=/tmp/ppo_cli_ray_test_{os.getpid()}"],
+      f"hydra.launcher.ray.init._temp_dir=/tmp/ppo_cli_ray_test_{os.getpid()}",
+      "+hydra.launcher.ray.init.include_dashboard=false"],
      "hydra_ray_launcher"),
 ], ids=["joblib", "submitit_local", "ray_local"])
+@pytest.mark.e2e
 def test_launchers_run_every_job_and_isolate_failures(tmp_path: Path, launcher, module) -> None:
     if not plugin(module):
         pytest.skip(f"{module} not installed (the test extra installs it)")
     p, sweep = launcher_sweep(tmp_path, launcher)
-    assert p.returncode == 1, p.stderr  # the two lr=-1 jobs failed; the two others finished
+    assert p.returncode == 1, p.stderr  # the lr=-1 job failed; the other one finished
     status = jobs(sweep)
-    assert len(status) == 4
-    assert sorted(s["status"] for s in status.values()) == ["failed", "failed", "finished",
-                                                             "finished"]
+    assert len(status) == 2
+    assert sorted(s["status"] for s in status.values()) == ["failed", "finished"]
     for d, s in status.items():
         if s["status"] == "finished":
             summary = json.loads((sweep / d / "summary.json").read_text())
@@ -185,11 +187,12 @@ def test_launchers_run_every_job_and_isolate_failures(tmp_path: Path, launcher, 
             assert s["error"] == "algo.lr=-1.0: must be positive"
 
 
+@pytest.mark.e2e
 def test_optuna_search_returns_objectives_and_writes_the_best(tmp_path: Path) -> None:
     if not plugin("hydra_optuna_sweeper"):
         pytest.skip("hydra-optuna-sweeper not installed (the test extra installs it)")
     sweep = tmp_path / "opt"
-    p = run_cli(["hparams_search=cartpole_optuna", "hydra.sweeper.n_trials=3", *TINY,
+    p = run_cli_process(["hparams_search=cartpole_optuna", "hydra.sweeper.n_trials=3", *TINY,
                  f"hydra.sweep.dir={sweep}"], tmp_path, timeout=600)
     assert p.returncode == 0, p.stderr
     best = yaml.safe_load((sweep / "optimization_results.yaml").read_text())

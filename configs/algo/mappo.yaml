@@ -5,7 +5,7 @@
 # loss (delta 10), and the actor's and critic's gradients each clipped on its own at norm 10.
 # With the PPO preset's values instead (lr 2.5e-4, 4 minibatches, 4 epochs, no entropy bonus,
 # one norm of 0.5) the policy barely moved on mpe2 simple_reference (approx KL about 1e-5 per
-# update, entropy at ln 50 after 30k env steps). Measured: README, "Envs without a tuned preset".
+# update, entropy at ln 50 after 30k env steps). Measured: docs/benchmarks.md, "Envs without a tuned preset".
 defaults:
   - ppo
   - _self_

@@ -3,7 +3,7 @@
 # mappo_vmas* presets. One rollout is 512 copies x 100 steps (51,200 env steps, as BenchMARL's
 # fine-tuned VMAS config collects 60,000 frames per batch); 4 epochs of 4 minibatches of whole
 # env steps, gamma 0.9 (BenchMARL's for VMAS: shaped per-step rewards), two torch threads (the
-# batches are large enough for both cores to help). Measured: README, "Batched VMAS envs".
+# batches are large enough for both cores to help). Measured: docs/benchmarks.md, "Batched VMAS envs".
 env:
   num_envs: 512
   max_episode_steps: 100

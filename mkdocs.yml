@@ -1,0 +1,63 @@
+site_name: ppo_cli
+site_description: PPO, MAPPO, IPPO and A2C for Gymnasium, PettingZoo and VMAS environments, driven by Hydra configs
+docs_dir: docs
+site_dir: site
+strict: true
+validation:
+  links:
+    not_found: warn
+    anchors: warn
+    unrecognized_links: warn
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - content.code.copy
+hooks:
+  - docs/hooks/config_reference.py
+exclude_docs: |
+  hooks/
+markdown_extensions:
+  - admonition
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.superfences
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - Configuration: configuration.md
+  - Environments: environments.md
+  - Algorithms: algorithms.md
+  - Run outputs and metrics: outputs.md
+  - "Tools: ppo-eval, ppo-plot, ppo-summary": tools.md
+  - Sweeps and launchers: sweeps.md
+  - Resume and errors: resume-and-errors.md
+  - Transfer: transfer.md
+  - Benchmarks:
+      - Benchmarks: benchmarks.md
+      - "The paper's experiments": results.md
+      - Mutation testing: mutation.md
+      - Every seed:
+          - CartPole: seeds/cartpole.md
+          - CartPole, one gradient norm: seeds/cartpole_joint_clip.md
+          - MAPPO, Simple Spread: seeds/spread_mappo.md
+          - IPPO, Simple Spread: seeds/spread_ippo.md
+          - IPPO, Simple Spread, MAPPO's values: seeds/spread_ippo_mappo_values.md
+          - IPPO, Simple Spread, observation normalization: seeds/spread_ippo_norm_obs.md
+          - MAPPO, simple_reference (no tuned file): seeds/generic_mappo_simple_reference_v3.md
+          - MAPPO, simple_formation (no tuned file): seeds/generic_mappo_simple_formation_v2.md
+          - MAPPO, simple_line (no tuned file): seeds/generic_mappo_simple_line_v2.md
+          - IPPO, simple_reference (no tuned file): seeds/generic_ippo_simple_reference_v3.md
+          - PPO, Acrobot (no tuned file): seeds/generic_ppo_acrobot.md
+          - PPO, Pendulum (no tuned file): seeds/generic_ppo_pendulum.md
+      - Figure tables:
+          - PPO, CartPole-v0: figures/cartpole_ppo.md
+          - A2C, CartPole-v0: figures/cartpole_a2c.md
+          - PPO vs A2C, CartPole-v0: figures/cartpole_ppo_vs_a2c.md
+          - PPO, Simple: figures/simple_ppo.md
+          - MAPPO, Simple Spread: figures/spread_mappo.md
+          - MAPPO from Simple: figures/spread_transfer.md
+          - Scratch vs transfer: figures/spread_scratch_vs_transfer.md
+  - Design: design.md
+  - Python API: python-api.md
