@@ -6,8 +6,9 @@ group's update with its statistics, ``on_iteration_end`` after each iteration wi
 metrics logged for it (returning True asks the run to stop there: last.pt is written and the
 run finishes as ``status: "stopped"``), ``on_exception`` when the run fails, and ``on_end``
 with the summary. The trainer's own features are callbacks too: the NaN stop, periodic
-evaluation with best.pt and ``reached``, checkpoints, the progress bar and stop requests
-(:func:`default_callbacks`); a caller of :func:`ppo_cli.run` adds its own after them.
+evaluation with best.pt and ``reached``, checkpoints and the progress bar
+(:func:`default_callbacks`); a caller of :func:`ppo_cli.run` adds its own after them, a
+:class:`StopRequest` for a stop asked from outside the loop.
 """
 
 from __future__ import annotations
@@ -175,8 +176,9 @@ class ProgressBar(Callback):
 
 
 class StopRequest(Callback):
-    """A stop asked from outside the loop (a signal handler, another thread, a user's
-    callback): :meth:`request` it, and the run stops at the end of the iteration."""
+    """A stop asked from outside the loop (a signal handler, another thread): pass one in the
+    run's callbacks and :meth:`request` a stop; the run stops at the end of the iteration
+    (last.pt written, ``status: "stopped"``)."""
 
     def __init__(self) -> None:
         self.reason: str | None = None
@@ -188,6 +190,7 @@ class StopRequest(Callback):
         return self.reason is not None
 
 
-def default_callbacks(stop: StopRequest | None = None) -> list[Callback]:
-    """The trainer's own callbacks, in the order they run at each iteration's end."""
-    return [NanStop(), PeriodicEval(), ProgressBar(), Checkpoints(), stop or StopRequest()]
+def default_callbacks() -> list[Callback]:
+    """The trainer's own callbacks, in the order they run at each iteration's end (a caller's
+    callbacks, a :class:`StopRequest` among them, run after these)."""
+    return [NanStop(), PeriodicEval(), ProgressBar(), Checkpoints()]

@@ -12,7 +12,7 @@ import pytest
 
 import ppo_cli
 from ppo_cli import checkpoint, eval_cli
-from ppo_cli.callbacks import Callback
+from ppo_cli.callbacks import Callback, StopRequest
 from ppo_cli.errors import ConfigError
 from ppo_cli.learner import GroupLearner
 from ppo_cli.runs import read_scalars
@@ -98,6 +98,20 @@ def test_a_callbacks_stop_request_ends_the_run_with_last_pt(tmp_path: Path) -> N
     # and it can be continued to its full budget
     more = ppo_cli.run([f"resume={tmp_path / 'run'}"], run_dir=tmp_path / "run")
     assert more["status"] == "completed" and more["total_timesteps"] == 1024
+
+
+def test_a_stop_requested_from_outside_the_loop(tmp_path: Path) -> None:
+    """A StopRequest asked while the first iteration runs (here from its update, as a signal
+    handler would between two steps) stops the run at that iteration's end."""
+    stop = StopRequest()
+
+    class Ask(Callback):
+        def on_update(self, run: Any, learner: Any, stats: Mapping[str, float]) -> None:
+            stop.request("test")
+
+    summary = ppo_cli.run(TINY, run_dir=tmp_path / "run", callbacks=[Ask(), stop])
+    assert summary["status"] == "stopped" and summary["total_timesteps"] == 256
+    assert checkpoint.load(tmp_path / "run" / "checkpoints" / "last.pt")["iteration"] == 1
 
 
 def test_an_exception_reaches_the_callbacks(tmp_path: Path) -> None:

@@ -209,7 +209,8 @@ def test_a_vmas_run_from_the_command_line_then_ppo_eval_with_video(tmp_path) -> 
     from tests.test_eval import assert_real_video
 
     run_dir = tmp_path / "run"
-    r = run_cli(["algo=mappo", "env=vmas_navigation", "env.num_envs=16", "algo.num_steps=50",
+    r = run_cli(["algo=mappo", "env=vmas_navigation", "env.kwargs.n_agents=2",
+                 "env.num_envs=16", "algo.num_steps=50",
                  "total_timesteps=1600", "eval.every=2", "eval.final_episodes=20",
                  "env.max_episode_steps=50", "device=cpu", f"hydra.run.dir={run_dir}"], tmp_path)
     assert r.returncode == 0, r.stderr
