@@ -6,4 +6,5 @@ command line (:mod:`ppo_cli.api`).
 
 from ppo_cli.api import run
 
-__all__ = ["run"]
+__version__ = "0.1.0"
+__all__ = ["__version__", "run"]

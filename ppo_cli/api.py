@@ -56,8 +56,12 @@ def run(overrides: Sequence[str] = (), run_dir: str | Path | None = None, *,
     if run_dir is None:
         raise ConfigError("run_dir: required (where the run writes its checkpoints, events "
                           "and summary.json)")
+    from ppo_cli.overrides import check_overrides
+
     where = Path(run_dir).expanduser().resolve()
-    resume = next((o.split("=", 1)[1] for o in overrides if o.startswith("resume=")), None)
+    overrides = check_overrides(list(overrides))  # values in the schema's types, as the CLI
+    resume = next((o.split("=", 1)[1].strip("'\"") for o in overrides
+                   if o.startswith("resume=")), None)
     if resume not in (None, "null"):
         if Path(str(resume)).expanduser().resolve() != where:
             raise ConfigError(f"resume={resume}: continues run_dir={run_dir}; give the same "

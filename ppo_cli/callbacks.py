@@ -1,12 +1,13 @@
 """Callbacks: what happens around the loop, each in a room of its own.
 
 A callback implements any of five events (the rest are inherited no-ops from
-:class:`Callback`): ``on_start`` once before the first env step, ``on_update`` after each
-group's update with its statistics, ``on_iteration_end`` after each iteration with the
-metrics logged for it (returning True asks the run to stop there: last.pt is written and the
-run finishes as ``status: "stopped"``), ``on_exception`` when the run fails, and ``on_end``
-with the summary. The trainer's own features are callbacks too: the NaN stop, periodic
-evaluation with best.pt and ``reached``, checkpoints and the progress bar
+:class:`Callback`, or simply left out): ``on_start`` once before the first env step,
+``on_update`` after each group's update with its statistics, ``on_iteration_end`` after each
+iteration with its ``charts/`` and ``perf/`` metrics (returning True asks the run to stop
+there: last.pt is written and the run finishes as ``status: "stopped"``), ``on_exception``
+when the run fails, and ``on_end`` with the summary. The trainer's own features are
+callbacks too: the NaN stop, periodic evaluation with best.pt and ``reached``, checkpoints
+and the progress bar
 (:func:`default_callbacks`); a caller of :func:`ppo_cli.run` adds its own after them, a
 :class:`StopRequest` for a stop asked from outside the loop.
 """
@@ -51,25 +52,30 @@ class CallbackList(Callback):
     def __init__(self, callbacks: Sequence[Callback]):
         self.callbacks = list(callbacks)
 
+    def _each(self, event: str) -> list[Any]:
+        """The callbacks' handlers of ``event``: a callback that does not subclass
+        :class:`Callback` may leave events out."""
+        return [h for h in (getattr(c, event, None) for c in self.callbacks) if h is not None]
+
     def on_start(self, run: Run) -> None:
-        for c in self.callbacks:
-            c.on_start(run)
+        for handler in self._each("on_start"):
+            handler(run)
 
     def on_update(self, run: Run, learner: GroupLearner, stats: Mapping[str, float]) -> None:
-        for c in self.callbacks:
-            c.on_update(run, learner, stats)
+        for handler in self._each("on_update"):
+            handler(run, learner, stats)
 
     def on_iteration_end(self, run: Run, metrics: Mapping[str, float]) -> bool:
-        stops = [c.on_iteration_end(run, metrics) for c in self.callbacks]
+        stops = [bool(handler(run, metrics)) for handler in self._each("on_iteration_end")]
         return any(stops)
 
     def on_exception(self, run: Run, error: BaseException) -> None:
-        for c in self.callbacks:
-            c.on_exception(run, error)
+        for handler in self._each("on_exception"):
+            handler(run, error)
 
     def on_end(self, run: Run, summary: Mapping[str, Any]) -> None:
-        for c in self.callbacks:
-            c.on_end(run, summary)
+        for handler in self._each("on_end"):
+            handler(run, summary)
 
 
 LOSSES = ("policy_loss", "value_loss", "entropy")
@@ -188,6 +194,9 @@ class StopRequest(Callback):
 
     def on_iteration_end(self, run: Run, metrics: Mapping[str, float]) -> bool:
         return self.reason is not None
+
+    def on_end(self, run: Run, summary: Mapping[str, Any]) -> None:
+        self.reason = None  # answered: the same object may serve a later run
 
 
 def default_callbacks() -> list[Callback]:

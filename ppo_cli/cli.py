@@ -360,7 +360,23 @@ def with_sweep_dir(argv: list[str]) -> list[str]:
     if not isinstance(raw, dict) or "PPO_CLI_SWEEP_ID" not in str(raw["dir"]):
         return argv  # an experiment's own sweep dir
     os.environ["PPO_CLI_SWEEP_ID"] = secrets.token_hex(3)
-    return [*argv, f"hydra.sweep.dir={sweep.dir}"]  # resolved now, with this id
+    return with_override(argv, f"hydra.sweep.dir={sweep.dir}")  # resolved now, with this id
+
+
+def with_job_name_excluded(argv: list[str]) -> list[str]:
+    """The keys a sweep job's dir name leaves out (``config.JOB_NAME_EXCLUDED``), as a Hydra
+    override among the others; a user's own ``exclude_keys`` wins."""
+    key = "hydra.job.config.override_dirname.exclude_keys"
+    if any(a.lstrip("+").startswith(key + "=") for a in argv):
+        return argv
+    return with_override(argv, f"{key}=[{','.join(JOB_NAME_EXCLUDED)}]")
+
+
+def with_override(argv: list[str], override: str) -> list[str]:
+    """``override`` added to the block of overrides in ``argv`` (Hydra takes them as one block:
+    ``-m a=1 b=2``, ``a=1 --cfg job``), or first where there are none."""
+    at = next(iter(override_positions(argv)), 0)
+    return [*argv[:at], override, *argv[at:]]
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -374,8 +390,7 @@ def main(argv: list[str] | None = None) -> None:
         args = with_sweep_dir(args)
     except ConfigError as e:
         fail(str(e))
-    excluded = f"hydra.job.config.override_dirname.exclude_keys=[{','.join(JOB_NAME_EXCLUDED)}]"
-    saved, sys.argv = sys.argv, [sys.argv[0], *args, excluded]
+    saved, sys.argv = sys.argv, [sys.argv[0], *with_job_name_excluded(args)]
     try:
         hydra.main(version_base=None, config_path=str(config_dir()),
                    config_name="config")(run)()

@@ -10,7 +10,9 @@ the last checkpoint.
 
 from __future__ import annotations
 
+import contextlib
 import copy
+import logging
 import random
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -31,6 +33,8 @@ from ppo_cli.learner import GroupLearner
 from ppo_cli.loggers import Logger, Loggers, TensorBoardLogger
 from ppo_cli.normalization import RewardScaler
 from ppo_cli.policy import joint_policy
+
+log = logging.getLogger(__name__)
 
 # (the freshly built learners) -> what was done to them, for the summary (ppo_cli.transfer)
 Init = Callable[[Sequence[GroupLearner]], dict[str, Any]]
@@ -114,7 +118,8 @@ class Run:
             self.logger = Loggers([TensorBoardLogger(self.run_dir, purge_step=(
                 self.global_step + 1 if self.resumed else None)), *loggers])
         except BaseException:
-            self.close()
+            with contextlib.suppress(Exception):  # the build's own error is the one to see
+                self.close()
             raise
         self.clock = Clock(wall_before=self.progress.wall_time_s,
                            eval_before=self.progress.eval_time_s, steps_before=self.global_step)
@@ -260,14 +265,27 @@ class Run:
     # -- closing --------------------------------------------------------------------------------
 
     def close(self) -> None:
-        if hasattr(self, "logger"):
-            self.logger.close()
-        for part in self._owned:
-            part.close()
+        """Close the logger, the envs and the evaluator, each even where another fails; the
+        first failure is raised after all are closed."""
+        parts = ([self.logger] if hasattr(self, "logger") else []) + self._owned
         self._owned = []
+        errors = []
+        for part in parts:
+            try:
+                part.close()
+            except Exception as e:
+                errors.append(e)
+        if errors:
+            raise errors[0]
 
     def __enter__(self) -> Run:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, kind: type[BaseException] | None, error: BaseException | None,
+                 tb: object) -> None:
+        try:
+            self.close()
+        except Exception:
+            if kind is None:
+                raise
+            log.warning("closing the run's envs failed after the run had failed", exc_info=True)

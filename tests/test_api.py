@@ -95,9 +95,10 @@ def test_a_callbacks_stop_request_ends_the_run_with_last_pt(tmp_path: Path) -> N
     last = checkpoint.load(tmp_path / "run" / "checkpoints" / "last.pt")
     assert last["iteration"] == 3 and last["global_step"] == 768
     assert summary["final_eval"]["episodes"] == 3  # the run still finishes: final evaluations
-    # and it can be continued to its full budget
-    more = ppo_cli.run([f"resume={tmp_path / 'run'}"], run_dir=tmp_path / "run")
-    assert more["status"] == "completed" and more["total_timesteps"] == 1024
+    # and it can be continued, here past its budget (values converted as on the command line)
+    more = ppo_cli.run([f"resume={tmp_path / 'run'}", "total_timesteps=1.28e3"],
+                       run_dir=tmp_path / "run")
+    assert more["status"] == "completed" and more["total_timesteps"] == 1280
 
 
 def test_a_stop_requested_from_outside_the_loop(tmp_path: Path) -> None:
@@ -112,6 +113,21 @@ def test_a_stop_requested_from_outside_the_loop(tmp_path: Path) -> None:
     summary = ppo_cli.run(TINY, run_dir=tmp_path / "run", callbacks=[Ask(), stop])
     assert summary["status"] == "stopped" and summary["total_timesteps"] == 256
     assert checkpoint.load(tmp_path / "run" / "checkpoints" / "last.pt")["iteration"] == 1
+
+
+def test_a_callback_may_leave_events_out(tmp_path: Path) -> None:
+    """A plain object with only the events it needs (no Callback subclass)."""
+
+    class Ends:
+        seen: list[int] = []
+
+        def on_iteration_end(self, run: Any, metrics: Mapping[str, float]) -> bool:
+            self.seen.append(run.iteration)
+            return False
+
+    ends = Ends()
+    ppo_cli.run([*TINY, "total_timesteps=512"], run_dir=tmp_path / "run", callbacks=[ends])
+    assert ends.seen == [1, 2]
 
 
 def test_an_exception_reaches_the_callbacks(tmp_path: Path) -> None:

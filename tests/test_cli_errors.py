@@ -258,3 +258,12 @@ def _every_bad_value() -> list[str]:
 def test_every_key_refuses_a_bad_value_in_one_line(bad: str) -> None:
     key = bad.split("=", 1)[0]
     assert error_line([bad]).startswith(key)
+
+
+def test_hydra_flags_may_follow_the_overrides(tmp_path: Path) -> None:
+    """What ppo-train adds to Hydra's command line goes first, so ``OVERRIDES --cfg job``
+    still prints the composed config (and trains nothing)."""
+    out = run_cli(["algo=mappo", "env=simple_spread", "--cfg", "job"], cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert "name: mappo" in out.stdout and "simple_spread_v4" in out.stdout
+    assert not (tmp_path / "outputs").exists()
