@@ -23,7 +23,29 @@ RULES: list[tuple[str, str]] = [
     (r"strict=(None|False)|zip\(.*, \)",
      "`zip(..., strict=True)` weakened: equivalent wherever the lengths match, which every caller "
      "guarantees; the flag only turns a programming error into an exception."),
-    (r"\.to\(None|to\(None, torch|^\+.*\.to\(torch\.float64\)\.reshape", DEVICE),
+    (r"\.to\(None|to\(None, torch|^\+.*\.to\(torch\.float64\)\.reshape|"
+     r"as_tensor\([^()]*, None\)", DEVICE),
+    (r"^\+.*a < delta",
+     "`<` against `<=` at the Huber loss's knee: both pieces are equal at `|e| = delta`."),
+    (r"vector_norm\(torch\.stack\(torch\._foreach_norm\(grads, (2\.0)?\)\), (2\.0)?\)",
+     "the norm's order: 2 is the default of both torch norms."),
+    (r"^\+.*v if \(k == 1\) and False|^\+.*v\.unsqueeze\(\+1\)",
+     "a 1-D value vector: `unsqueeze(1)` is `unsqueeze(-1)`, and expanding one value per step "
+     "to one row (k = 1) leaves it as it is."),
+    (r"^\+.*len\(self\.rows\) >= 1 else 1\)",
+     "one agent: sharing its one state row is the same batch as not sharing it."),
+    (r"^\+.*return x if \(idx is None\) and False",
+     "one minibatch: `x[None]` adds a leading axis of one, which every masked mean and loss "
+     "sums over the same way."),
+    (r"dataclasses\.replace\(e, (index=None|index=e\.index - int\(lo\))?\)|"
+     r"terminated=(None|bool\(None\))|^-\s+index=i,",
+     "a Python env copy's `Episode.index` and `terminated`: read only by the batched (VMAS) "
+     "evaluation, which never runs on these vector envs; training statistics read returns "
+     "and lengths."),
+    (r"num_minibatches >= 1 else None|\(algo\.num_minibatches > 1\) or True",
+     "a permutation drawn with one minibatch: the whole rollout in a shuffled order gives the "
+     "same sums up to rounding, and no later step reads the generator (one minibatch has no "
+     "shuffle to reproduce)."),
     (r"\.to\(\"cpu\", None\)|\.to\(\"cpu\", \)\.reshape",
      "a batch's mean and variance computed in float32 before they join the float64 running "
      "statistics: they differ at float32 rounding (about 1e-7 relative), far below what a "
@@ -110,9 +132,9 @@ def main() -> None:
         "# Mutation testing: the surviving mutants",
         "",
         "Made by `python benchmarks/mutation_report.py` after `mutmut run --max-children 2` "
-        "(mutmut over `ppo_cli/advantages.py`, `update.py`, `learner.py`, `normalization.py`, "
-        "`networks.py` and `envs/vector.py`; `[tool.mutmut]` in `pyproject.toml` names the "
-        "tests).",
+        "(mutmut over `ppo_cli/advantages.py`, `update.py`, `learner.py`, `policy.py`, "
+        "`normalization.py`, `networks.py` and `envs/vector.py`; `[tool.mutmut]` in "
+        "`pyproject.toml` names the tests).",
         "",
         f"{total} mutants: {killed} killed, {counts['survived']} survived, "
         f"{counts['no tests']} without tests, {counts['timeout']} timed out. "

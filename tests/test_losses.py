@@ -94,3 +94,17 @@ def test_clip_grad_norm_is_torchs() -> None:
         torch.testing.assert_close(got, want, rtol=0, atol=0)
         for pa, pb in zip(a.parameters(), b.parameters(), strict=True):
             torch.testing.assert_close(pb.grad, pa.grad, rtol=0, atol=0)
+
+
+def test_huber_is_quadratic_inside_delta_and_linear_beyond() -> None:
+    from ppo_cli.update import huber
+
+    e = torch.tensor([0.5, -0.5, 3.0, -3.0])
+    torch.testing.assert_close(huber(e, 1.0), torch.tensor([0.125, 0.125, 2.5, 2.5]))
+
+
+def test_gradient_clipping_without_gradients_is_a_zero_norm() -> None:
+    from ppo_cli.update import clip_grad_norm
+
+    p = torch.nn.Parameter(torch.ones(3))
+    assert clip_grad_norm([p], 1.0).item() == 0.0 and p.grad is None

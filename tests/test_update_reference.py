@@ -214,3 +214,129 @@ def test_learner_keeps_action_masks_for_the_update(monkeypatch) -> None:
     (batch,) = seen
     assert batch.action_mask is not None
     np.testing.assert_array_equal(batch.action_mask.numpy(), np.stack(masks).reshape(16, 3))
+
+
+def reference_shared_update(agent, opt, b: Batch, state: torch.Tensor, algo: AlgoConfig,
+                            clip: float, generator) -> None:
+    """The PPO epochs over minibatches of whole steps, written out: ``k`` rows a step (one per
+    agent) that read one state row; the critic runs on the expanded state rows."""
+    k = b.critic_shared
+    n = b.mask.shape[0] // k
+    size = n // algo.num_minibatches
+    expanded = state.repeat_interleave(k, dim=0)
+    for _ in range(algo.update_epochs):
+        perm = torch.randperm(n, generator=generator)
+        for start in range(0, n, size):
+            steps = perm[start:start + size]
+            i = torch.cat([torch.arange(s * k, s * k + k) for s in steps.tolist()])
+            m = b.mask[i]
+            dist = agent.dist(b.actor_in[i])
+            ratio = (dist.log_prob(b.actions[i]) - b.logprobs[i]).exp()
+            adv = b.advantages[i]
+            mean = (adv * m).sum() / m.sum()
+            std = ((((adv - mean) ** 2) * m).sum() / (m.sum() - 1)).sqrt()
+            adv = (adv - mean) / (std + 1e-8)
+            pg = torch.max(-adv * ratio, -adv * ratio.clamp(1 - clip, 1 + clip))
+            vl = 0.5 * (agent.value(expanded[i]) - b.returns[i]) ** 2
+            loss = ((pg - algo.ent_coef * dist.entropy() + algo.vf_coef * vl) * m).sum() / m.sum()
+            opt.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(list(agent.parameters()), algo.max_grad_norm)
+            opt.step()
+
+
+@pytest.mark.parametrize("minibatches,k", [(1, 3), (2, 3), (4, 3), (2, 2)])
+def test_minibatches_of_whole_steps_with_a_shared_state_equal_the_reference(
+        minibatches: int, k: int) -> None:
+    """critic_shared=3: the state is stored once per step and the critic runs once per step;
+    minibatches draw whole steps. The same update as the written-out epochs on the expanded
+    rows (one minibatch: the whole rollout in its own order)."""
+    torch.manual_seed(3)
+    steps = 16
+    agent = ActorCritic(4, 6, k, spaces.Discrete(3), ModelConfig(), critic="global")
+    obs, state = torch.randn(steps * k, 4), torch.randn(steps, 6)
+    with torch.no_grad():
+        dist = agent.dist(obs)
+        actions = dist.sample()
+        logprobs = dist.log_prob(actions) + 0.3 * torch.randn(steps * k)
+        values = agent.value(state).repeat_interleave(k)
+    batch = Batch(actor_in=obs, critic_in=state, critic_shared=k, actions=actions,
+                  logprobs=logprobs, advantages=torch.randn(steps * k) * 2,
+                  returns=torch.randn(steps * k), values=values,
+                  mask=(torch.rand(steps * k) < 0.85).float())
+    algo = AlgoConfig(update_epochs=2, num_minibatches=minibatches, clip_vloss=False,
+                      ent_coef=0.05, vf_coef=0.7, max_grad_norm=0.5, lr=3e-3)
+    ref = copy.deepcopy(agent)
+    opt = torch.optim.Adam(agent.parameters(), lr=algo.lr, eps=1e-5)
+    ref_opt = torch.optim.Adam(ref.parameters(), lr=algo.lr, eps=1e-5)
+    ppo_update(agent, opt, batch, algo, 0.2, torch.Generator().manual_seed(5))
+    reference_shared_update(ref, ref_opt, batch, state, algo, 0.2,
+                            torch.Generator().manual_seed(5))
+    for (name, p), q in zip(agent.named_parameters(), ref.parameters(), strict=True):
+        torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-5, msg=name)
+    # and the values of some steps are their state's value, once per agent
+    some = torch.tensor([5, 0])
+    torch.testing.assert_close(batch.values_of(agent, some),
+                               agent.value(state[some]).repeat_interleave(k))
+    torch.testing.assert_close(batch.values_of(agent, None),
+                               agent.value(state).repeat_interleave(k))
+
+
+def _global_learner(agents: int, **algo: object) -> GroupLearner:
+    cfg = TrainConfig()
+    cfg.env.num_envs, cfg.algo.num_steps, cfg.algo.critic = 2, 4, "global"
+    for key, value in algo.items():
+        setattr(cfg.algo, key, value)
+    names = [f"a{i}" for i in range(agents)]
+    group = Group("agent", tuple(names), tuple(range(agents)))
+    return GroupLearner(group, 3, 5, spaces.Discrete(2), False, validate(cfg),
+                        torch.device("cpu"))
+
+
+@pytest.mark.parametrize("agents,algo,shared", [
+    (3, {"num_minibatches": 1}, 3),  # one minibatch: whole steps
+    (3, {"num_minibatches": 2, "minibatch_by_step": True}, 3),
+    (2, {"num_minibatches": 2, "minibatch_by_step": True}, 2),
+    (3, {"num_minibatches": 2, "minibatch_by_step": False}, 1),  # minibatches of rows
+    (3, {"num_minibatches": 1, "agent_id": True}, 1),  # the state differs per agent
+    (1, {"num_minibatches": 1}, 1),  # one agent: nothing to share
+])
+def test_the_learner_shares_the_state_rows_only_where_minibatches_hold_whole_steps(
+        monkeypatch, agents: int, algo: dict, shared: int) -> None:
+    import ppo_cli.learner as learner_module
+
+    learner = _global_learner(agents, **algo)
+    seen = {}
+
+    def capture(agent, optimizer, batch, algo_cfg, clip, generator):
+        seen["batch"] = batch
+        return {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0, "approx_kl": 0.0,
+                "clipfrac": 0.0, "epochs": 1.0, "early_stop": 0.0}
+
+    monkeypatch.setattr(learner_module, "ppo_update", capture)
+    T, E = 4, 2
+    learner.state.normal_()
+    learner.alive.fill_(1.0)
+    zeros = torch.zeros((T, E, agents))
+    learner.update(zeros, zeros.bool(), zeros.bool(), torch.zeros((T, E), dtype=torch.bool),
+                   1e-3, 0.2, torch.Generator())
+    batch = seen["batch"]
+    assert batch.critic_shared == shared
+    rows = T * E if shared > 1 else T * E * agents
+    assert batch.critic_in.shape[0] == rows
+    if shared > 1:  # one state row per step, in step order
+        torch.testing.assert_close(batch.critic_in, learner.state.reshape(T * E, -1))
+
+
+def test_a_group_reads_its_own_rows_contiguous_or_not() -> None:
+    """A group's rows: a slice (a view) where they are contiguous, an index where not; both
+    give exactly the group's agents."""
+    from ppo_cli.policy import GroupPolicy
+
+    cfg = validate(TrainConfig())
+    obs = torch.arange(4 * 5 * 3, dtype=torch.float32).reshape(4, 5, 3)  # [P, A, D]
+    for indices in ([1, 2], [0, 2, 4]):
+        group = Group("g", tuple(f"a{i}" for i in indices), tuple(indices))
+        policy = GroupPolicy(group, 3, 4, spaces.Discrete(2), cfg, torch.device("cpu"))
+        assert isinstance(policy.sel, slice) == (indices == [1, 2])
+        torch.testing.assert_close(policy.rows_of(obs), obs[:, indices])
