@@ -67,12 +67,7 @@ def run(overrides: Sequence[str] = (), run_dir: str | Path | None = None, *,
             raise ConfigError(f"resume={resume}: continues run_dir={run_dir}; give the same "
                               "directory to both")
         data = checkpoint.load(where / "checkpoints" / "last.pt")
-        changes = {k: v for k, _, v in (o.partition("=") for o in overrides) if k != "resume"}
-        for key in changes:
-            if key not in cli.RESUME_CHANGEABLE:
-                raise ConfigError(f"resume={resume}: continues with the run's own config; only "
-                                  f"{', '.join(cli.RESUME_CHANGEABLE)} may change, not {key!r}")
-        cfg = cli._resume_config(data, changes, where)
+        cfg = cli._resume_config(data, cli.resume_changes(str(resume), overrides), where)
         return train(cfg, where, data, callbacks=callbacks, loggers=loggers)
     if cli._holds_run(where):
         raise ConfigError(f"run_dir={str(run_dir)!r}: already holds a run; continue it with "

@@ -211,15 +211,9 @@ def _resume_config(data: dict[str, Any], overrides: dict[str, str], run_dir: Pat
     return cfg
 
 
-def _preflight_resume(resume: str, argv: list[str], overrides: list[str]) -> list[str]:
-    from ppo_cli import checkpoint
-
-    run_dir = Path(resume).expanduser().resolve()
-    if not run_dir.is_dir():
-        raise ConfigError(f"resume={resume!r}: not a run directory")
-    if "'" in str(run_dir):
-        raise ConfigError(f"resume={resume!r}: a path with a single quote is not supported")
-    data = checkpoint.load(run_dir / "checkpoints" / "last.pt")
+def resume_changes(resume: str, overrides: list[str]) -> dict[str, str]:
+    """The overrides beside ``resume=`` as ``{key: value}``; ConfigError for a key a resume
+    may not change (``RESUME_CHANGEABLE``)."""
     changes = {}
     for arg in overrides:
         key, _, value = arg.partition("=")
@@ -229,7 +223,19 @@ def _preflight_resume(resume: str, argv: list[str], overrides: list[str]) -> lis
             raise ConfigError(f"resume={resume!r}: continues with the run's own config; only "
                               f"{', '.join(RESUME_CHANGEABLE)} may change, not {key!r}")
         changes[key] = value
-    _resume_config(data, changes, run_dir)
+    return changes
+
+
+def _preflight_resume(resume: str, argv: list[str], overrides: list[str]) -> list[str]:
+    from ppo_cli import checkpoint
+
+    run_dir = Path(resume).expanduser().resolve()
+    if not run_dir.is_dir():
+        raise ConfigError(f"resume={resume!r}: not a run directory")
+    if "'" in str(run_dir):
+        raise ConfigError(f"resume={resume!r}: a path with a single quote is not supported")
+    data = checkpoint.load(run_dir / "checkpoints" / "last.pt")
+    _resume_config(data, resume_changes(resume, overrides), run_dir)
     rest = [a for a in argv if not a.startswith("resume=")]
     return [*rest, f"resume='{run_dir}'", f"hydra.run.dir='{run_dir}'",
             "hydra.output_subdir=null"]
