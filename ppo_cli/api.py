@@ -49,9 +49,11 @@ def run(overrides: Sequence[str] = (), run_dir: str | Path | None = None, *,
         callbacks: Sequence[Callback] = (), loggers: Sequence[Logger] = ()) -> dict[str, Any]:
     """Train the run that ``ppo-train OVERRIDE...`` would, in ``run_dir`` (required; a new
     directory, or the run dir that ``resume=<run_dir>`` continues). Returns the summary
-    (summary.json's contents)."""
+    (summary.json's contents). A signal (Ctrl-C, SIGTERM) stops the run at its next safe
+    point: last.pt and summary.json are written, and :class:`ppo_cli.interrupts.Interrupted`
+    is raised, carrying the summary; ``resume=<run_dir>`` continues it."""
     from ppo_cli import checkpoint, cli
-    from ppo_cli.train import train
+    from ppo_cli.loggers import check_loggers
 
     if run_dir is None:
         raise ConfigError("run_dir: required (where the run writes its checkpoints, events "
@@ -68,14 +70,28 @@ def run(overrides: Sequence[str] = (), run_dir: str | Path | None = None, *,
                               "directory to both")
         data = checkpoint.load(where / "checkpoints" / "last.pt")
         cfg = cli._resume_config(data, cli.resume_changes(str(resume), overrides), where)
-        return train(cfg, where, data, callbacks=callbacks, loggers=loggers)
+        check_loggers(cfg)
+        return _train(cfg, where, data, None, callbacks, loggers)
     if cli._holds_run(where):
         raise ConfigError(f"run_dir={str(run_dir)!r}: already holds a run; continue it with "
                           f"resume={run_dir} or choose another directory")
     cfg = compose(overrides)
+    check_loggers(cfg)
     init = None
     if cfg.init_from is not None:
         from ppo_cli.transfer import initializer
 
         init = initializer(cfg)
-    return train(cfg, where, init=init, callbacks=callbacks, loggers=loggers)
+    return _train(cfg, where, None, init, callbacks, loggers)
+
+
+def _train(cfg: Any, where: Path, data: dict[str, Any] | None, init: Any,
+           callbacks: Sequence[Callback], loggers: Sequence[Logger]) -> dict[str, Any]:
+    """train(), holding the run dir's lock and with the signal handlers of a run."""
+    from ppo_cli.interrupts import Interrupts
+    from ppo_cli.locks import RunLock
+    from ppo_cli.train import train
+
+    with RunLock(where, f"run_dir={where}"), Interrupts() as stops:
+        return train(cfg, where, data, init=init, callbacks=callbacks, loggers=loggers,
+                     interrupts=stops)

@@ -142,12 +142,20 @@ def eval_metrics(record: Mapping[str, Any], grouped: bool) -> dict[str, float]:
 
 
 class Checkpoints(Callback):
-    """Every ``checkpoint.every`` iterations: ``iter_<N>.pt`` and last.pt (one payload)."""
+    """Every ``checkpoint.every`` iterations: ``iter_<N>.pt`` and last.pt (one payload); and
+    last.pt at the first iteration end ``checkpoint.every_minutes`` after the last one."""
+
+    def on_start(self, run: Run) -> None:
+        self.saved_at = time.monotonic()
 
     def on_iteration_end(self, run: Run, metrics: Mapping[str, float]) -> bool:
-        every = run.cfg.checkpoint.every
-        if every and run.iteration % every == 0:
+        ck = run.cfg.checkpoint
+        if ck.every and run.iteration % ck.every == 0:
             run.save(f"iter_{run.iteration:06d}", "last")
+            self.saved_at = time.monotonic()
+        elif ck.every_minutes and time.monotonic() - self.saved_at >= 60 * ck.every_minutes:
+            run.save("last")
+            self.saved_at = time.monotonic()
         return False
 
 

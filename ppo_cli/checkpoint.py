@@ -3,8 +3,10 @@
 A checkpoint is a ``torch.save`` dict with ``format``, ``config`` (the resolved config as plain
 data), ``groups`` (per group of agents sharing a network: ``agents``, ``model``,
 ``optimizer``, ``value_norm``, ``obs_norm``), ``reward_scaler``, ``iteration``,
-``global_step``, ``rng``, ``progress`` (evaluation history, best and reached) and ``agents``,
-so a tool can read it without knowing how the run was made. Format 2 added ``groups``.
+``global_step``, ``rng``, ``progress`` (evaluation history, best and reached), ``agents`` and
+``envs`` (the env copies' episodes in flight, pickled, so that a resume continues them; None
+where the envs cannot be pickled), so a tool can read it without knowing how the run was
+made. Format 2 added ``groups``; ``envs`` is read where present.
 """
 
 from __future__ import annotations

@@ -19,6 +19,7 @@ from ppo_cli.commands import EXIT_FAILED, CommandFailed, argv_of
 from ppo_cli.commands import fail as command_fail
 from ppo_cli.config import JOB_NAME_EXCLUDED, RESUME_CHANGEABLE
 from ppo_cli.errors import ConfigError, RunError
+from ppo_cli.interrupts import Abort, Interrupted, Interrupts, signal_name
 from ppo_cli.overrides import GROUPS
 
 if TYPE_CHECKING:
@@ -171,14 +172,20 @@ def preflight(argv: list[str]) -> list[str]:
     if resume is not None and resume != "null":
         return _preflight_resume(resume.strip("'\""), argv, overrides)
     run_dir = next((a.split("=", 1)[1] for a in argv if a.startswith("hydra.run.dir=")), None)
+    if run_dir is not None:
+        from ppo_cli.locks import check_free
+
+        check_free(Path(run_dir).expanduser(), f"hydra.run.dir={run_dir}")
     if run_dir is not None and _holds_run(Path(run_dir).expanduser()):
         raise ConfigError(f"hydra.run.dir={run_dir!r}: already holds a run; continue it with "
                           f"resume={run_dir} or choose another directory")
     if not any(a in ("-m", "--multirun") for a in argv) and not any(
             a.startswith("-") for a in argv):
         from ppo_cli.config import from_omegaconf
+        from ppo_cli.loggers import check_loggers
 
         cfg = from_omegaconf(_compose(overrides))
+        check_loggers(cfg)
         if cfg.init_from is not None:
             from ppo_cli import runs
             from ppo_cli.transfer import source_checkpoint
@@ -191,13 +198,16 @@ def _holds_run(run_dir: Path) -> bool:
     return (run_dir / "checkpoints").is_dir() or (run_dir / "summary.json").exists()
 
 
-def _resume_config(data: dict[str, Any], overrides: dict[str, str], run_dir: Path,
-                   finish: bool = False) -> Any:
-    """The checkpoint's config with the few overrides a resume accepts, validated; with
-    ``finish`` a run whose training is done (killed in its final evaluation) is accepted."""
+def _resume_config(data: dict[str, Any], overrides: dict[str, str], run_dir: Path) -> Any:
+    """The checkpoint's config with the few overrides a resume accepts, validated; a run
+    whose training is done is accepted while its final evaluations are not (killed or
+    stopped in them)."""
     from omegaconf import OmegaConf
 
     from ppo_cli.config import from_omegaconf
+    from ppo_cli.runs import is_finished
+
+    finish = not is_finished(run_dir)
 
     saved = OmegaConf.create(data["config"])
     for key, value in overrides.items():
@@ -234,6 +244,9 @@ def _preflight_resume(resume: str, argv: list[str], overrides: list[str]) -> lis
         raise ConfigError(f"resume={resume!r}: not a run directory")
     if "'" in str(run_dir):
         raise ConfigError(f"resume={resume!r}: a path with a single quote is not supported")
+    from ppo_cli.locks import check_free
+
+    check_free(run_dir, f"resume={resume}")
     data = checkpoint.load(run_dir / "checkpoints" / "last.pt")
     _resume_config(data, resume_changes(resume, overrides), run_dir)
     rest = [a for a in argv if not a.startswith("resume=")]
@@ -243,30 +256,51 @@ def _preflight_resume(resume: str, argv: list[str], overrides: list[str]) -> lis
 
 def run(cfg: Any) -> float:
     """The Hydra task: returns the final evaluation return (the objective for a sweeper). In a
-    multirun a failed job is recorded and the sweep goes on (:mod:`ppo_cli.sweeps`)."""
+    multirun a failed job is recorded and the sweep goes on (:mod:`ppo_cli.sweeps`). A signal
+    stops the run at its next safe point (:mod:`ppo_cli.interrupts`); where a handler was
+    there before ours (submitit's, in a SLURM job), it runs after the run has saved."""
     from hydra.core.hydra_config import HydraConfig
     from hydra.types import RunMode
 
+    from ppo_cli.loggers import SweepInfo
     from ppo_cli.sweeps import objective
     from ppo_cli.sweeps import run_job as sweep_job
 
     hc = HydraConfig.get()
     run_dir = Path(hc.runtime.output_dir)
-    if hc.mode != RunMode.MULTIRUN:
-        return objective(run_job(cfg, run_dir, "start"))
+    with Interrupts() as stops:
+        try:
+            if hc.mode != RunMode.MULTIRUN:
+                from ppo_cli.locks import RunLock
 
-    def config() -> dict[str, Any]:
-        from ppo_cli.config import from_omegaconf
+                try:
+                    lock = RunLock(run_dir, f"resume={run_dir}" if cfg.resume else
+                                   f"hydra.run.dir={run_dir}").__enter__()
+                except ConfigError as e:
+                    fail(str(e))
+                try:
+                    return objective(run_job(cfg, run_dir, "start", stops))
+                finally:
+                    lock.__exit__()
 
-        return from_omegaconf(cfg).to_dict()
+            def config() -> dict[str, Any]:
+                from ppo_cli.config import from_omegaconf
 
-    return sweep_job(run_dir, list(hc.overrides.task), config,
-                     lambda action: run_job(cfg, run_dir, action))
+                return from_omegaconf(cfg).to_dict()
+
+            sweep = SweepInfo(Path(hc.sweep.dir), tuple(hc.overrides.task))
+            return sweep_job(run_dir, list(hc.overrides.task), config,
+                             lambda action: run_job(cfg, run_dir, action, stops, sweep))
+        except Interrupted as stop:
+            stops.chain(stop.signum)  # submitit: requeue the job (it exits there)
+            raise
 
 
-def run_job(cfg: Any, run_dir: Path, action: str) -> dict[str, Any]:
+def run_job(cfg: Any, run_dir: Path, action: str, stops: Interrupts | None = None,
+            sweep: Any = None) -> dict[str, Any]:
     """Train one job in ``run_dir`` (``action``: ``start``, or ``resume`` a sweep's killed
-    job); one-line errors as ``SystemExit``. Returns the summary."""
+    job); one-line errors as ``SystemExit``; a stop on a signal prints where it stopped and
+    raises :class:`~ppo_cli.interrupts.Interrupted`. Returns the summary."""
     from hydra.core.hydra_config import HydraConfig
     from omegaconf import OmegaConf
 
@@ -280,7 +314,7 @@ def run_job(cfg: Any, run_dir: Path, action: str) -> dict[str, Any]:
             resume_from = checkpoint.load(run_dir / "checkpoints" / "last.pt")
             changes = {key: str(OmegaConf.select(cfg, key)) for key in _overridden()
                        if key in RESUME_CHANGEABLE}
-            tcfg = _resume_config(resume_from, changes, run_dir, finish=action == "resume")
+            tcfg = _resume_config(resume_from, changes, run_dir)
         else:
             if _holds_run(run_dir):
                 raise ConfigError(f"{run_dir}: already holds a run (same name in the same "
@@ -291,7 +325,11 @@ def run_job(cfg: Any, run_dir: Path, action: str) -> dict[str, Any]:
             from ppo_cli.transfer import initializer
 
             init = initializer(tcfg)
-        summary = train(tcfg, run_dir, resume_from, init=init)
+        summary = train(tcfg, run_dir, resume_from, init=init, sweep=sweep, interrupts=stops,
+                        command=COMMAND or None)
+    except Interrupted as stop:
+        print(stopped_line(stop, run_dir), file=sys.stderr, flush=True)
+        raise
     except ConfigError as e:
         if resume_from is None:
             _remove_if_empty(run_dir)
@@ -313,6 +351,13 @@ def run_job(cfg: Any, run_dir: Path, action: str) -> dict[str, Any]:
                      f"summed over its agents; {g['vs_random_return_sum']:.2f} with the others "
                      f"acting at random (random policy {g['random_return_sum']:.2f})")
     return summary
+
+
+def stopped_line(stop: Interrupted, run_dir: Path) -> str:
+    """The one line of a run stopped on a signal."""
+    where = (f"last checkpoint {stop.checkpoint}; continue with: ppo-train resume={run_dir}"
+             if stop.checkpoint is not None else "no checkpoint was written")
+    return f"ppo-train: stopped at env step {stop.step} ({signal_name(stop.signum)}); {where}"
 
 
 def final_line(summary: dict[str, Any], run_dir: Path) -> str:
@@ -341,7 +386,9 @@ def _overridden() -> list[str]:
 
 def _remove_if_empty(run_dir: Path) -> None:
     """Remove a run dir that this invocation created and that holds only Hydra's files."""
-    if run_dir.is_dir() and all(p.name == ".hydra" or p.suffix == ".log"
+    from ppo_cli.locks import LOCK
+
+    if run_dir.is_dir() and all(p.name in (".hydra", LOCK) or p.suffix == ".log"
                                 for p in run_dir.iterdir()):
         shutil.rmtree(run_dir)
 
@@ -385,11 +432,17 @@ def with_override(argv: list[str], override: str) -> list[str]:
     return [*argv[:at], override, *argv[at:]]
 
 
+# the command line as the user gave it, for run.json (Hydra's task sees the argv ppo-train
+# hands it, with the overrides it adds)
+COMMAND: list[str] = []
+
+
 def main(argv: list[str] | None = None) -> None:
     """``ppo-train [OVERRIDE ...]`` (Hydra's flags too); ``argv`` default: ``sys.argv[1:]``."""
     import hydra
 
     args = argv_of(argv)
+    COMMAND[:] = ["ppo-train", *args]
     try:
         register_schema()
         args = preflight(args)
@@ -400,6 +453,12 @@ def main(argv: list[str] | None = None) -> None:
     try:
         hydra.main(version_base=None, config_path=str(config_dir()),
                    config_name="config")(run)()
+    except Interrupted as stop:  # the one line is printed: no traceback
+        raise SystemExit(stop.exit_code) from None
+    except Abort as stop:
+        print(f"ppo-train: stopped at once ({signal_name(stop.signum)} again); the last "
+              "checkpoint on disk is what remains", file=sys.stderr, flush=True)
+        raise SystemExit(stop.exit_code) from None
     finally:
         sys.argv = saved
 

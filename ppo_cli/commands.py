@@ -47,9 +47,18 @@ def run_command(prog: str, body: Callable[[list[str]], None], argv: Sequence[str
                 ) -> None:
     """``body(argv)``: a ConfigError is bad input (exit 2), any other exception a failure
     (exit 1), each as one line."""
+    from ppo_cli.interrupts import Abort, Interrupted, exit_code, signal_name
+
     try:
         body(argv_of(argv))
     except ConfigError as e:
         fail(prog, str(e))
+    except (Interrupted, Abort) as e:
+        print(f"{prog}: stopped ({signal_name(e.signum)}); nothing partial was written",
+              file=sys.stderr)
+        raise SystemExit(e.exit_code) from None
+    except KeyboardInterrupt:
+        print(f"{prog}: stopped (SIGINT)", file=sys.stderr)
+        raise SystemExit(exit_code(2)) from None
     except Exception as e:
         fail(prog, f"{type(e).__name__}: {first_line(e)}", EXIT_FAILED)

@@ -166,6 +166,10 @@ class EvalConfig:
 class CheckpointConfig:
     # write checkpoints/iter_<n>.pt every this many iterations (0 = only last and best)
     every: int = 50
+    # also write last.pt at the first iteration end this many minutes after the last one was
+    # written, so that a kill -9 or a power cut loses at most about this much training
+    # (0 = off)
+    every_minutes: float = 0.0
 
 
 @dataclass
@@ -189,6 +193,38 @@ class TransferConfig:
 
 
 @dataclass
+class WandbConfig:
+    """Weights & Biases (``logger=[...,wandb]``; the ``wandb`` extra): offline by default, in the
+    run dir's ``wandb/`` folder, uploaded later with ``wandb sync``."""
+
+    # the W&B project
+    project: str = "ppo_cli"
+    # the W&B entity (user or team); null = your default entity
+    entity: str | None = None
+    # the W&B run group; null = the sweep dir's name in a sweep, none for a single run
+    group: str | None = None
+    # tags of the W&B run
+    tags: list[str] = field(default_factory=list)
+    # the W&B run's display name; null = the run dir's name
+    name: str | None = None
+    # "offline" (no account or network; `wandb sync <run dir>/wandb/offline-run-*` uploads it)
+    # or "online" (needs `wandb login` or WANDB_API_KEY)
+    mode: str = "offline"
+
+
+@dataclass
+class MlflowConfig:
+    """MLflow (``logger=[...,mlflow]``; the ``mlflow`` extra, mlflow-skinny)."""
+
+    # where runs are tracked (http(s)://host:port of a tracking server, or a store URI); null
+    # = a local file store: the mlruns folder in the run dir's parent dir (in a sweep, the
+    # sweep dir), as a file: URI
+    tracking_uri: str | None = None
+    # the MLflow experiment; null = the sweep dir's name in a sweep, else "ppo_cli"
+    experiment: str | None = None
+
+
+@dataclass
 class TrainConfig:
     env: EnvConfig = field(default_factory=EnvConfig)
     algo: AlgoConfig = field(default_factory=AlgoConfig)
@@ -204,6 +240,11 @@ class TrainConfig:
     torch_threads: int = 1
     # show a progress bar
     progress: bool = True
+    # where metrics go, any of: tensorboard (events in the run dir), csv (the run dir's
+    # progress.csv, a row per iteration), wandb, mlflow (see the wandb and mlflow sections)
+    logger: list[str] = field(default_factory=lambda: ["tensorboard"])
+    wandb: WandbConfig = field(default_factory=WandbConfig)
+    mlflow: MlflowConfig = field(default_factory=MlflowConfig)
     # a run directory to continue (its checkpoints/last.pt); the run's own config is used
     resume: str | None = None
     # start from another run's weights (a run dir or a checkpoint file): a new run with a fresh
@@ -239,7 +280,11 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "model.activation": ("tanh", "relu"),
     "device": ("auto", "cpu", "cuda"),
     "transfer.critic": ("copy", "fresh"),
+    "wandb.mode": ("offline", "online"),
 }
+
+# the metric backends that ``logger`` may name (ppo_cli.loggers opens them)
+LOGGERS = ("tensorboard", "csv", "wandb", "mlflow")
 
 POSITIVE: tuple[str, ...] = (
     "env.num_envs",
@@ -264,12 +309,18 @@ POSITIVE: tuple[str, ...] = (
 # Keys that do not define a run, listed once. Execution keys set how a run is executed, not
 # what it computes: a sweep's rerun job may differ in them, and ppo-plot and ppo-summary never
 # tell configurations apart by them.
-EXECUTION_KEYS = ("resume", "progress", "device", "torch_threads")
-# what a resume may change: the budget, and how the run is executed
-RESUME_CHANGEABLE = ("total_timesteps", *EXECUTION_KEYS[1:])
+# Where metrics go (``logger`` and its sections) is one of them.
+LOGGER_KEYS = ("logger", "wandb", "mlflow")
+EXECUTION_KEYS = ("resume", "progress", "device", "torch_threads", *LOGGER_KEYS)
+# what a resume may change: the budget, and how the run is executed; not the loggers (a
+# resumed run goes on logging where it logged: the same CSV, W&B run and MLflow run)
+RESUME_CHANGEABLE = ("total_timesteps", "progress", "device", "torch_threads")
 # left out of a sweep job's dir name (Hydra's override_dirname): paths, and what does not
-# change the job
-JOB_NAME_EXCLUDED = ("resume", "progress", "hparams_search", "init_from")
+# change the job (Hydra matches whole keys: each logger key by name)
+JOB_NAME_EXCLUDED = ("resume", "progress", "hparams_search", "init_from", "logger",
+                     *(f"{section}.{f.name}" for section, schema in
+                       (("wandb", WandbConfig), ("mlflow", MlflowConfig))
+                       for f in fields(schema)))
 
 
 def _get(cfg: TrainConfig, key: str) -> Any:
@@ -328,7 +379,7 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         )
     if a.clip_vloss and a.clip_coef is None:
         raise ConfigError("algo.clip_vloss=true: needs algo.clip_coef to be set")
-    for key in ("eval.every", "checkpoint.every"):
+    for key in ("eval.every", "checkpoint.every", "checkpoint.every_minutes"):
         if _get(cfg, key) < 0:
             raise ConfigError(f"{key}={_get(cfg, key)!r}: must be non-negative")
     if cfg.env.num_workers is not None and cfg.env.num_workers < 1:
@@ -341,6 +392,10 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         sizes = _get(cfg, key)
         if not sizes or any(s < 1 for s in sizes):
             raise ConfigError(f"{key}={list(sizes)!r}: must be a non-empty list of positive sizes")
+    for name in cfg.logger:
+        if name not in LOGGERS:
+            raise ConfigError(f"logger: unknown logger {name!r} (known: {', '.join(LOGGERS)});"
+                              " such as logger=[tensorboard,csv]")
     if cfg.device == "cuda":
         import torch
 

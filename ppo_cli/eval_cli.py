@@ -11,6 +11,7 @@ the run dir, never over an earlier evaluation's files.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import difflib
 import os
@@ -146,8 +147,6 @@ def table(rows: dict[str, dict[str, float]]) -> list[str]:
 
 def run(args: EvalArgs) -> dict[str, Any]:
     from ppo_cli import runs
-    from ppo_cli.evaluate import Evaluator, random_policy
-    from ppo_cli.groups import make_groups
 
     stamp = time.strftime("%Y-%m-%d_%H-%M-%S")
     ckpt_path: Path | None = None
@@ -166,9 +165,28 @@ def run(args: EvalArgs) -> dict[str, Any]:
         cfg = env_config(None, args.env, args.env_overrides)
         dest = (Path(args.out).expanduser() if args.out else
                 Path("outputs") / "eval" / f"{stamp}_{cfg.env.name}_random").resolve()
-    env_cfg = cfg.env
+    from ppo_cli.interrupts import Interrupts
+    from ppo_cli.locks import RunLock
 
+    with contextlib.ExitStack() as stack:
+        if (dest / "checkpoints").is_dir():  # a run dir: not while it trains
+            stack.enter_context(RunLock(dest, "ppo-eval"))
+        stops = stack.enter_context(Interrupts())
+        return evaluate_into(args, cfg, data, ckpt_path, dest, stamp, stops)
+
+
+def evaluate_into(args: EvalArgs, cfg: Any, data: dict[str, Any] | None,
+                  ckpt_path: Path | None, dest: Path, stamp: str, stops: Any
+                  ) -> dict[str, Any]:
+    """The evaluation, its video and its JSON report in ``dest``; a stop on a signal
+    (``stops``) raises before the report is written, so nothing partial is left."""
+    from ppo_cli import runs
+    from ppo_cli.evaluate import Evaluator, random_policy
+    from ppo_cli.groups import make_groups
+
+    env_cfg = cfg.env
     ev = Evaluator(env_cfg, min(10, args.episodes))
+    ev.check = stops.check
     try:
         agents, spaces = list(ev.agents), [ev.action_spaces[a] for a in ev.agents]
         trained = (runs.load_agents(data, env_cfg)
@@ -207,6 +225,7 @@ def run(args: EvalArgs) -> dict[str, Any]:
     }
     if args.video:
         report["video"] = str(record_video(policy, env_cfg, args, dest, name, stamp))
+    stops.check()  # a signal during the video: nothing is written
     path = exclusive_path(dest / "evals", f"{name}_{stamp}", ".json")
     from ppo_cli.files import write_json
 

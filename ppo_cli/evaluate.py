@@ -88,8 +88,10 @@ class EvalResult:
         return out
 
 
-def evaluate(policy: Policy, envs: Sequence[AgentEnv], episodes: int, seed: int) -> EvalResult:
-    """Run ``episodes`` episodes, episode ``j`` reset with ``seed + j``, on the given copies.
+def evaluate(policy: Policy, envs: Sequence[AgentEnv], episodes: int, seed: int,
+             check: Callable[[], None] | None = None) -> EvalResult:
+    """Run ``episodes`` episodes, episode ``j`` reset with ``seed + j``, on the given copies
+    (``check()`` before each step: a stop asked raises there).
 
     Copies step side by side (copy ``k`` plays episodes ``k, k + P, ...``) so that the policy
     sees one batch per step; the result lists episodes in order of ``j``.
@@ -106,6 +108,8 @@ def evaluate(policy: Policy, envs: Sequence[AgentEnv], episodes: int, seed: int)
         current[k] = j
         obs[k] = envs[k].reset(seed=seed + j)[0]
     while current:
+        if check is not None:
+            check()
         active = sorted(current)
         masks = (np.stack([envs[k].action_mask for k in active])  # type: ignore[misc]
                  if envs[0].has_action_mask else None)
@@ -127,8 +131,8 @@ def evaluate(policy: Policy, envs: Sequence[AgentEnv], episodes: int, seed: int)
     return EvalResult.of(returns, lengths, terminated)
 
 
-def evaluate_batch(policy: Policy, venv: Any, episodes: int, seed: int, first: int = 0
-                   ) -> EvalResult:
+def evaluate_batch(policy: Policy, venv: Any, episodes: int, seed: int, first: int = 0,
+                   check: Callable[[], None] | None = None) -> EvalResult:
     """Episodes ``first .. first + episodes - 1`` on a batched env (VMAS) of ``B`` copies:
     episode ``j`` is the first episode of copy ``j % B`` after the batch is reset with seed
     ``seed + j // B``, so that it is the same episode whichever call plays it. The copies of
@@ -143,6 +147,8 @@ def evaluate_batch(policy: Policy, venv: Any, episodes: int, seed: int, first: i
                                                 min(first + episodes, (block + 1) * B))}
         obs = venv.reset([seed + block])[0]
         while pending:
+            if check is not None:
+                check()
             step = venv.step(policy(obs, None))
             for e in step.episodes:
                 if e.index in pending:
@@ -173,12 +179,13 @@ class Evaluator:
         self.agents: list[str] = list(first.agents)
         self.observation_spaces = first.observation_spaces
         self.action_spaces = first.action_spaces
+        self.check: Callable[[], None] | None = None  # before each step (a stop asked raises)
 
     def __call__(self, policy: Policy, episodes: int, seed: int, first: int = 0) -> EvalResult:
         """Episodes ``first .. first + episodes - 1`` of the evaluation seeded with ``seed``."""
         if self.batch is not None:
-            return evaluate_batch(policy, self.batch, episodes, seed, first)
-        return evaluate(policy, self.copies, episodes, seed + first)
+            return evaluate_batch(policy, self.batch, episodes, seed, first, self.check)
+        return evaluate(policy, self.copies, episodes, seed + first, self.check)
 
     def close(self) -> None:
         for env in [self.batch] if self.batch is not None else self.copies:

@@ -76,6 +76,33 @@ def group_entries(run: Run, finals: Finals) -> dict[str, Any]:
     return out
 
 
+def interrupted_summary(run: Run, signal: str, last: Any) -> dict[str, Any]:
+    """summary.json of a run stopped on a signal: what it has (env steps done as its last.pt
+    holds them, the evaluations and the best so far), without final evaluations."""
+    cfg = run.cfg
+    iteration, data = run.boundary if run.boundary is not None else (run.start_iteration, None)
+    progress = data["progress"] if data is not None else run.progress.__dict__
+    return {
+        "status": "interrupted", "signal": signal,
+        "env": cfg.env.id, "env_preset": cfg.env.name, "algo": cfg.algo.name, "seed": cfg.seed,
+        "agents": list(run.envs.agents),
+        # env steps and iterations in last.pt (the end of the last whole iteration)
+        "total_timesteps": data["global_step"] if data is not None else run.global_step,
+        "iteration": iteration,
+        "num_iterations": cfg.num_iterations,
+        "wall_time_s": run.clock.now(),
+        "sps": run.sps(),
+        "eval_time_s": progress["eval_time_s"],
+        "random_policy": progress["random_policy"],
+        "best_eval": progress["best"],
+        "reached": progress["reached"],
+        "evals": progress["evals"],
+        "init_from": progress["init_from"],
+        "checkpoints": {"last": "checkpoints/last.pt" if last is not None else None,
+                        "best": "checkpoints/best.pt" if progress["best"] else None},
+    }
+
+
 def summary(run: Run, finals: Finals, status: str = "completed") -> dict[str, Any]:
     """summary.json: what ran, the final evaluations, the evaluation history and where the
     checkpoints are. ``status``: completed, or stopped (a callback asked)."""

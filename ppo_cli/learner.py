@@ -7,6 +7,7 @@ reads its agents' rows ``[:, indices, :obs_dim]`` of the env arrays, and the glo
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -105,6 +106,19 @@ class GroupLearner:
         self.next_alive = as_tensor(alive, self.device)[:, self.sel].float()
         self.next_mask = self.legal(mask)
 
+    def carry(self) -> dict[str, Any]:
+        """The last observation as received (normalized), which the next rollout starts from."""
+        return {k: None if v is None else v.clone() for k, v in (
+            ("obs", self.next_obs), ("state", self.next_state), ("alive", self.next_alive),
+            ("mask", self.next_mask))}
+
+    def set_carry(self, carry: dict[str, Any]) -> None:
+        """Put back what :meth:`carry` returned."""
+        dev = self.device
+        self.next_obs, self.next_state = carry["obs"].to(dev), carry["state"].to(dev)
+        self.next_alive = carry["alive"].to(dev)
+        self.next_mask = None if carry["mask"] is None else carry["mask"].to(dev)
+
     def values_of(self, obs: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         """Values in return units (the critic's outputs, denormalized under value_norm)."""
         if self.agent.global_critic and not self.agent.agent_id:  # once per step, not agent
@@ -154,9 +168,11 @@ class GroupLearner:
 
     def update(self, rewards: Array, terminated: Array, truncated: Array,
                done: Array, lr: float, clip_coef: float | None,
-               generator: torch.Generator) -> dict[str, float]:
+               generator: torch.Generator,
+               check: Callable[[], None] | None = None) -> dict[str, float]:
         """GAE and the PPO epochs on this group's rows of the rollout's ``[T, E, A_all]``
-        rewards and flags (``done [T, E]``). Returns the update's statistics."""
+        rewards and flags (``done [T, E]``). Returns the update's statistics. ``check`` is
+        called before each minibatch step (a stop asked raises there)."""
         a, dev = self.algo, self.device
         for param_group in self.optimizer.param_groups:
             param_group["lr"] = lr
@@ -202,7 +218,7 @@ class GroupLearner:
                 mask=mask,
                 action_mask=None if self.masks is None else self.masks.reshape(n, -1),
             )
-        stats = ppo_update(self.agent, self.optimizer, batch, a, clip_coef, generator)
+        stats = ppo_update(self.agent, self.optimizer, batch, a, clip_coef, generator, check)
         stats["explained_variance"] = ev
         return stats
 

@@ -98,10 +98,14 @@ class RewardScaler:
         return scaled
 
     def state_dict(self) -> dict[str, Any]:
-        """The return statistics; the running returns belong to episodes a resumed run does
-        not continue, so they are not saved."""
-        return {"rms": self.rms.state_dict()}
+        """The return statistics and the running returns of the episodes in flight."""
+        return {"rms": self.rms.state_dict(), "returns": self.returns.clone()}
 
-    def load_state_dict(self, state: dict[str, Any]) -> None:
+    def load_state_dict(self, state: dict[str, Any], episodes_continue: bool = False) -> None:
+        """``episodes_continue``: the resumed run continues the saved episodes (its
+        checkpoint holds the envs), so their running returns are kept; else they restart
+        from zero."""
         self.rms.load_state_dict(state["rms"])
         self.returns.zero_()
+        if episodes_continue and state.get("returns") is not None:
+            self.returns.copy_(torch.as_tensor(state["returns"]))

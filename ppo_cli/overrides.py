@@ -44,8 +44,15 @@ NULL_EXAMPLES = {"algo.target_kl": 0.015, "env.max_episode_steps": 500, "env.num
                  "resume": "outputs/2026-12-13/21-30-00_cartpole_ppo_s1"}
 
 
+# keys whose default makes a poor example (lists of names), as written on the command line
+WRITTEN_EXAMPLES = {"logger": "[tensorboard,csv]", "wandb.tags": "[baseline,cartpole]",
+                    "mlflow.tracking_uri": "http://localhost:5000"}
+
+
 def _example(key: str, kind: Any) -> str:
     """``key=<its default>``, or a value of its type where the default is null."""
+    if key in WRITTEN_EXAMPLES:
+        return f"{key}={WRITTEN_EXAMPLES[key]}"
     value = _get(TrainConfig(), key)
     if value is None:
         inner = next((a for a in typing.get_args(kind) if a is not type(None)), kind)

@@ -3,17 +3,20 @@
     ppo-plot RUN_OR_SWEEP_DIR... [--tag eval/episode_return_sum] [--by KEY,...]
              [--x step|time] [--smooth 0.6] [--out PATH] [--title TEXT]
 
-Runs are grouped into configurations by the overrides in which they differ (Hydra's
-``.hydra/overrides.yaml``; ``seed`` never separates them) or by ``--by``; each configuration
-is drawn as the mean over its seeds with a 95% bootstrap confidence band (scipy). The table
-gives, per configuration, the final evaluation's mean, std and interquartile mean over seeds,
-with a bootstrap interval for the IQM. Scalars are read with TensorBoard's event reader
-(:mod:`ppo_cli.runs`).
+Runs are grouped into configurations by their presets and the overrides in which they differ
+(``seed`` never separates them), or by ``--by``; a configuration is named by its presets
+(``algo=ppo env=cartpole``; the env and algo presets always, the others where runs differ)
+and those overrides (``algo.lr=0.002``), as :mod:`ppo_cli.runs` reads them (run.json, else
+Hydra's ``.hydra`` files). Each configuration is drawn as the mean over its seeds with a 95%
+bootstrap confidence band (scipy). The table gives, per configuration, the final evaluation's
+mean, std and interquartile mean over seeds, with a bootstrap interval for the IQM. Scalars
+are read with TensorBoard's event reader (:mod:`ppo_cli.runs`).
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +32,10 @@ from ppo_cli.errors import ConfigError
 
 # keys that never tell configurations apart
 IGNORED = ("seed", "hydra", *EXECUTION_KEYS)
+# the config groups whose preset names a configuration: env and algo always, the others where
+# runs differ (``tuned`` follows from algo and env; a ``tuned=`` override is shown as one)
+PRESETS = ("algo", "env", "experiment", "hparams_search", "model")
+ALWAYS = ("algo", "env")
 DEFAULT_TAG = "eval/episode_return_sum"
 
 
@@ -36,6 +43,7 @@ DEFAULT_TAG = "eval/episode_return_sum"
 class Run:
     path: Path
     overrides: dict[str, str]
+    presets: dict[str, str] = field(default_factory=dict)  # {group: preset}, chosen ones only
     series: list[tuple[float, float]] = field(default_factory=list)  # (x, value)
     final: float | None = None  # the final evaluation (summary.json), else the last value
     random: float | None = None
@@ -53,44 +61,79 @@ def _overrides(path: Path) -> dict[str, str]:
     return out
 
 
-def _config_value(path: Path, key: str) -> str | None:
-    """``key`` of the run's composed config (``.hydra/config.yaml``, else its summary)."""
+def _presets(path: Path, overrides: dict[str, str]) -> dict[str, str]:
+    """The run's chosen presets of :data:`PRESETS` (none for a group left empty); for a run
+    with no record of its composition, its preset overrides."""
+    presets: dict[str, str | None] = dict(runs.read_presets(path)) or {
+        k: v for k, v in overrides.items() if k in PRESETS}
+    return {k: v for k, v in presets.items() if k in PRESETS and v not in (None, "null")}
+
+
+@functools.lru_cache(maxsize=256)
+def _composed(path: Path) -> Any:
+    """The run's composed config (``.hydra/config.yaml``), None without one."""
     from omegaconf import OmegaConf
 
     cfg_file = path / ".hydra" / "config.yaml"
-    if cfg_file.is_file():
-        value = OmegaConf.select(OmegaConf.load(cfg_file), key)
+    return OmegaConf.load(cfg_file) if cfg_file.is_file() else None
+
+
+def _config_value(path: Path, key: str, scalar: bool = False) -> str | None:
+    """``key`` of the run's composed config (``.hydra/config.yaml``, else its summary); with
+    ``scalar``, None for a mapping or a list."""
+    from omegaconf import Container, OmegaConf
+
+    cfg = _composed(path)
+    if cfg is not None:
+        value = OmegaConf.select(cfg, key)
         if value is not None:
-            return str(value)
+            return None if scalar and isinstance(value, Container) else str(value)
     if (path / "summary.json").is_file():
         value = runs.read_summary(path).get(key)
         if value is not None:
-            return str(value)
+            return None if scalar and isinstance(value, dict | list) else str(value)
     return None
 
 
 def label_keys(found: list[Run], by: list[str] | None) -> list[str]:
+    """The keys that name the configurations: ``--by``'s, else the env and algo presets, the
+    other presets in which the runs differ, then the overrides in which they differ (the
+    execution keys and ``seed`` aside)."""
     if by:
         for key in by:
-            if not any(key in r.overrides or _config_value(r.path, key) is not None
-                       for r in found):
+            if not any(key in r.overrides or key in r.presets
+                       or _config_value(r.path, key) is not None for r in found):
                 raise ConfigError(f"--by {key}: no run has this key")
         return by
+    groups = [g for g in PRESETS if any(g in r.presets for r in found)
+              and (g in ALWAYS or len({r.presets.get(g) for r in found}) > 1)]
     keys = sorted({k for r in found for k in r.overrides})
-    return [k for k in keys if not k.startswith(IGNORED)
+    keys = [k for k in keys if not k.startswith(IGNORED) and k not in PRESETS
             and len({r.overrides.get(k) for r in found}) > 1]
+    # an override that some runs give and the others have as it is tells nothing
+    return groups + [k for k in keys if len({value(r, k) for r in found}) > 1]
 
 
-def label(run: Run, keys: list[str]) -> str:
-    if not keys:
-        return "all runs"
+def value(run: Run, key: str, by: bool = False) -> str | None:
+    """What a label shows for ``key``: a group's preset name, the run's override, else the
+    value in its composed config; None where the run has none (or, but for ``--by``, only a
+    mapping or a list)."""
+    if key in PRESETS and key in run.presets:
+        return run.presets[key]
+    if key in run.overrides:
+        return run.overrides[key]
+    return None if key in PRESETS else _config_value(run.path, key, scalar=not by)
+
+
+def label(run: Run, keys: list[str], by: bool = False) -> str:
+    """``key=value`` for each of ``keys`` (:func:`value`); a key the run has no value for is
+    left out of its label, but for ``--by`` keys (asked for: ``-``)."""
     parts = []
     for k in keys:
-        value = run.overrides.get(k)
-        if value is None:
-            value = _config_value(run.path, k)
-        parts.append(f"{k}={value if value is not None else '-'}")
-    return " ".join(parts)
+        v = value(run, k, by)
+        if v is not None or by:
+            parts.append(f"{k}={v if v is not None else '-'}")
+    return " ".join(parts) or "all runs"
 
 
 def ema(values: np.ndarray, weight: float) -> np.ndarray:
@@ -116,12 +159,13 @@ def load(paths: list[Path], tag: str, x: str, smooth: float) -> list[Run]:
         tags.update(events)
         if tag not in events:
             continue
-        run = Run(path, _overrides(path))
+        overrides = _overrides(path)
+        run = Run(path, overrides, _presets(path, overrides))
         steps, walls, values = (np.array(v, dtype=float) for v in zip(*events[tag], strict=True))
         xs = steps if x == "step" else walls - walls[0]
         run.series = list(zip(xs.tolist(), ema(values, smooth).tolist(), strict=True))
         run.final = float(values[-1])
-        if (path / "summary.json").is_file():
+        if runs.is_finished(path):  # an interrupted run has no final evaluation
             summary = runs.read_summary(path)
             final, rand = final_of(summary["final_eval"], tag), final_of(
                 summary["random_policy"], tag)
@@ -226,8 +270,9 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="ppo-plot", description=__doc__.split("\n\n")[0])
     p.add_argument("dirs", nargs="+", type=Path, help="run dirs or sweep dirs holding runs")
     p.add_argument("--tag", default=DEFAULT_TAG, help=f"scalar to plot (default {DEFAULT_TAG})")
-    p.add_argument("--by", default=None, help="config keys that name a configuration "
-                   "(default: the overrides in which the runs differ, seed aside)")
+    p.add_argument("--by", default=None, help="config keys or preset groups that name a "
+                   "configuration (default: the env and algo presets, the other presets and "
+                   "the overrides in which the runs differ, seed aside)")
     p.add_argument("--x", choices=("step", "time"), default="step",
                    help="x axis: env steps or wall time")
     p.add_argument("--smooth", type=float, default=0.0,
@@ -237,6 +282,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--title", default=None)
     p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
     args = p.parse_args(argv_of(argv))
+    _composed.cache_clear()  # run dirs as they are now
     try:
         if not 0 <= args.smooth < 1:
             raise ConfigError(f"--smooth {args.smooth}: must be in [0, 1)")
@@ -244,10 +290,11 @@ def main(argv: list[str] | None = None) -> None:
             if not d.is_dir():
                 raise ConfigError(f"{d}: not a directory")
         found = load(args.dirs, args.tag, args.x, args.smooth)
-        keys = label_keys(found, args.by.split(",") if args.by else None)
+        by = args.by.split(",") if args.by else None
+        keys = label_keys(found, by)
         groups: dict[str, list[Run]] = {}
         for run in found:
-            groups.setdefault(label(run, keys), []).append(run)
+            groups.setdefault(label(run, keys, by=by is not None), []).append(run)
     except ConfigError as e:
         fail(str(e))
     rng = np.random.default_rng(args.seed)

@@ -14,6 +14,7 @@ from typing import Any
 import torch
 
 from ppo_cli.envs.types import Episode
+from ppo_cli.envs.vector import env_state, set_env_state
 from ppo_cli.policy import as_tensor, joint_actions
 from ppo_cli.session import Run
 
@@ -30,6 +31,7 @@ class Rollout:
         self.truncs = torch.zeros((T, E, A), dtype=torch.bool, device=device)
         self.dones = torch.zeros((T, E), dtype=torch.bool, device=device)
         self.alive: Any = None
+        run.rollout = self
 
     @property
     def flags(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -38,8 +40,12 @@ class Rollout:
 
     def reset(self) -> None:
         """Reset every env copy (seeds that differ per copy and per resumed iteration) and hand
-        the first observations to the learners."""
+        the first observations to the learners; a resumed run whose checkpoint holds the envs
+        (:meth:`snapshot`) continues their episodes instead."""
         run = self.run
+        if run.env_snapshot is not None:
+            self.restore(run.env_snapshot)
+            return
         seeds = [run.cfg.seed + i + 7919 * run.start_iteration
                  for i in range(run.cfg.env.num_envs)]
         try:
@@ -49,10 +55,32 @@ class Rollout:
         for learner in run.learners:
             learner.receive(obs, state, self.alive, run.envs.action_mask)
 
+    def snapshot(self) -> dict[str, Any] | None:
+        """The envs between two iterations (:func:`~ppo_cli.envs.vector.env_state`) and what
+        the learners hold of their last observation; None where the envs cannot be pickled."""
+        envs = env_state(self.run.envs)
+        if envs is None:
+            return None
+        return {"envs": envs, "alive": _copy(self.alive),
+                "learners": {g.group.name: g.carry() for g in self.run.learners}}
+
+    def restore(self, snap: dict[str, Any]) -> None:
+        """Continue from :meth:`snapshot` (the learners' normalizers are not updated again)."""
+        run = self.run
+        try:
+            set_env_state(run.envs, snap["envs"])
+        except Exception as e:
+            raise run.env_failed(e, "restoring the saved envs") from e
+        self.alive = snap["alive"]
+        for learner in run.learners:
+            learner.set_carry(snap["learners"][learner.group.name])
+
     def collect(self) -> list[Episode]:
-        """One rollout; returns the training episodes that ended in it."""
+        """One rollout; returns the training episodes that ended in it. A stop asked
+        (:class:`~ppo_cli.interrupts.Interrupts`) is taken before each env step."""
         run, episodes = self.run, []
         for t in range(run.cfg.algo.num_steps):
+            run.interrupts.check()
             actions = joint_actions(run.learners, [g.act(t) for g in run.learners],
                                     run.envs.num_agents)
             try:
@@ -79,3 +107,7 @@ class Rollout:
                 learner.bootstrap(t, step.final_obs, step.final_state)
             learner.receive(step.obs, step.state, step.alive, run.envs.action_mask)
         self.alive = step.alive
+
+
+def _copy(x: Any) -> Any:
+    return x.clone() if isinstance(x, torch.Tensor) else (None if x is None else x.copy())

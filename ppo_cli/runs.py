@@ -20,6 +20,7 @@ if TYPE_CHECKING:
     from ppo_cli.groups import Group
 
 CHECKPOINTS = ("best", "last")
+RECORD = "run.json"  # what produced the run (ppo_cli.provenance)
 
 
 def is_run(path: Path) -> bool:
@@ -40,14 +41,64 @@ def find_runs(paths: list[Path]) -> list[Path]:
     return sorted(found)
 
 
+def is_finished(run_dir: Path) -> bool:
+    """The run's training and final evaluations are done: a summary.json that is not that of
+    a run stopped on a signal (``status: "interrupted"``)."""
+    path = Path(run_dir) / "summary.json"
+    if not path.is_file():
+        return False
+    try:
+        return bool(read_summary(run_dir).get("status") != "interrupted")
+    except (OSError, ValueError):
+        return False
+
+
 def read_summary(run_dir: Path) -> dict[str, Any]:
     data: dict[str, Any] = json.loads((Path(run_dir) / "summary.json").read_text())
     return data
 
 
+def read_record(run_dir: Path) -> dict[str, Any] | None:
+    """The run's record of what produced it (``run.json``, :mod:`ppo_cli.provenance`): its
+    status, error line, presets, overrides and one attempt per process; None where there is
+    none or it is unreadable (torn, or not such a record)."""
+    try:
+        data = json.loads((Path(run_dir) / RECORD).read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(data, dict) or not isinstance(data.get("attempts"), list):
+        return None
+    return data
+
+
+def read_presets(run_dir: Path) -> dict[str, str | None]:
+    """The preset of each config group the run was composed from (``{"env": "cartpole",
+    "algo": "ppo", "model": "mlp", "experiment": None, ...}``; Hydra's own ``hydra/`` groups
+    left out): run.json's, else Hydra's ``.hydra/hydra.yaml`` (``hydra.runtime.choices``);
+    {} for a run made without Hydra."""
+    record = read_record(run_dir)
+    choices: Any = record.get("presets") if record else None
+    if not isinstance(choices, dict):
+        path = Path(run_dir) / ".hydra" / "hydra.yaml"
+        if not path.is_file():
+            return {}
+        from omegaconf import DictConfig, OmegaConf
+
+        node = OmegaConf.select(OmegaConf.load(path), "hydra.runtime.choices")
+        if not isinstance(node, DictConfig):
+            return {}
+        choices = OmegaConf.to_container(node)
+    return {str(k): None if v is None else str(v) for k, v in choices.items()
+            if not str(k).startswith("hydra/")}
+
+
 def read_overrides(run_dir: Path) -> list[str]:
-    """The command-line overrides the run was started with (Hydra's ``.hydra/overrides.yaml``);
-    [] for a run made without Hydra."""
+    """The command-line overrides the run was started with: run.json's, else Hydra's
+    ``.hydra/overrides.yaml`` (a resume keeps both as the first process wrote them); [] for a
+    run made without Hydra."""
+    record = read_record(run_dir)
+    if record and isinstance(record.get("overrides"), list):
+        return [str(o) for o in record["overrides"]]
     path = Path(run_dir) / ".hydra" / "overrides.yaml"
     if not path.is_file():
         return []

@@ -29,8 +29,9 @@ from ppo_cli.envs import make_vector_env
 from ppo_cli.errors import ConfigError, EnvError, RemoteError
 from ppo_cli.evaluate import EvalResult, Evaluator, Policy
 from ppo_cli.groups import make_groups
+from ppo_cli.interrupts import Interrupts
 from ppo_cli.learner import GroupLearner
-from ppo_cli.loggers import Logger, Loggers, TensorBoardLogger
+from ppo_cli.loggers import Logger, Loggers, SweepInfo, open_loggers
 from ppo_cli.normalization import RewardScaler
 from ppo_cli.policy import joint_policy
 
@@ -104,8 +105,15 @@ class Run:
     closes it."""
 
     def __init__(self, cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = None,
-                 init: Init | None = None, loggers: Sequence[Logger] = ()):
+                 init: Init | None = None, loggers: Sequence[Logger] = (),
+                 sweep: SweepInfo | None = None, interrupts: Interrupts | None = None):
         self.cfg, self.run_dir, self.resumed = cfg, Path(run_dir), resume_from is not None
+        # the stop mark that the rollout, the update and evaluations check at their safe points
+        self.interrupts = interrupts if interrupts is not None else Interrupts()
+        self.rollout: Any = None  # the run's Rollout (it registers itself): its envs' snapshot
+        self.env_snapshot: dict[str, Any] | None = None  # a resumed run's saved envs
+        # (iteration, payload) at the end of the last whole iteration: what a stop writes
+        self.boundary: tuple[int, dict[str, Any]] | None = None
         self.ckpt_dir = self.run_dir / "checkpoints"
         self.run_dir.mkdir(parents=True, exist_ok=True)
         torch.set_num_threads(cfg.torch_threads)
@@ -115,21 +123,22 @@ class Run:
         self._owned: list[Any] = [self.envs]
         try:
             self._build(init, resume_from)
-            self.logger = Loggers([TensorBoardLogger(self.run_dir, purge_step=(
-                self.global_step + 1 if self.resumed else None)), *loggers])
+            self.logger = Loggers([*open_loggers(
+                cfg, self.run_dir, resumed_step=self.global_step if self.resumed else None,
+                sweep=sweep), *loggers])
         except BaseException:
             with contextlib.suppress(Exception):  # the build's own error is the one to see
                 self.close()
             raise
         self.clock = Clock(wall_before=self.progress.wall_time_s,
                            eval_before=self.progress.eval_time_s, steps_before=self.global_step)
-        self.completed = (self.start_iteration, self.global_step)  # last iteration done
         self.trained_s: float | None = None  # training time, once the loop is over
 
     def _build(self, init: Init | None, resume_from: dict[str, Any] | None) -> None:
         cfg, envs, ev = self.cfg, self.envs, self.cfg.eval
         most = max(ev.episodes, ev.final_episodes, ev.best_episodes)
         self.evaluator = Evaluator(cfg.env, min(ev.num_envs, most), self.device)
+        self.evaluator.check = self.interrupts.check
         self._owned.append(self.evaluator)
         a = cfg.algo
         self.groups = make_groups(envs.agents, envs.observation_spaces, envs.action_spaces,
@@ -153,7 +162,9 @@ class Run:
     # -- the one checkpoint format ----------------------------------------------------------
 
     def payload(self, iteration: int) -> dict[str, Any]:
-        """What a checkpoint holds (:mod:`ppo_cli.checkpoint`)."""
+        """What a checkpoint holds (:mod:`ppo_cli.checkpoint`); between iterations, ``envs``
+        holds the env copies' episodes in flight (:meth:`ppo_cli.rollout.Rollout.snapshot`;
+        None where they cannot be pickled)."""
         scaler = self.reward_scaler
         return {
             "config": self.cfg.to_dict(),
@@ -165,23 +176,51 @@ class Run:
             "rng": {**checkpoint.rng_state(), "generator": self.generator.get_state()},
             "progress": self.progress.__dict__.copy(),
             "agents": list(self.envs.agents),
+            "envs": self.rollout.snapshot() if self.rollout is not None else None,
         }
 
-    def save(self, *names: str, iteration: int | None = None) -> None:
-        """``checkpoints/<name>.pt`` for each name, one payload of this run at ``iteration``
-        (default: the current one), written atomically; the progress carries the wall time
-        so far."""
+    def mark(self) -> None:
+        """The end of a whole iteration (or the start of the loop): keep a copy of the run as
+        it stands, which a stop before the next iteration ends writes (:meth:`interrupted`)."""
         self.progress.wall_time_s = self.clock.now()
-        data = self.payload(self.iteration if iteration is None else iteration)
+        data = self.payload(self.iteration)
+        # the networks' and optimizers' tensors change in place in the next update; the rest
+        # of the payload is fresh copies, and evaluation records are never changed
+        data["groups"] = copy.deepcopy(data["groups"])
+        data["progress"]["evals"] = list(data["progress"]["evals"])
+        self.boundary = (self.iteration, data)
+
+    def save(self, *names: str) -> None:
+        """``checkpoints/<name>.pt`` for each name: one payload of this run as it stands at
+        the end of an iteration (:meth:`mark`), written atomically; the progress carries the
+        wall time so far."""
+        self.mark()
+        assert self.boundary is not None
         for name in names:
-            checkpoint.save(self.ckpt_dir / f"{name}.pt", data)
+            checkpoint.save(self.ckpt_dir / f"{name}.pt", self.boundary[1])
+
+    def save_boundary(self, before_first: bool = True) -> Path | None:
+        """last.pt from the end of the last whole iteration (a stop, or an env that raised,
+        part-way through the next one); ``before_first``: also where this process has done
+        no whole iteration yet and no last.pt exists (a fresh run at iteration 0). Returns
+        last.pt, or None where there is none."""
+        last = self.ckpt_dir / "last.pt"
+        if self.boundary is not None and (
+                self.boundary[0] > self.start_iteration
+                or (before_first and not last.is_file())):
+            data = {**self.boundary[1], "progress": {**self.boundary[1]["progress"],
+                                                     "wall_time_s": self.clock.now()}}
+            checkpoint.save(last, data)
+        return last if last.is_file() else None
 
     def restore(self, data: dict[str, Any]) -> None:
         """Continue from a loaded checkpoint of this run."""
+        self.env_snapshot = data.get("envs")
         for learner in self.learners:
             learner.load_state_dict(data["groups"][learner.group.name])
         if self.reward_scaler is not None and data.get("reward_scaler") is not None:
-            self.reward_scaler.load_state_dict(data["reward_scaler"])
+            self.reward_scaler.load_state_dict(data["reward_scaler"],
+                                               episodes_continue=self.env_snapshot is not None)
         checkpoint.set_rng_state(data["rng"])
         self.generator.set_state(data["rng"]["generator"])
         self.progress = Progress(**copy.deepcopy(data["progress"]))
@@ -251,16 +290,11 @@ class Run:
 
     def env_failed(self, e: Exception, call: str) -> EnvError:
         """An env raised: keep the last completed iteration in last.pt, and say what failed."""
-        at_step = self.global_step
-        iteration, steps = self.completed
-        if iteration > self.start_iteration:
-            self.global_step = steps
-            checkpoint.save(self.ckpt_dir / "last.pt", self.payload(iteration))
-        last = self.ckpt_dir / "last.pt"
+        last = self.save_boundary(before_first=False)
         what = (str(e) if isinstance(e, RemoteError) else f"{type(e).__name__}: {e}")
         what = what.strip().splitlines()[0]
         return EnvError(f"env.id={self.cfg.env.id!r}: {call} raised {what} (at env step "
-                        f"{at_step})", last if last.is_file() else None)
+                        f"{self.global_step})", last)
 
     # -- closing --------------------------------------------------------------------------------
 

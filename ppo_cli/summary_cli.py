@@ -27,8 +27,10 @@ HIDDEN = ("hydra.", *EXECUTION_KEYS)
 
 def job_dirs(sweep: Path) -> list[Path]:
     """The dirs below ``sweep`` that hold a job: its status or its summary (a job dir may be
-    nested where an override value holds a ``/``)."""
-    found = {p.parent for name in ("status.json", "summary.json") for p in sweep.rglob(name)}
+    nested where an override value holds a ``/``); not MLflow's local store (``mlruns``,
+    whose runs keep a copy of summary.json)."""
+    found = {p.parent for name in ("status.json", "summary.json") for p in sweep.rglob(name)
+             if "mlruns" not in p.relative_to(sweep).parts}
     return sorted(found - {sweep})
 
 
@@ -41,7 +43,7 @@ def row(job: Path, sweep: Path) -> dict[str, Any]:
     out: dict[str, Any] = {"job": str(job.relative_to(sweep)), "overrides": " ".join(overrides),
                            "status": status.get("status", "unfinished"),
                            "error": status.get("error", "")}
-    if (job / "summary.json").is_file():
+    if runs.is_finished(job):
         s = runs.read_summary(job)
         out.update(status="refused" if out["status"] == "refused" else "finished",
                    final_mean=s["final_eval"]["return_mean"],

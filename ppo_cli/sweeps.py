@@ -2,7 +2,8 @@
 
 Hydra's launchers (basic, joblib, submitit, ray) and the Optuna sweeper stop a sweep at its
 first failed job. Here a job never raises: :func:`run_job` records what happened in the job's
-``status.json`` (``finished`` with the objective, or ``failed`` with the error line) and gives
+``status.json`` (``finished`` with the objective, ``failed`` with the error line, or
+``interrupted`` by a signal, which stops the sweep) and gives
 the sweeper the objective, NaN for a failed job (Optuna counts it as a failed trial). A sweep
 run again in the same ``hydra.sweep.dir`` skips its finished jobs and resumes killed ones from
 their ``checkpoints/last.pt``; a job dir that holds a run of another config, or that another
@@ -15,9 +16,7 @@ from __future__ import annotations
 import json
 import logging
 import math
-import os
 import shutil
-import socket
 import sys
 import time
 from collections.abc import Callable
@@ -28,6 +27,8 @@ from hydra.experimental.callback import Callback
 
 from ppo_cli.config import EXECUTION_KEYS
 from ppo_cli.errors import ConfigError
+from ppo_cli.interrupts import Interrupted, signal_name
+from ppo_cli.locks import RunLock
 
 STATUS = "status.json"
 log = logging.getLogger(__name__)
@@ -88,8 +89,10 @@ def prepare(run_dir: Path, config: Callable[[], dict[str, Any]]) -> str:
         if found:
             raise ConfigError(f"{run_dir}: holds a run of another config ({found}); give "
                               "this sweep another hydra.sweep.dir")
+    from ppo_cli.runs import is_finished
+
     status = read_status(run_dir) or {}
-    if (run_dir / "summary.json").is_file():
+    if is_finished(run_dir):
         return "skip"
     if status.get("status") == "failed" or not last.is_file():
         _clear(run_dir)
@@ -97,51 +100,12 @@ def prepare(run_dir: Path, config: Callable[[], dict[str, Any]]) -> str:
     return "resume"
 
 
-class JobLock:
-    """``.ppo_job.lock`` in a job dir while a process runs the job: a second process (the same
-    sweep started twice, or two jobs that map to one dir) is refused instead of sharing it. A
-    lock left by a killed process on this host is taken over."""
-
-    def __init__(self, run_dir: Path):
-        self.path = run_dir / ".ppo_job.lock"
-
-    def __enter__(self) -> JobLock:
-        me = f"{socket.gethostname()} {os.getpid()}"
-        for _ in range(2):
-            try:
-                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-            except FileExistsError:
-                host, _, pid = self.path.read_text().partition(" ")
-                if host == socket.gethostname() and pid.isdigit() and _alive(int(pid)):
-                    raise ConfigError(f"{self.path.parent}: in use by process {pid} (the same "
-                                      "job running twice?)") from None
-                self.path.unlink(missing_ok=True)  # left by a killed process
-                continue
-            with os.fdopen(fd, "w") as f:
-                f.write(me)
-            return self
-        raise ConfigError(f"{self.path.parent}: cannot take its job lock")
-
-    def __exit__(self, *exc: object) -> None:
-        self.path.unlink(missing_ok=True)
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def run_job(run_dir: Path, overrides: list[str], config: Callable[[], dict[str, Any]],
             job: Callable[[str], dict[str, Any]]) -> float:
     """Run one job of a sweep (``job(action)`` trains and returns the summary; ``config()``
     is the job's config as a dict); never raises for the job's own failure."""
     try:
-        with JobLock(run_dir):
+        with RunLock(run_dir, "this sweep's job"):
             action = prepare(run_dir, config)
             if action == "skip":
                 from ppo_cli.runs import read_summary
@@ -153,6 +117,10 @@ def run_job(run_dir: Path, overrides: list[str], config: Callable[[], dict[str, 
                              overrides=overrides)
                 return objective(summary)
             summary = job(action)
+    except Interrupted as stop:  # the sweep stops here; running it again resumes this job
+        write_status(run_dir, status="interrupted", signal=signal_name(stop.signum),
+                     step=stop.step, overrides=overrides)
+        raise
     except ConfigError as e:  # the dir holds another run, or is in use: nothing is touched
         print(f"ppo-train: error: {e}", file=sys.stderr)  # the job goes on: no exit
         write_status(run_dir, status="refused", error=str(e), overrides=overrides)
@@ -165,20 +133,56 @@ def run_job(run_dir: Path, overrides: list[str], config: Callable[[], dict[str, 
     return objective(summary)
 
 
+def swept_keys(task: list[str], sweeper_params: list[str] | None = None) -> list[str]:
+    """The keys a sweep sweeps: those of the task overrides whose value is a sweep (a comma
+    list, ``range(...)``, ``choice(...)``, ``interval(...)``, ``glob(...)``), then the
+    Optuna sweeper's ``hydra.sweeper.params``; Hydra's own keys left out."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    parser = OverridesParser.create()
+    keys = []
+    for text in task:
+        try:
+            override = parser.parse_override(text)
+        except Exception:  # Hydra refuses it before any job runs
+            continue
+        if override.is_sweep_override():
+            keys.append(override.key_or_group)
+    keys += [str(k) for k in sweeper_params or []]
+    return [k for k in dict.fromkeys(keys) if not k.startswith("hydra")]
+
+
 class SweepEnd(Callback):
     """At the end of a multirun: how many jobs finished and failed; exit code 1 if any
-    failed (after every job ran)."""
+    failed (after every job ran). At its start, ``sweep.json`` in the sweep dir: the keys it
+    sweeps (:func:`swept_keys`), which the loggers show first (TensorBoard's HParams tab)."""
+
+    def on_multirun_start(self, config: Any, **kwargs: Any) -> None:
+        from omegaconf import OmegaConf
+
+        from ppo_cli.files import write_json
+        from ppo_cli.loggers import SWEEP_FILE
+
+        hydra = config.hydra
+        params = OmegaConf.select(hydra, "sweeper.params", default=None)
+        keys = swept_keys(list(hydra.overrides.task),
+                          list(params.keys()) if params is not None else [])
+        write_json(Path(str(hydra.sweep.dir)) / SWEEP_FILE,
+                   {"swept": keys, "overrides": list(hydra.overrides.task)})
 
     def on_multirun_end(self, config: Any, **kwargs: Any) -> None:
         sweep_dir = Path(str(config.hydra.sweep.dir))
         statuses = [(p.parent, read_status(p.parent))
                     for p in sorted(sweep_dir.rglob(STATUS))]
         failed = [(d, s) for d, s in statuses if s and s["status"] in ("failed", "refused")]
-        done = len(statuses) - len(failed)
+        stopped = [d for d, s in statuses if s and s["status"] == "interrupted"]
+        done = len(statuses) - len(failed) - len(stopped)
         print(f"ppo-train: sweep {sweep_dir}: {done} jobs finished, {len(failed)} failed"
+              + (f", {len(stopped)} interrupted (run the sweep again to resume them)"
+                 if stopped else "")
               + (f"; ppo-summary {sweep_dir} shows them" if failed else ""))
         for d, s in failed:
             print(f"ppo-train: failed job {d.relative_to(sweep_dir)}: {s['error']}",
                   file=sys.stderr)
-        if failed:
+        if failed or stopped:
             raise SystemExit(1)

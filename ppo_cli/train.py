@@ -17,13 +17,16 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
 from ppo_cli.callbacks import Callback, CallbackList, default_callbacks
 from ppo_cli.config import TrainConfig
 from ppo_cli.envs.types import Episode
+from ppo_cli.errors import RunError
 from ppo_cli.evaluate import group_returns, random_policy
 from ppo_cli.files import write_json
-from ppo_cli.loggers import Logger, hparams_markdown, tags
+from ppo_cli.interrupts import Abort, Interrupted, Interrupts, signal_name
+from ppo_cli.loggers import Logger, SweepInfo, hparams_markdown, tags
 from ppo_cli.rollout import Rollout
 from ppo_cli.session import Init, Run
 
@@ -35,48 +38,104 @@ UPDATE_STATS = ("policy_loss", "value_loss", "entropy", "approx_kl", "clipfrac",
 
 def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = None, *,
           init: Init | None = None, callbacks: Sequence[Callback] = (),
-          loggers: Sequence[Logger] = ()) -> dict[str, Any]:
+          loggers: Sequence[Logger] = (), sweep: SweepInfo | None = None,
+          interrupts: Interrupts | None = None, command: Sequence[str] | None = None
+          ) -> dict[str, Any]:
     """Train per ``cfg``, writing TensorBoard events, checkpoints and summary.json in ``run_dir``.
 
     ``resume_from``: a loaded checkpoint of this run to continue from; ``init`` (a new run
     only): sets the freshly built networks' weights, for example from another run
     (:func:`ppo_cli.transfer.initializer`), and returns what it did, for the summary;
-    ``callbacks`` and ``loggers`` run beside the trainer's own. Returns the summary.
+    ``callbacks`` and ``loggers`` run beside the trainer's own; ``sweep``: the sweep this run
+    is a job of; ``interrupts``: the stop mark (:mod:`ppo_cli.interrupts`) that signal
+    handlers set, checked at every env step and minibatch: a stop raises
+    :class:`~ppo_cli.interrupts.Interrupted` after last.pt and summary.json are written;
+    ``command``: the command line, for run.json (:mod:`ppo_cli.provenance`). Returns the
+    summary.
     """
+    from ppo_cli import provenance
     from ppo_cli.finals import final_evaluations, summary
 
-    with Run(cfg, run_dir, resume_from, init, loggers) as run:
+    with Run(cfg, run_dir, resume_from, init, loggers, sweep, interrupts) as run:
         log.info(plan_line(cfg, run.run_dir, run.global_step if run.resumed else None))
+        provenance.start(run.run_dir, device=str(run.device), threads=torch.get_num_threads(),
+                         command=command)
         events = CallbackList([*default_callbacks(), *callbacks])
         try:
-            begin(run)
-            rollout = Rollout(run)
-            rollout.reset()
-            events.on_start(run)
-            run.clock.restart()
-            stopped = False
-            for _ in run.iterations():
-                episodes = rollout.collect()
-                lr, clip = run.schedule()
-                for learner in run.learners:
-                    stats = learner.update(*rollout.flags, lr, clip, run.generator)
-                    events.on_update(run, learner, stats)
-                    group = learner.group.name if run.grouped else None
-                    run.logger.log(update_metrics(stats, group), run.global_step)
-                metrics = iteration_metrics(run, episodes, lr)
-                run.logger.log(metrics, run.global_step)
-                stopped = events.on_iteration_end(run, metrics)
-                run.completed = (run.iteration, run.global_step)
-                if stopped:
-                    break
+            stopped = loop(run, events)
             run.end_training()
             out = summary(run, final_evaluations(run), "stopped" if stopped else "completed")
             write_json(run.run_dir / "summary.json", out)
+            run.logger.finish(out)
+        except Interrupted as stop:
+            interrupted(run, stop)
+            events.on_exception(run, stop)
+            provenance.end(run.run_dir, "interrupted", signal_name(stop.signum))
+            raise
         except BaseException as e:
             events.on_exception(run, e)
+            provenance.end(run.run_dir, *ended(e))
             raise
         events.on_end(run, out)
+        provenance.end(run.run_dir, "stopped" if stopped else "finished")
     return out
+
+
+def loop(run: Run, events: Callback) -> bool:
+    """The iterations: collect, update each group, log, the callbacks. Returns whether a
+    callback asked to stop."""
+    begin(run)
+    rollout = Rollout(run)
+    rollout.reset()
+    run.mark()
+    events.on_start(run)
+    run.clock.restart()
+    for _ in run.iterations():
+        episodes = rollout.collect()
+        lr, clip = run.schedule()
+        for learner in run.learners:
+            stats = learner.update(*rollout.flags, lr, clip, run.generator,
+                                   run.interrupts.check)
+            events.on_update(run, learner, stats)
+            group = learner.group.name if run.grouped else None
+            run.logger.log(update_metrics(stats, group), run.global_step)
+        metrics = iteration_metrics(run, episodes, lr)
+        run.logger.log(metrics, run.global_step)
+        stopped = events.on_iteration_end(run, metrics)
+        run.mark()
+        if stopped:
+            return True
+    return False
+
+
+def ended(e: BaseException) -> tuple[str, str]:
+    """(status, error line) of run.json for a run that raised."""
+    from ppo_cli.commands import first_line
+
+    if isinstance(e, Abort):
+        return "interrupted", f"{signal_name(e.signum)} twice: stopped at once"
+    return "failed", first_line(e) if isinstance(e, RunError) else (
+        f"{type(e).__name__}: {first_line(e)}")
+
+
+def interrupted(run: Run, stop: Interrupted) -> None:
+    """A stop on a signal: last.pt from the end of the last whole iteration, summary.json with
+    ``status: "interrupted"``; the stop then carries the env step, last.pt and the summary."""
+    from ppo_cli.finals import interrupted_summary
+
+    stop.checkpoint = run.save_boundary()
+    stop.summary = out = interrupted_summary(run, signal_name(stop.signum), stop.checkpoint)
+    stop.step = out["total_timesteps"]
+    write_json(run.run_dir / "summary.json", out)
+    run.logger.text("interrupted", f"{signal_name(stop.signum)} at env step {run.global_step}; "
+                    f"last.pt holds env step {stop.step}")
+    log.info(f"ppo-train: {signal_name(stop.signum)} at env step {run.global_step} (iteration "
+             f"{run.iteration}); last.pt holds the end of iteration {out['iteration']} "
+             f"(env step {stop.step})")
+    try:
+        run.logger.finish(out)
+    except Exception:  # the stop is what the user asked for: a logger's failure is logged
+        log.warning("ppo-train: a logger failed to record the stop", exc_info=True)
 
 
 def begin(run: Run) -> None:

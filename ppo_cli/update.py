@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
@@ -130,8 +131,10 @@ def ppo_update(
     algo: AlgoConfig,
     clip_coef: float | None,
     generator: torch.Generator,
+    check: Callable[[], None] | None = None,
 ) -> dict[str, float]:
-    """``algo.update_epochs`` passes of shuffled minibatches.
+    """``algo.update_epochs`` passes of shuffled minibatches; ``check()`` before each step
+    (it raises to abandon the update: a stop asked).
 
     Returns the means over all minibatch steps taken, ``epochs`` (full passes completed) and
     ``early_stop`` (1 when ``target_kl`` ended the update).
@@ -155,6 +158,8 @@ def ppo_update(
         perm = (torch.randperm(n, generator=generator).to(batch.mask.device)
                 if algo.num_minibatches > 1 else None)
         for start in range(0, n, size):
+            if check is not None:
+                check()
             steps = perm[start:start + size] if perm is not None else None
             idx = steps if k == 1 or steps is None else (steps[:, None] * k + within).reshape(-1)
 

@@ -135,7 +135,7 @@ def _record_updates(monkeypatch: pytest.MonkeyPatch) -> list[dict[str, Any]]:
 
     def update(self: GroupLearner, *args: Any, **kwargs: Any) -> dict[str, float]:
         calls.append({"learner": self, "state": copy.deepcopy(self.state_dict()),
-                      "generator": args[-1].get_state().clone()})
+                      "generator": args[6].get_state().clone()})
         return real_update(self, *args, **kwargs)
 
     def ppo(agent: ActorCritic, optimizer: Any, batch: Batch, *args: Any) -> dict[str, float]:

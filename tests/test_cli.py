@@ -120,7 +120,7 @@ def test_run_writes_events_checkpoints_and_summary(tmp_path: Path) -> None:
     assert names == {"last.pt", "best.pt", "iter_000002.pt", "iter_000004.pt"}
     last = torch.load(run / "checkpoints" / "last.pt", weights_only=False)
     assert set(last) == {"format", "config", "groups", "reward_scaler", "iteration",
-                         "global_step", "rng", "progress", "agents"}
+                         "global_step", "rng", "progress", "agents", "envs"}
     assert last["global_step"] == 1024 and last["iteration"] == 4
     assert last["agents"] == ["agent_0"] and last["reward_scaler"] is None
     # the checkpoint's config is the run's config: the command line and the tuned values
@@ -434,7 +434,7 @@ def test_lr_and_clip_annealing(tmp_path: Path, tiny, monkeypatch) -> None:
     used: list[tuple[float, float | None]] = []
     original = learner_module.ppo_update
 
-    def ppo_update(agent, optimizer, batch, algo, clip_coef, generator):
+    def ppo_update(agent, optimizer, batch, algo, clip_coef, generator, check=None):
         used.append((optimizer.param_groups[0]["lr"], clip_coef))
         return original(agent, optimizer, batch, algo, clip_coef, generator)
 

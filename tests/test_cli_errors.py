@@ -192,6 +192,9 @@ NUMERIC = sorted(k for k, t in TYPES.items() if t in (int, float) or str(t) in (
     "int | None", "float | None"))
 BOOLS = sorted(k for k, t in TYPES.items() if t is bool)
 LISTS = sorted(k for k, t in TYPES.items() if str(t).startswith("list"))
+# a list of numbers also refuses what is not a number in it; a list of strings (wandb.tags)
+# takes any word, so only what is not a list is wrong for it
+NUMBER_LISTS = sorted(k for k in LISTS if str(TYPES[k]) != "list[str]")
 # the keys the README promises to refuse unless positive (not read from the code under test)
 MUST_BE_POSITIVE = ("env.num_envs", "algo.lr", "algo.num_steps", "algo.num_minibatches",
                     "algo.update_epochs", "algo.adam_eps", "algo.max_grad_norm",
@@ -220,8 +223,10 @@ def bad_override(draw: st.DrawFn) -> str:
     if kind == "bool":
         return f"{draw(st.sampled_from(BOOLS))}={draw(st.sampled_from(['maybe', '2', '[1]']))}"
     if kind == "list":
-        value = draw(st.sampled_from(["128", "abc", "[64,x]", "[1.5]"]))
-        return f"{draw(st.sampled_from(LISTS))}={value}"
+        key = draw(st.sampled_from(LISTS))
+        value = draw(st.sampled_from(["128", "abc", "[64,x]", "[1.5]"] if key in NUMBER_LISTS
+                                     else ["128", "abc"]))
+        return f"{key}={value}"
     if kind == "choice":
         key = draw(st.sampled_from(sorted(CHOICES)))
         value = draw(words.filter(lambda w, k=key: w not in CHOICES[k]))
@@ -245,7 +250,7 @@ def test_fuzz_bad_overrides_give_one_line_and_exit_2(bad: str, good: list[str]) 
 def _every_bad_value() -> list[str]:
     """Each schema key with a value of the wrong type or out of its range."""
     bad = [f"{k}=abc" for k in NUMERIC] + [f"{k}=maybe" for k in BOOLS]
-    bad += [f"{k}=128" for k in LISTS] + [f"{k}=[0]" for k in LISTS]
+    bad += [f"{k}=128" for k in LISTS] + [f"{k}=[0]" for k in NUMBER_LISTS] + ["logger=[0]"]
     bad += [f"{k}={v}" for k in MUST_BE_POSITIVE for v in ("0", "-1")]
     bad += [f"{k}=nope" for k in CHOICES]
     bad += [f"algo.{k}={v}" for k in ("gamma", "gae_lambda") for v in ("1.5", "-0.1")]

@@ -203,7 +203,7 @@ def test_best_policy_is_chosen_by_its_longer_score(tmp_path: Path, monkeypatch) 
     extensions = iter([2.0, 0.0, 9.0])  # episodes 2-3 of the candidates (evaluations 1, 2, 4)
     calls = []
 
-    def scripted(policy, envs, episodes, seed):
+    def scripted(policy, envs, episodes, seed, check=None):
         kind = {0: "screen", 2: "extension"}.get(seed, "other") if episodes == 2 else "other"
         calls.append(kind)
         value = {"screen": lambda: next(screens), "extension": lambda: next(extensions),

@@ -129,7 +129,7 @@ def test_reward_scaler_matches_numpy_reference():
     assert scaler.rms.count == pytest.approx(alive.sum() + EPS)
 
 
-def test_reward_scaler_resets_returns_at_episode_end_and_saves_statistics_only():
+def test_reward_scaler_resets_returns_at_episode_end_and_keeps_them_only_for_saved_episodes():
     scaler = RewardScaler((1, 1), gamma=0.5, clip=10.0)
     one, live = torch.ones(1, 1), torch.ones(1, 1)
     scaler(one, live, torch.zeros(1, 1, dtype=torch.bool))
@@ -138,9 +138,11 @@ def test_reward_scaler_resets_returns_at_episode_end_and_saves_statistics_only()
     scaler(one, live, torch.zeros(1, 1, dtype=torch.bool))
     assert scaler.returns.item() == 1.0  # a new episode's return starts from its reward
     state = scaler.state_dict()
-    assert set(state) == {"rms"}
+    assert set(state) == {"rms", "returns"}
     other = RewardScaler((1, 1), gamma=0.5, clip=10.0)
     other.returns += 7.0
-    other.load_state_dict(state)
+    other.load_state_dict(state)  # new episodes: their returns start from zero
     assert other.returns.item() == 0.0 and other.rms.count == scaler.rms.count
     assert torch.equal(other.rms.var, scaler.rms.var)
+    other.load_state_dict(state, episodes_continue=True)  # the saved envs' episodes go on
+    assert other.returns.item() == 1.0

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ppo_cli.plot_cli import ema, final_of, iqm
+from ppo_cli.plot_cli import Run, _presets, ema, final_of, iqm, label, label_keys
 from tests.conftest import run_cli, run_tool
 
 TINY = ["total_timesteps=2048", "env.num_envs=4", "algo.num_steps=64", "eval.every=2",
@@ -23,6 +23,25 @@ def sweep(tmp_path_factory) -> Path:
                  f"hydra.sweep.dir={root / 'sw'}"], root)
     assert p.returncode == 0, p.stderr
     return root / "sw"
+
+
+@pytest.fixture(scope="module")
+def a2c_run(tmp_path_factory) -> Path:
+    """One run of another algo preset, without an algo.lr override (nor an env one)."""
+    root = tmp_path_factory.mktemp("a2c")
+    p = run_cli(["algo=a2c", *TINY, f"hydra.run.dir={root / 'a2c'}"], root)
+    assert p.returncode == 0, p.stderr
+    return root / "a2c"
+
+
+def table_rows(md: Path) -> dict[str, list[str]]:
+    """The table's rows, ``{configuration: [the other cells]}``."""
+    rows = {}
+    for line in md.read_text().splitlines()[4:]:
+        if line.startswith("| "):
+            name, *cells = (c.strip() for c in line.strip("|").split("|"))
+            rows[name] = cells
+    return rows
 
 
 def finals(sweep: Path, lr: str) -> list[float]:
@@ -41,18 +60,75 @@ def test_plot_and_table_over_seeds(sweep: Path, tmp_path: Path) -> None:
         assert out.with_suffix(suffix).stat().st_size > 1000 or suffix == ".md"
     assert out.with_suffix(".png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     table = out.with_suffix(".md").read_text()
-    rows = [r for r in table.splitlines() if r.startswith("| algo.lr=")]
+    rows = [r for r in table.splitlines() if r.startswith("| algo=ppo env=cartpole algo.lr=")]
     assert len(rows) == 2  # one per configuration; the seeds are pooled
     for row in rows:
         cells = [c.strip() for c in row.strip("|").split("|")]
-        lr = cells[0].removeprefix("algo.lr=")
+        lr = cells[0].removeprefix("algo=ppo env=cartpole algo.lr=")
         x = finals(sweep, lr)
         assert len(x) == 2 and cells[1] == "2"
         assert float(cells[2]) == pytest.approx(np.mean(x), abs=0.006)
         assert float(cells[3]) == pytest.approx(np.std(x), abs=0.006)
     means = [float(r.split("|")[3]) for r in rows]
     assert means == sorted(means, reverse=True)  # best first
-    assert "algo.lr=0.001 (2 seeds)" in out.with_suffix(".svg").read_text()
+    assert "algo=ppo env=cartpole algo.lr=0.001 (2 seeds)" in out.with_suffix(".svg").read_text()
+
+
+def test_labels_name_the_presets_and_the_overrides_that_differ(sweep: Path, a2c_run: Path,
+                                                               tmp_path: Path) -> None:
+    out = tmp_path / "fig"
+    p = run_tool("ppo-plot", [str(sweep), str(a2c_run), "--out", str(out)], tmp_path)
+    assert p.returncode == 0, p.stderr
+    # the sweep's runs name no algo preset on their command line, the a2c run no algo.lr:
+    # each is named by its presets, and by the learning rate it trained with
+    names = ["algo=ppo env=cartpole algo.lr=0.00025", "algo=ppo env=cartpole algo.lr=0.001",
+             "algo=a2c env=cartpole algo.lr=0.0007"]
+    rows = table_rows(out.with_suffix(".md"))
+    assert sorted(rows) == sorted(names)
+    assert [rows[n][0] for n in names] == ["2", "2", "1"]  # seeds pooled, as before
+    assert sum(f"| {n} |" in p.stdout for n in names) == 3  # the printed table too
+    svg = out.with_suffix(".svg").read_text()
+    for n, seeds in zip(names, (2, 2, 1), strict=True):
+        assert f"<!-- {n} ({seeds} seeds) -->" in svg  # the legend
+    # two runs alike in everything but the seed and the learning rate: only the latter shows
+    (a,), (b,) = sweep.glob("0_algo.lr=0.00025,*seed=1,*"), sweep.glob("3_algo.lr=0.001,*seed=2,*")
+    out = tmp_path / "lr"
+    p = run_tool("ppo-plot", [str(a), str(b), "--out", str(out)], tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert sorted(table_rows(out.with_suffix(".md"))) == names[:2]
+
+
+def test_by_a_preset_group_names_the_preset(sweep: Path, a2c_run: Path, tmp_path: Path) -> None:
+    out = tmp_path / "fig"
+    p = run_tool("ppo-plot", [str(sweep), str(a2c_run), "--by", "algo,algo.groups", "--out",
+                              str(out)], tmp_path)
+    assert p.returncode == 0, p.stderr
+    rows = table_rows(out.with_suffix(".md"))  # (a mapping: asked for, so shown)
+    assert {n: c[0] for n, c in rows.items()} == {"algo=ppo algo.groups={}": "4",
+                                                  "algo=a2c algo.groups={}": "1"}
+
+
+def test_labels_come_from_the_runs_record(a2c_run: Path, tmp_path: Path) -> None:
+    """run.json's presets and overrides win over Hydra's files (and name a run without them)."""
+    import shutil
+
+    from ppo_cli import provenance, runs
+
+    copy = tmp_path / "copy"
+    shutil.copytree(a2c_run, copy)
+    shutil.rmtree(copy / ".hydra")
+    (copy / "run.json").unlink()  # the trainer's record; this test writes its own
+    presets = runs.read_presets(a2c_run)
+    assert presets["algo"] == "a2c" and presets["model"] == "mlp"
+    provenance.start(copy, device="cpu", threads=1, presets=presets,
+                     overrides=[*runs.read_overrides(a2c_run), "seed=7", "algo.ent_coef=0.01"])
+    out = tmp_path / "fig"
+    p = run_tool("ppo-plot", [str(copy), str(a2c_run), "--out", str(out)], tmp_path)
+    assert p.returncode == 0, p.stderr
+    # the seed differs too, and never names a configuration; the run without the override
+    # shows the value it trained with
+    assert sorted(table_rows(out.with_suffix(".md"))) == [
+        "algo=a2c env=cartpole algo.ent_coef=0.0", "algo=a2c env=cartpole algo.ent_coef=0.01"]
 
 
 def test_any_tag_against_wall_time_and_by_key(sweep: Path, tmp_path: Path) -> None:
@@ -102,3 +178,56 @@ def test_the_table_reads_the_final_figure_the_tag_plots() -> None:
     assert final_of(final, "eval/adversary/episode_return_mean") == 2.5
     assert final_of(final, "eval/nobody/episode_return_sum") is None
     assert final_of(final, "losses/entropy") is None
+
+
+def fake_run(root: Path, name: str, overrides: dict[str, str], config: dict,
+             presets: dict | None = None) -> Run:
+    """A run dir with only Hydra's files: the overrides, the composed config and (unless
+    None) the presets."""
+    from omegaconf import OmegaConf
+
+    path = root / name
+    (path / ".hydra").mkdir(parents=True)
+    OmegaConf.save(OmegaConf.create([f"{k}={v}" for k, v in overrides.items()]),
+                   path / ".hydra" / "overrides.yaml")
+    OmegaConf.save(OmegaConf.create(config), path / ".hydra" / "config.yaml")
+    if presets is not None:
+        OmegaConf.save(OmegaConf.create({"hydra": {"runtime": {"choices": presets}}}),
+                       path / ".hydra" / "hydra.yaml")
+    return Run(path, overrides, _presets(path, overrides))
+
+
+def labels(found: list[Run], by: list[str] | None = None) -> list[str]:
+    keys = label_keys(found, by)
+    return [label(r, keys, by=by is not None) for r in found]
+
+
+def test_labels_leave_out_what_is_alike_and_what_is_long(tmp_path: Path) -> None:
+    choices = {"env": "simple_spread", "algo": "mappo", "model": "mlp", "experiment": None,
+               "tuned": "mappo_simple_spread", "hydra/launcher": "basic"}
+    cfg = {"seed": 1, "algo": {"lr": 0.0007, "groups": {}}, "env": {"kwargs": {}}}
+    a = fake_run(tmp_path, "a", {"seed": "1", "progress": "false"}, cfg, choices)
+    b = fake_run(tmp_path, "b", {"seed": "2", "algo.groups": "{red:[agent_0]}",
+                                 "env.kwargs.max_cycles": "50"}, cfg,
+                 {**choices, "experiment": "paper_spread_mappo", "model": "mlp"})
+    # the env and algo presets always; another where it differs (a null one is no preset);
+    # overrides only where they differ, with the scalar value a run trained with (a mapping
+    # is left out); never the seed nor how a run was executed
+    assert labels([a, b]) == [
+        "algo=mappo env=simple_spread",
+        "algo=mappo env=simple_spread experiment=paper_spread_mappo "
+        "algo.groups={red:[agent_0]} env.kwargs.max_cycles=50"]
+    assert labels([a]) == ["algo=mappo env=simple_spread"]
+    # --by keys were asked for: shown for every run, "-" where a run has none
+    assert labels([a, b], ["experiment", "algo.groups"]) == [
+        "experiment=- algo.groups={}", "experiment=paper_spread_mappo algo.groups={red:[agent_0]}"]
+
+
+def test_a_run_without_a_record_of_its_presets_is_named_by_its_overrides(tmp_path: Path) -> None:
+    a = fake_run(tmp_path, "a", {"env": "pendulum", "algo.lr": "0.001"}, {"algo": {"lr": 1e-3}})
+    b = fake_run(tmp_path, "b", {"env": "cartpole", "experiment": "null"}, {"algo": {"lr": 1e-3}})
+    assert a.presets == {"env": "pendulum"} and b.presets == {"env": "cartpole"}
+    # algo.lr: given to one run, the same as the other's: no difference
+    assert labels([a, b]) == ["env=pendulum", "env=cartpole"]
+    c = fake_run(tmp_path, "c", {}, {})
+    assert labels([c]) == ["all runs"]

@@ -226,7 +226,8 @@ def test_a_rerun_with_another_config_is_refused_and_touches_nothing(tmp_path: Pa
     fixed = [f"hydra.sweep.dir={sweep}", "hydra.sweep.subdir=s1"]
     assert run_cli(["-m", "seed=1", *TINY, *fixed], tmp_path).returncode == 0
     job = sweep / "s1"
-    files = [p for p in job.rglob("*") if ".hydra" not in p.parts and p.name != "status.json"]
+    files = [p for p in job.rglob("*") if ".hydra" not in p.parts
+             and p.name not in ("status.json", ".ppo_cli.lock")]
     before = {p: p.stat().st_mtime_ns for p in files}
     p = run_cli(["-m", "seed=1", *[a for a in TINY if not a.startswith("total_")],
                  "total_timesteps=768", *fixed], tmp_path)
@@ -242,17 +243,11 @@ def test_a_rerun_with_another_config_is_refused_and_touches_nothing(tmp_path: Pa
     assert json.loads((job / "status.json").read_text())["status"] == "finished"
 
 
-def test_a_job_dir_in_use_is_refused_and_a_stale_lock_taken_over(tmp_path: Path) -> None:
-    import socket
+def test_a_job_dir_in_use_is_refused_and_a_released_lock_taken_again(tmp_path: Path) -> None:
+    from ppo_cli.locks import RunLock
 
-    from ppo_cli.sweeps import JobLock
-
-    (tmp_path / ".ppo_job.lock").write_text(f"{socket.gethostname()} {os.getpid()}")
-    with pytest.raises(ConfigError, match=f"in use by process {os.getpid()}"):
-        JobLock(tmp_path).__enter__()
-    dead = subprocess.Popen(["true"])
-    dead.wait()
-    (tmp_path / ".ppo_job.lock").write_text(f"{socket.gethostname()} {dead.pid}")
-    with JobLock(tmp_path):
-        assert (tmp_path / ".ppo_job.lock").read_text().endswith(f" {os.getpid()}")
-    assert not (tmp_path / ".ppo_job.lock").exists()
+    with RunLock(tmp_path):  # a second holder (flock: even in this process) is refused
+        with pytest.raises(ConfigError, match=f"in use by process {os.getpid()}"):
+            RunLock(tmp_path, "this sweep's job").__enter__()
+    with RunLock(tmp_path):
+        assert json.loads((tmp_path / ".ppo_cli.lock").read_text())["pid"] == os.getpid()

@@ -8,8 +8,11 @@ next episode, as in Stable-Baselines3's VecEnv.
 from __future__ import annotations
 
 import dataclasses
+import io
+import logging
 import multiprocessing as mp
 import os
+import pickle
 import traceback
 from collections.abc import Callable, Sequence
 from multiprocessing.connection import Connection
@@ -20,6 +23,8 @@ import numpy as np
 from ppo_cli.envs.spaces import numpy_actions
 from ppo_cli.envs.types import ARRAYS, AgentEnv, Episode, VecStep
 from ppo_cli.errors import RemoteError
+
+log = logging.getLogger(__name__)
 
 
 def concat_steps(steps: Sequence[VecStep], offsets: Sequence[int]) -> VecStep:
@@ -106,6 +111,71 @@ class SyncVectorEnv:
             env.close()
 
 
+def _is_display(value: Any) -> bool:
+    return type(value).__module__.split(".")[0] == "pygame"
+
+
+def _rebuild(cls: Any, state: dict[str, Any]) -> Any:
+    obj = cls.__new__(cls)
+    obj.__dict__.update(state)
+    return obj
+
+
+class _StatePickler(pickle.Pickler):
+    """Pickles objects as they stand: an env that pickles as its constructor's arguments
+    (Gymnasium's ``EzPickle``: mpe2's scenarios, Box2D and MuJoCo envs) is kept with its
+    attributes instead, so that the copy is in the same episode at the same step (a render
+    surface it holds is left out: training does not render)."""
+
+    def reducer_override(self, obj: Any) -> Any:
+        if _EzPickle is not None and isinstance(obj, _EzPickle) and hasattr(obj, "__dict__"):
+            state = {k: None if _is_display(v) else v for k, v in vars(obj).items()
+                     if k not in ("_ezpickle_args", "_ezpickle_kwargs")}
+            return _rebuild, (type(obj), state)
+        return NotImplemented
+
+
+try:
+    from gymnasium.utils import EzPickle as _EzPickle
+except ImportError:  # pragma: no cover - gymnasium is a dependency
+    _EzPickle = None  # type: ignore[assignment,misc]
+
+
+def dumps_state(obj: Any) -> bytes:
+    """``obj`` pickled as it stands (:class:`_StatePickler`)."""
+    buffer = io.BytesIO()
+    _StatePickler(buffer, protocol=pickle.HIGHEST_PROTOCOL).dump(obj)
+    return buffer.getvalue()
+
+
+_warned: list[bool] = []  # the warning is given once per process
+
+
+def env_state(venv: Any) -> bytes | None:
+    """The env copies' state (their episodes in flight and random generators) as bytes, so
+    that a resumed run continues the very episodes a stopped one was playing; None where the
+    envs cannot be pickled (a resume then starts new episodes). A vector env may define
+    ``get_state`` / ``set_state``; otherwise its attributes are pickled."""
+    try:
+        get = getattr(venv, "get_state", None)
+        return get() if get is not None else dumps_state(venv.__dict__)
+    except Exception as e:  # an env holding a handle, a lock, a lambda: no snapshot
+        if not _warned:
+            _warned.append(True)
+            log.warning(f"ppo-train: the envs cannot be saved in checkpoints ({type(e).__name__}:"
+                        f" {e}); a resumed run starts new episodes")
+        return None
+
+
+def set_env_state(venv: Any, blob: bytes) -> None:
+    """Put back what :func:`env_state` returned (same env config and number of copies)."""
+    put = getattr(venv, "set_state", None)
+    if put is not None:
+        put(blob)
+    else:
+        venv.__dict__.update(pickle.loads(blob))
+
+
 _ERROR = "ppo_cli.worker-error"
 
 
@@ -120,9 +190,15 @@ def _worker(conn: Connection, make: Callable[[], AgentEnv], n: int) -> None:
                 venv.close()
                 break
             try:
-                if cmd not in ("step", "reset"):
+                if cmd == "get_state":
+                    answer: Any = env_state(venv)
+                elif cmd == "set_state":
+                    set_env_state(venv, data)
+                    answer = None
+                elif cmd in ("step", "reset"):
+                    answer = venv.step(data) if cmd == "step" else venv.reset(data)
+                else:
                     raise ValueError(f"unknown worker command {cmd!r}")
-                answer = venv.step(data) if cmd == "step" else venv.reset(data)
             except Exception as e:  # the parent raises it, with this traceback
                 conn.send((_ERROR, (f"{type(e).__name__}: {e}", traceback.format_exc())))
             else:
@@ -175,6 +251,18 @@ class SubprocVectorEnv:
                 raise RemoteError(*detail)
         self.action_mask = np.concatenate(masks) if self.has_action_mask else None
         return list(answers)
+
+    def get_state(self) -> bytes | None:
+        """Each worker's :func:`env_state` (None if any worker's envs cannot be pickled)."""
+        for conn in self._conns:
+            conn.send(("get_state", None))
+        states = self._receive()
+        return None if any(s is None for s in states) else pickle.dumps(states)
+
+    def set_state(self, blob: bytes) -> None:
+        for conn, state in zip(self._conns, pickle.loads(blob), strict=True):
+            conn.send(("set_state", state))
+        self._receive()
 
     def step(self, actions: Sequence[np.ndarray]) -> VecStep:
         actions = numpy_actions(actions)

@@ -239,6 +239,11 @@ class VmasVectorEnv:
                        truncated=truncated[:, None].expand(-1, A), final_obs=final_obs,
                        final_state=final_state, done=done, episodes=episodes)
 
+    def get_state(self) -> None:
+        """A VMAS scenario holds lambdas and classes loaded from files, which do not pickle:
+        its envs are not saved in checkpoints, and a resumed run starts new episodes."""
+        return None
+
     def close(self) -> None:
         if getattr(self.env, "viewer", None) is not None:
             self.env.viewer.close()

@@ -11,4 +11,9 @@ mem_gb: 8                # memory per job (--mem)
 tasks_per_node: 1
 nodes: 1
 array_parallelism: 64    # jobs of the array running at once (--array=...%64)
+# preemption and time limits: SLURM sends USR2 this many seconds before the time limit
+# (--signal=USR2@120); the job saves last.pt and submitit requeues it (preemption always; a
+# time limit up to max_num_timeout times), and the requeued job resumes from last.pt
+signal_delay_s: 120
+max_num_timeout: 3
 additional_parameters: {}  # any other sbatch option, e.g. {account: myproject, qos: normal}

@@ -1,0 +1,119 @@
+"""Stops that keep the work: SIGINT, SIGTERM and a cluster's warning signals.
+
+For the length of a run, :class:`Interrupts` takes over SIGINT (Ctrl-C), SIGTERM (``docker
+stop``, ``timeout``, a scheduler) and SIGUSR1 / SIGUSR2 (SLURM's ``--signal``, submitit's
+preemption signal). The first signal only marks the run: the trainer checks the mark at its
+safe points (every env step, every minibatch) and raises :class:`Interrupted` there; the run
+then writes last.pt as it stood at the end of its last whole iteration, a summary.json with
+``status: "interrupted"``, and the command exits 128 + the signal's number (130 for SIGINT,
+143 for SIGTERM). A second signal raises :class:`Abort` at once, wherever the process is.
+
+Where a handler was installed before (submitit's preemption handler in a SLURM job), the
+command calls it after the run has saved (:meth:`Interrupts.chain`): submitit then requeues
+the job, and the requeued job resumes from last.pt.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import sys
+import threading
+from types import FrameType
+from typing import Any
+
+log = logging.getLogger(__name__)
+
+SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGUSR1", "SIGUSR2")
+                if hasattr(signal, name))
+
+
+def signal_name(signum: int) -> str:
+    return signal.Signals(signum).name
+
+
+def exit_code(signum: int) -> int:
+    """The shell's convention for a process ended by a signal: 128 + its number."""
+    return 128 + signum
+
+
+class Interrupted(BaseException):  # noqa: N818 (like KeyboardInterrupt: not an error)
+    """A run stopped on a signal at a safe point. ``step``: the env step its last.pt holds;
+    ``summary``: what it wrote to summary.json (set once it is written)."""
+
+    def __init__(self, signum: int, step: int | None = None):
+        super().__init__(signal_name(signum))
+        self.signum, self.step = signum, step
+        self.summary: dict[str, Any] | None = None
+        self.checkpoint: Any = None
+
+    @property
+    def exit_code(self) -> int:
+        return exit_code(self.signum)
+
+
+class Abort(BaseException):  # noqa: N818
+    """A second signal: stop at once, without the safe point."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal_name(signum))
+        self.signum = signum
+
+    @property
+    def exit_code(self) -> int:
+        return exit_code(self.signum)
+
+
+class Interrupts:
+    """The run's stop mark, and (as a context manager, in the main thread) its signal
+    handlers; the handlers that were there before are put back on exit.
+
+    ``request(signum)`` marks the run from code (another thread, a test) as a signal would.
+    """
+
+    def __init__(self, signals: tuple[int, ...] = SIGNALS):
+        self.signals = signals
+        self.signum: int | None = None
+        self.previous: dict[int, Any] = {}
+
+    # -- the mark ---------------------------------------------------------------------------
+
+    def request(self, signum: int = signal.SIGINT) -> None:
+        if self.signum is None:
+            self.signum = signum
+
+    def check(self) -> None:
+        """At a safe point: raise :class:`Interrupted` if a stop was asked."""
+        if self.signum is not None:
+            raise Interrupted(self.signum)
+
+    # -- the handlers -------------------------------------------------------------------------
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        if self.signum is not None:
+            raise Abort(signum)
+        self.signum = signum
+        line = (f"ppo-train: {signal_name(signum)}: stopping at the next safe point and saving; "
+                "send it again to stop at once")
+        try:
+            print(line, file=sys.stderr, flush=True)
+        except RuntimeError:  # the signal came while stderr was being written (a progress bar)
+            os.write(2, (line + "\n").encode())
+
+    def __enter__(self) -> Interrupts:
+        if threading.current_thread() is threading.main_thread():
+            for signum in self.signals:
+                self.previous[signum] = signal.signal(signum, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for signum, handler in self.previous.items():
+            signal.signal(signum, handler)
+
+    def chain(self, signum: int) -> None:
+        """Call the handler that was installed before ours for ``signum`` (a Python function:
+        submitit's checkpoint-and-requeue in a SLURM job), if any."""
+        handler = self.previous.get(signum)
+        if callable(handler) and handler is not signal.default_int_handler:
+            handler(signum, None)

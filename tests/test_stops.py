@@ -1,0 +1,305 @@
+"""Stops that keep the work: a signal stops a run at its next safe point, last.pt holds the
+end of the last whole iteration (with the envs' episodes in flight), summary.json says
+``interrupted``, and a resume ends with the figures of a run that was never stopped."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+import ppo_cli.learner as learner_module
+import ppo_cli.rollout as rollout_module
+from tests.conftest import REPO, ppo_train_cmd, run_cli, run_tool
+
+# 8 iterations of 256 env steps; periodic evaluations and checkpoints every 3 iterations
+RUN = ["total_timesteps=2048", "env.num_envs=4", "algo.num_steps=64", "eval.every=2",
+       "eval.episodes=2", "eval.final_episodes=3", "eval.best_episodes=2",
+       "checkpoint.every=3", "progress=false"]
+FINAL = ("final_eval", "final_eval_sampled", "best_eval", "best_final_eval", "evals",
+         "random_policy")
+
+
+@pytest.fixture(scope="module")
+def unbroken(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    """The run, never stopped."""
+    base = tmp_path_factory.mktemp("unbroken")
+    out = run_cli([*RUN, f"hydra.run.dir={base / 'run'}"], cwd=base)
+    assert out.returncode == 0, out.stderr
+    return json.loads((base / "run" / "summary.json").read_text())
+
+
+def signal_at_step(monkeypatch: pytest.MonkeyPatch, step: int, signum: int,
+                   times: int = 1) -> None:
+    """A real signal to this process once the rollout reaches env step ``step``."""
+    real = rollout_module.Rollout._store
+
+    def store(self, t, data):  # type: ignore[no-untyped-def]
+        real(self, t, data)
+        if self.run.global_step == step:
+            for _ in range(times):
+                os.kill(os.getpid(), signum)
+
+    monkeypatch.setattr(rollout_module.Rollout, "_store", store)
+
+
+def assert_stopped(out: subprocess.CompletedProcess, run: Path, signum: int, step: int) -> None:
+    name = signal.Signals(signum).name
+    assert out.returncode == 128 + signum, out.stderr
+    assert "Traceback" not in out.stderr + out.stdout
+    lines = out.stderr.strip().splitlines()
+    assert lines[-1] == (f"ppo-train: stopped at env step {step} ({name}); last checkpoint "
+                         f"{run / 'checkpoints' / 'last.pt'}; continue with: ppo-train "
+                         f"resume={run}")
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and summary["signal"] == name
+    assert summary["total_timesteps"] == step and "final_eval" not in summary
+    last = torch.load(run / "checkpoints" / "last.pt", weights_only=False)
+    assert last["global_step"] == step and last["envs"] is not None
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_mid_rollout_stops_saves_and_the_resume_ends_as_if_unbroken(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, unbroken: dict, signum: int) -> None:
+    run = tmp_path / "run"
+    signal_at_step(monkeypatch, 1100, signum)  # in iteration 5 (1025 .. 1280)
+    out = run_cli([*RUN, f"hydra.run.dir={run}"], cwd=tmp_path)
+    # last.pt: the end of iteration 4, newer than the periodic iter_000003.pt
+    assert_stopped(out, run, signum, 1024)
+    assert sorted(p.name for p in (run / "checkpoints").glob("iter_*")) == ["iter_000003.pt"]
+    monkeypatch.undo()
+
+    again = run_cli([f"resume={run}"], cwd=tmp_path)
+    assert again.returncode == 0, again.stderr
+    done = json.loads((run / "summary.json").read_text())
+    assert done["status"] == "completed" and done["total_timesteps"] == 2048
+    for key in FINAL:
+        assert done[key] == unbroken[key], key
+
+
+def test_a_stop_in_the_update_keeps_the_iteration_before(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, unbroken: dict) -> None:
+    real = learner_module.ppo_update
+    calls = []
+
+    def ppo_update(*args, **kwargs):  # type: ignore[no-untyped-def]
+        calls.append(1)
+        if len(calls) == 3:  # the third iteration's update
+            os.kill(os.getpid(), signal.SIGINT)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(learner_module, "ppo_update", ppo_update)
+    run = tmp_path / "run"
+    out = run_cli([*RUN, f"hydra.run.dir={run}"], cwd=tmp_path)
+    assert_stopped(out, run, signal.SIGINT, 512)
+    monkeypatch.undo()
+    assert run_cli([f"resume={run}"], cwd=tmp_path).returncode == 0
+    done = json.loads((run / "summary.json").read_text())
+    assert [done[k] for k in FINAL] == [unbroken[k] for k in FINAL]
+
+
+def test_a_stop_in_the_final_evaluation_resumes_into_it(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, unbroken: dict) -> None:
+    import ppo_cli.finals as finals
+
+    real = finals.final_evaluations
+
+    def final_evaluations(run):  # type: ignore[no-untyped-def]
+        run.interrupts.request(signal.SIGTERM)  # as the handler does
+        return real(run)
+
+    monkeypatch.setattr(finals, "final_evaluations", final_evaluations)
+    run = tmp_path / "run"
+    out = run_cli([*RUN, f"hydra.run.dir={run}"], cwd=tmp_path)
+    assert_stopped(out, run, signal.SIGTERM, 2048)
+    monkeypatch.undo()
+    assert run_cli([f"resume={run}"], cwd=tmp_path).returncode == 0
+    done = json.loads((run / "summary.json").read_text())
+    assert done["status"] == "completed"
+    assert [done[k] for k in FINAL] == [unbroken[k] for k in FINAL]
+    record = json.loads((run / "run.json").read_text())  # what produced it, per process
+    assert [(a["status"], a["error"]) for a in record["attempts"]] == [
+        ("interrupted", "SIGTERM"), ("finished", None)]
+    assert record["presets"]["env"] == "cartpole" and record["status"] == "finished"
+    again = run_cli([f"resume={run}"], cwd=tmp_path)  # finished now: needs more steps
+    assert again.returncode == 2 and "total_timesteps=2048" in again.stderr
+
+
+def test_a_second_signal_stops_at_once_without_a_traceback(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    signal_at_step(monkeypatch, 600, signal.SIGINT, times=2)
+    run = tmp_path / "run"
+    out = run_cli([*RUN, f"hydra.run.dir={run}"], cwd=tmp_path)
+    assert out.returncode == 130 and "Traceback" not in out.stderr
+    assert out.stderr.strip().splitlines()[-1].startswith(
+        "ppo-train: stopped at once (SIGINT again)")
+
+
+def test_a_sweep_records_the_stop_and_running_it_again_resumes_it(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, unbroken: dict) -> None:
+    sweep = tmp_path / "sweep"
+    args = ["-m", "seed=1,2", *RUN, f"hydra.sweep.dir={sweep}", "hydra.sweep.subdir=s${seed}"]
+    signal_at_step(monkeypatch, 1100, signal.SIGINT)
+    out = run_cli(args, cwd=tmp_path)
+    assert out.returncode == 130, out.stderr
+    status = json.loads((sweep / "s1" / "status.json").read_text())
+    assert status["status"] == "interrupted" and status["step"] == 1024
+    assert not (sweep / "s2").exists()  # the sweep stopped there
+    monkeypatch.undo()
+    again = run_cli(args, cwd=tmp_path)
+    assert again.returncode == 0, again.stderr
+    assert "2 jobs finished, 0 failed" in again.stdout
+    done = json.loads((sweep / "s1" / "summary.json").read_text())
+    assert done["status"] == "completed" and done["final_eval"] == unbroken["final_eval"]
+
+
+def test_ppo_eval_stopped_leaves_no_report(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+                                           ) -> None:
+    import ppo_cli.evaluate as evaluate
+
+    run = tmp_path / "run"
+    assert run_cli([*RUN, "total_timesteps=256", f"hydra.run.dir={run}"],
+                   cwd=tmp_path).returncode == 0
+    real, calls = evaluate.evaluate, []
+
+    def stepped(*args, **kwargs):  # type: ignore[no-untyped-def]
+        calls.append(1)
+        os.kill(os.getpid(), signal.SIGTERM)  # in the first evaluation, before its first step
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(evaluate, "evaluate", stepped)
+    out = run_tool("ppo-eval", [str(run), "episodes=5"], tmp_path)
+    assert out.returncode == 143 and "Traceback" not in out.stderr
+    assert "ppo-eval: stopped (SIGTERM); nothing partial was written" in out.stderr
+    assert not (run / "evals").exists()
+
+
+# -- one process per run dir ----------------------------------------------------------------
+
+def hold_lock(run: Path) -> subprocess.Popen:
+    """Another process holding ``run``'s lock, as a training process does."""
+    code = ("import sys, time; from ppo_cli.locks import RunLock; "
+            "RunLock(sys.argv[1]).__enter__(); print('held', flush=True); time.sleep(600)")
+    proc = subprocess.Popen([sys.executable, "-c", code, str(run)], stdout=subprocess.PIPE,
+                            text=True, env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert proc.stdout is not None and proc.stdout.readline().strip() == "held"
+    return proc
+
+
+def test_a_run_in_use_is_refused_and_a_killed_holder_does_not_block(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    assert run_cli([*RUN, "total_timesteps=256", "checkpoint.every=0",
+                    f"hydra.run.dir={run}"], cwd=tmp_path).returncode == 0
+    holder = hold_lock(run)
+    before = {p: p.read_bytes() for p in run.rglob("*") if p.is_file()}
+    try:
+        resume = run_cli([f"resume={run}", "total_timesteps=512"], cwd=tmp_path)
+        assert resume.returncode == 2
+        assert resume.stderr.strip() == (
+            f"ppo-train: error: resume={run}: {run} is in use by process {holder.pid} on "
+            f"{os.uname().nodename} (-c {run}, since "
+            + resume.stderr.split(", since ")[1].split(")")[0] + "); wait for it to end or "
+            "stop it (Ctrl-C saves and stops it)")
+        fresh = run_cli([*RUN, f"hydra.run.dir={run}"], cwd=tmp_path)
+        assert fresh.returncode == 2 and f"in use by process {holder.pid}" in fresh.stderr
+        evaluation = run_tool("ppo-eval", [str(run), "episodes=2"], tmp_path)
+        assert evaluation.returncode == 2 and f"in use by process {holder.pid}" in evaluation.stderr
+        assert {p: p.read_bytes() for p in run.rglob("*") if p.is_file()} == before
+    finally:
+        holder.kill()  # kill -9: the lock file stays, the lock goes with the process
+        holder.wait()
+    assert (run / ".ppo_cli.lock").exists()
+    resume = run_cli([f"resume={run}", "total_timesteps=512"], cwd=tmp_path)
+    assert resume.returncode == 0, resume.stderr
+
+
+def test_checkpoint_every_minutes_writes_last_pt_on_time(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import ppo_cli.callbacks as callbacks
+
+    clock = {"now": 0.0}
+    monkeypatch.setattr(callbacks.time, "monotonic", lambda: clock["now"])
+    real = rollout_module.Rollout.collect
+    saves: list[int] = []
+
+    def collect(self):  # type: ignore[no-untyped-def]
+        clock["now"] += 40.0  # each iteration takes 40 s
+        return real(self)
+
+    monkeypatch.setattr(rollout_module.Rollout, "collect", collect)
+    real_save = callbacks.Run.save
+
+    def save(self, *names):  # type: ignore[no-untyped-def]
+        if names == ("last",) and self.iteration < self.cfg.num_iterations:
+            saves.append(self.iteration)
+        return real_save(self, *names)
+
+    monkeypatch.setattr(callbacks.Run, "save", save)
+    out = run_cli([*RUN, "checkpoint.every=0", "eval.every=0", "checkpoint.every_minutes=1.5",
+                   f"hydra.run.dir={tmp_path / 'run'}"], cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert saves == [3, 6]  # 120 s and 240 s into the run: the first ends past 90 s
+
+
+# -- a real process, a real signal ------------------------------------------------------------
+
+@pytest.mark.e2e
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_training_process_stopped_by_a_signal(tmp_path: Path, signum: int) -> None:
+    run = tmp_path / "run"
+    args = [*RUN, "total_timesteps=40960", "checkpoint.every=0", "eval.every=0",
+            f"hydra.run.dir={run}"]
+    proc = subprocess.Popen([*ppo_train_cmd(), *args], cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONPATH": str(REPO)})
+    deadline = time.time() + 120
+    while time.time() < deadline and not list(run.glob("events.out.tfevents.*")):
+        time.sleep(0.05)
+    time.sleep(1.0)  # training part-way
+    proc.send_signal(signum)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + signum, stderr
+    assert "Traceback" not in stderr + stdout
+    step = json.loads((run / "summary.json").read_text())["total_timesteps"]
+    assert 0 < step < 40960, "the run was stopped part-way"
+    assert stderr.strip().splitlines()[-1].startswith(f"ppo-train: stopped at env step {step} "
+                                                      f"({signal.Signals(signum).name})")
+    assert torch.load(run / "checkpoints" / "last.pt", weights_only=False)["global_step"] == step
+
+
+@pytest.mark.e2e
+def test_a_preempted_submitit_job_saves_is_requeued_and_finishes(tmp_path: Path) -> None:
+    """submitit's local executor, as on a SLURM cluster: the preemption signal (USR2) makes
+    the job save last.pt and submitit requeue it; the requeued job resumes and finishes."""
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    sweep = tmp_path / "sweep"
+    total = 16384
+    args = ["-m", "hydra/launcher=local", "seed=1", *RUN, f"total_timesteps={total}",
+            "checkpoint.every=0", "eval.every=0", f"hydra.sweep.dir={sweep}",
+            "hydra.sweep.subdir=job"]
+    proc = subprocess.Popen([*ppo_train_cmd(), *args], cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONPATH": str(REPO)})
+    job, lock = sweep / "job", sweep / "job" / ".ppo_cli.lock"
+    deadline = time.time() + 180
+    while time.time() < deadline and not list(job.glob("events.out.tfevents.*")):
+        time.sleep(0.05)
+    time.sleep(1.0)  # training part-way
+    pid = json.loads(lock.read_text())["pid"]
+    os.kill(pid, signal.SIGUSR2)
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 0, stderr
+    assert "1 jobs finished, 0 failed" in stdout
+    summary = json.loads((job / "summary.json").read_text())
+    assert summary["status"] == "completed" and summary["total_timesteps"] == total
+    logs = "".join(p.read_text() for p in (sweep / ".submitit").rglob("*_log.*"))
+    assert "Requeued job" in logs  # submitit requeued it
+    log = (job / "ppo_train.log").read_text()
+    assert "SIGUSR2 at env step" in log and "resuming at env step" in log
