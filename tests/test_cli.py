@@ -267,6 +267,9 @@ def test_resume_after_kill_finishes_at_same_step_count(tmp_path: Path) -> None:
         if (run / "checkpoints" / "iter_000010.pt").exists():
             break
         time.sleep(0.05)
+    # while it trains, a resume is refused in one line naming it (one process per run dir)
+    refused = run_cli([f"resume={run}", "progress=false"], cwd=tmp_path)
+    assert refused.returncode == 2 and f"in use by process {proc.pid} " in refused.stderr
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert not (run / "summary.json").exists(), "the run finished before it was killed"

@@ -250,28 +250,39 @@ def test_checkpoint_every_minutes_writes_last_pt_on_time(
 
 # -- a real process, a real signal ------------------------------------------------------------
 
+LONG = [*RUN, "total_timesteps=8192", "checkpoint.every=0", "eval.every=0"]
+
+
 @pytest.mark.e2e
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_a_training_process_stopped_by_a_signal(tmp_path: Path, signum: int) -> None:
     run = tmp_path / "run"
-    args = [*RUN, "total_timesteps=40960", "checkpoint.every=0", "eval.every=0",
-            f"hydra.run.dir={run}"]
+    args = [*LONG, f"hydra.run.dir={run}"]
     proc = subprocess.Popen([*ppo_train_cmd(), *args], cwd=tmp_path, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "PYTHONPATH": str(REPO)})
     deadline = time.time() + 120
     while time.time() < deadline and not list(run.glob("events.out.tfevents.*")):
         time.sleep(0.05)
-    time.sleep(1.0)  # training part-way
+    time.sleep(0.5)  # training part-way
     proc.send_signal(signum)
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 128 + signum, stderr
     assert "Traceback" not in stderr + stdout
-    step = json.loads((run / "summary.json").read_text())["total_timesteps"]
-    assert 0 < step < 40960, "the run was stopped part-way"
-    assert stderr.strip().splitlines()[-1].startswith(f"ppo-train: stopped at env step {step} "
-                                                      f"({signal.Signals(signum).name})")
+    summary = json.loads((run / "summary.json").read_text())
+    step = summary["total_timesteps"]
+    assert summary["status"] == "interrupted" and 0 < step < 8192, "stopped part-way"
+    assert stderr.strip().splitlines()[-1] == (
+        f"ppo-train: stopped at env step {step} ({signal.Signals(signum).name}); last "
+        f"checkpoint {run / 'checkpoints' / 'last.pt'}; continue with: ppo-train resume={run}")
     assert torch.load(run / "checkpoints" / "last.pt", weights_only=False)["global_step"] == step
+    if signum == signal.SIGTERM:  # the resume ends as the run never stopped would
+        assert run_cli([f"resume={run}"], cwd=tmp_path).returncode == 0
+        unbroken = tmp_path / "unbroken"
+        assert run_cli([*LONG, f"hydra.run.dir={unbroken}"], cwd=tmp_path).returncode == 0
+        done, want = (json.loads((d / "summary.json").read_text()) for d in (run, unbroken))
+        assert done["total_timesteps"] == 8192
+        assert [done[k] for k in FINAL] == [want[k] for k in FINAL]
 
 
 @pytest.mark.e2e
