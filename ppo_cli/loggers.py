@@ -388,16 +388,21 @@ class Loggers:
                 finish(summary)
 
     def close(self) -> None:
-        """Close every logger, each even where another fails; the first failure is raised
-        after all are closed."""
-        errors = []
-        for logger in self.loggers:
-            try:
-                logger.close()
-            except Exception as e:
-                errors.append(e)
-        if errors:
-            raise errors[0]
+        """Close every logger, each even where another fails (:func:`close_all`)."""
+        close_all(self.loggers)
+
+
+def close_all(parts: Sequence[Any]) -> None:
+    """``close()`` each part, even where another fails; the first failure is raised after
+    all are closed."""
+    errors = []
+    for part in parts:
+        try:
+            part.close()
+        except Exception as e:
+            errors.append(e)
+    if errors:
+        raise errors[0]
 
 
 def hparams_markdown(config: dict[str, Any]) -> str:

@@ -31,7 +31,7 @@ from ppo_cli.evaluate import EvalResult, Evaluator, Policy
 from ppo_cli.groups import make_groups
 from ppo_cli.interrupts import Interrupts
 from ppo_cli.learner import GroupLearner
-from ppo_cli.loggers import Logger, Loggers, SweepInfo, open_loggers
+from ppo_cli.loggers import Logger, Loggers, SweepInfo, close_all, open_loggers
 from ppo_cli.normalization import RewardScaler
 from ppo_cli.policy import joint_policy
 
@@ -303,14 +303,7 @@ class Run:
         first failure is raised after all are closed."""
         parts = ([self.logger] if hasattr(self, "logger") else []) + self._owned
         self._owned = []
-        errors = []
-        for part in parts:
-            try:
-                part.close()
-            except Exception as e:
-                errors.append(e)
-        if errors:
-            raise errors[0]
+        close_all(parts)
 
     def __enter__(self) -> Run:
         return self

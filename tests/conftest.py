@@ -22,6 +22,12 @@ PROFILE = {"name": "full"}
 def pytest_configure(config: pytest.Config) -> None:
     dev = "not slow" in (config.getoption("markexpr") or "")
     PROFILE["name"] = os.environ.get("HYPOTHESIS_PROFILE", "dev" if dev else "full")
+    # one torch thread per test process, as a run uses (torch_threads=1): tests that call
+    # torch outside a run (a batched VMAS evaluation) would otherwise spin a thread per core
+    # beside the other xdist worker's
+    import torch
+
+    torch.set_num_threads(1)
 
 
 def examples(n: int) -> int:

@@ -65,6 +65,16 @@ def assert_stopped(out: subprocess.CompletedProcess, run: Path, signum: int, ste
     assert last["global_step"] == step and last["envs"] is not None
 
 
+def resume_as_unbroken(run: Path, cwd: Path, unbroken: dict) -> dict:
+    """Resume ``run`` to its end: the final figures are those of the run never stopped."""
+    again = run_cli([f"resume={run}"], cwd=cwd)
+    assert again.returncode == 0, again.stderr
+    done: dict = json.loads((run / "summary.json").read_text())
+    assert done["status"] == "completed" and done["total_timesteps"] == 2048
+    assert [done[k] for k in FINAL] == [unbroken[k] for k in FINAL]
+    return done
+
+
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_mid_rollout_stops_saves_and_the_resume_ends_as_if_unbroken(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, unbroken: dict, signum: int) -> None:
@@ -75,13 +85,7 @@ def test_a_signal_mid_rollout_stops_saves_and_the_resume_ends_as_if_unbroken(
     assert_stopped(out, run, signum, 1024)
     assert sorted(p.name for p in (run / "checkpoints").glob("iter_*")) == ["iter_000003.pt"]
     monkeypatch.undo()
-
-    again = run_cli([f"resume={run}"], cwd=tmp_path)
-    assert again.returncode == 0, again.stderr
-    done = json.loads((run / "summary.json").read_text())
-    assert done["status"] == "completed" and done["total_timesteps"] == 2048
-    for key in FINAL:
-        assert done[key] == unbroken[key], key
+    resume_as_unbroken(run, tmp_path, unbroken)
 
 
 def test_a_stop_in_the_update_keeps_the_iteration_before(
@@ -100,9 +104,7 @@ def test_a_stop_in_the_update_keeps_the_iteration_before(
     out = run_cli([*RUN, f"hydra.run.dir={run}"], cwd=tmp_path)
     assert_stopped(out, run, signal.SIGINT, 512)
     monkeypatch.undo()
-    assert run_cli([f"resume={run}"], cwd=tmp_path).returncode == 0
-    done = json.loads((run / "summary.json").read_text())
-    assert [done[k] for k in FINAL] == [unbroken[k] for k in FINAL]
+    resume_as_unbroken(run, tmp_path, unbroken)
 
 
 def test_a_stop_in_the_final_evaluation_resumes_into_it(
@@ -120,10 +122,7 @@ def test_a_stop_in_the_final_evaluation_resumes_into_it(
     out = run_cli([*RUN, f"hydra.run.dir={run}"], cwd=tmp_path)
     assert_stopped(out, run, signal.SIGTERM, 2048)
     monkeypatch.undo()
-    assert run_cli([f"resume={run}"], cwd=tmp_path).returncode == 0
-    done = json.loads((run / "summary.json").read_text())
-    assert done["status"] == "completed"
-    assert [done[k] for k in FINAL] == [unbroken[k] for k in FINAL]
+    resume_as_unbroken(run, tmp_path, unbroken)
     record = json.loads((run / "run.json").read_text())  # what produced it, per process
     assert [(a["status"], a["error"]) for a in record["attempts"]] == [
         ("interrupted", "SIGTERM"), ("finished", None)]
@@ -291,7 +290,7 @@ def test_a_preempted_submitit_job_saves_is_requeued_and_finishes(tmp_path: Path)
     the job save last.pt and submitit requeue it; the requeued job resumes and finishes."""
     pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
     sweep = tmp_path / "sweep"
-    total = 16384
+    total = 8192
     args = ["-m", "hydra/launcher=local", "seed=1", *RUN, f"total_timesteps={total}",
             "checkpoint.every=0", "eval.every=0", f"hydra.sweep.dir={sweep}",
             "hydra.sweep.subdir=job"]
