@@ -289,8 +289,13 @@ def run(cfg: Any) -> float:
                 return from_omegaconf(cfg).to_dict()
 
             sweep = SweepInfo(Path(hc.sweep.dir), tuple(hc.overrides.task))
-            return sweep_job(run_dir, list(hc.overrides.task), config,
-                             lambda action: run_job(cfg, run_dir, action, stops, sweep))
+            value = sweep_job(run_dir, list(hc.overrides.task), config,
+                              lambda action: run_job(cfg, run_dir, action, stops, sweep))
+            if stops.signum is not None:  # it came after the job's last safe point
+                print(f"ppo-train: stopped ({signal_name(stops.signum)}) after the job in "
+                      f"{run_dir}; the same command goes on with the sweep", file=sys.stderr)
+                raise Interrupted(stops.signum)
+            return value
         except Interrupted as stop:
             stops.chain(stop.signum)  # submitit: requeue the job (it exits there)
             raise
@@ -459,6 +464,9 @@ def main(argv: list[str] | None = None) -> None:
         print(f"ppo-train: stopped at once ({signal_name(stop.signum)} again); the last "
               "checkpoint on disk is what remains", file=sys.stderr, flush=True)
         raise SystemExit(stop.exit_code) from None
+    except KeyboardInterrupt:  # Ctrl-C outside a run (starting up, between a sweep's jobs)
+        print("ppo-train: stopped (SIGINT)", file=sys.stderr, flush=True)
+        raise SystemExit(130) from None
     finally:
         sys.argv = saved
 

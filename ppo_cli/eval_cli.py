@@ -171,7 +171,7 @@ def run(args: EvalArgs) -> dict[str, Any]:
     with contextlib.ExitStack() as stack:
         if (dest / "checkpoints").is_dir():  # a run dir: not while it trains
             stack.enter_context(RunLock(dest, "ppo-eval"))
-        stops = stack.enter_context(Interrupts())
+        stops = stack.enter_context(Interrupts(prog="ppo-eval"))
         return evaluate_into(args, cfg, data, ckpt_path, dest, stamp, stops)
 
 
@@ -224,7 +224,7 @@ def evaluate_into(args: EvalArgs, cfg: Any, data: dict[str, Any] | None,
         "video": None,
     }
     if args.video:
-        report["video"] = str(record_video(policy, env_cfg, args, dest, name, stamp))
+        report["video"] = str(record_video(policy, env_cfg, args, dest, name, stamp, stops))
     stops.check()  # a signal during the video: nothing is written
     path = exclusive_path(dest / "evals", f"{name}_{stamp}", ".json")
     from ppo_cli.files import write_json
@@ -235,7 +235,9 @@ def evaluate_into(args: EvalArgs, cfg: Any, data: dict[str, Any] | None,
 
 
 def record_video(policy: Any, env_cfg: Any, args: EvalArgs, dest: Path, name: str,
-                 stamp: str) -> Path:
+                 stamp: str, stops: Any) -> Path:
+    """The video of ``args.video_episodes`` episodes in ``dest/videos`` (and eight of its
+    frames in TensorBoard); a stop asked while it records or writes leaves no file."""
     import dataclasses as dc
 
     from gymnasium.error import DependencyNotInstalled
@@ -255,9 +257,11 @@ def record_video(policy: Any, env_cfg: Any, args: EvalArgs, dest: Path, name: st
                           "pip install 'ppo_cli[video]'") from None
     if video.is_blank(frames):
         print("ppo-eval: warning: every video frame is one colour", file=sys.stderr)
+    stops.check()
     path = exclusive_path(dest / "videos", f"{name}_{stamp}", video.suffix())
     try:
         video.write(frames, path, args.video_fps)
+        stops.check()
     except BaseException:
         path.unlink(missing_ok=True)
         raise

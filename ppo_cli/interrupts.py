@@ -48,6 +48,9 @@ class Interrupted(BaseException):  # noqa: N818 (like KeyboardInterrupt: not an 
         self.summary: dict[str, Any] | None = None
         self.checkpoint: Any = None
 
+    def __reduce__(self) -> Any:  # a launcher's worker hands it to the sweep's process
+        return type(self), (self.signum, self.step)
+
     @property
     def exit_code(self) -> int:
         return exit_code(self.signum)
@@ -59,6 +62,9 @@ class Abort(BaseException):  # noqa: N818
     def __init__(self, signum: int):
         super().__init__(signal_name(signum))
         self.signum = signum
+
+    def __reduce__(self) -> Any:
+        return type(self), (self.signum,)
 
     @property
     def exit_code(self) -> int:
@@ -72,8 +78,8 @@ class Interrupts:
     ``request(signum)`` marks the run from code (another thread, a test) as a signal would.
     """
 
-    def __init__(self, signals: tuple[int, ...] = SIGNALS):
-        self.signals = signals
+    def __init__(self, signals: tuple[int, ...] = SIGNALS, prog: str = "ppo-train"):
+        self.signals, self.prog = signals, prog
         self.signum: int | None = None
         self.previous: dict[int, Any] = {}
 
@@ -88,14 +94,19 @@ class Interrupts:
         if self.signum is not None:
             raise Interrupted(self.signum)
 
+    def failed(self, error: BaseException) -> BaseException:
+        """What an env's failure is once a stop was asked: the stop (a signal sent to the whole
+        process group also ends env worker processes), else the failure itself."""
+        return Interrupted(self.signum) if self.signum is not None else error
+
     # -- the handlers -------------------------------------------------------------------------
 
     def _handle(self, signum: int, frame: FrameType | None) -> None:
         if self.signum is not None:
             raise Abort(signum)
         self.signum = signum
-        line = (f"ppo-train: {signal_name(signum)}: stopping at the next safe point and saving; "
-                "send it again to stop at once")
+        line = (f"{self.prog}: {signal_name(signum)}: stopping at the next safe point; send it "
+                "again to stop at once")
         try:
             print(line, file=sys.stderr, flush=True)
         except RuntimeError:  # the signal came while stderr was being written (a progress bar)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import fcntl
 import json
+import logging
 import os
 import socket
 import sys
@@ -20,6 +21,7 @@ from typing import Any
 
 from ppo_cli.errors import ConfigError
 
+log = logging.getLogger(__name__)
 LOCK = ".ppo_cli.lock"
 
 
@@ -53,6 +55,10 @@ def describe(info: dict[str, Any]) -> str:
     return who + what
 
 
+class InUse(ConfigError):
+    """The run dir is held by another live process."""
+
+
 class RunLock:
     """Hold ``run_dir``'s lock (a context manager); ConfigError naming the live process that
     holds it instead. ``what``: the key or command the refusal names (``resume=...``)."""
@@ -64,14 +70,23 @@ class RunLock:
     def __enter__(self) -> RunLock:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         fd = os.open(self.run_dir / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            os.close(fd)
-            info = holder(self.run_dir) or {}
-            raise ConfigError(f"{self.what or self.run_dir}: {self.run_dir} is in use by "
-                              f"{describe(info)}; wait for it to end or stop it "
-                              "(Ctrl-C saves and stops it)") from None
+        for attempt in range(11):  # another process's holder() probe holds it for an instant
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if attempt < 10:
+                    time.sleep(0.1)
+                    continue
+                os.close(fd)
+                who = describe(holder(self.run_dir) or {})
+                raise InUse(f"{self.what or self.run_dir}: {self.run_dir} is in use by {who}; "
+                            "wait for it to end or stop it (Ctrl-C saves and stops it)") from None
+            except OSError as e:  # a file system without flock (some NFS mounts)
+                log.warning(f"ppo-train: cannot lock {self.run_dir} ({e.strerror}); going on "
+                            "without the one-process-per-run-dir check")
+                os.close(fd)
+                return self
         command = " ".join([Path(sys.argv[0]).name, *sys.argv[1:]])[:300]
         os.ftruncate(fd, 0)
         os.write(fd, json.dumps({"host": socket.gethostname(), "pid": os.getpid(),
@@ -91,5 +106,5 @@ def check_free(run_dir: Path, what: str) -> None:
     """ConfigError where a live process holds ``run_dir`` (before anything is written)."""
     info = holder(run_dir)
     if info is not None:
-        raise ConfigError(f"{what}: {run_dir} is in use by {describe(info)}; wait for it to "
+        raise InUse(f"{what}: {run_dir} is in use by {describe(info)}; wait for it to "
                           "end or stop it (Ctrl-C saves and stops it)")

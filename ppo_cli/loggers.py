@@ -351,7 +351,9 @@ class TensorBoardLogger:
         self.writer.add_text(name, text)
 
     def finish(self, summary: Mapping[str, Any]) -> None:
-        if self.hparams is None:
+        """The HParams records, once the run is done: TensorBoard keeps the first ones it
+        reads for a run, so a run stopped on a signal writes them when its resume ends."""
+        if self.hparams is None or summary.get("status") == "interrupted":
             return
         writer = self.writer.file_writer
         assert writer is not None
@@ -365,13 +367,23 @@ class TensorBoardLogger:
 
 
 class Loggers:
-    """Several loggers as one."""
+    """Several loggers as one. Metrics are held until :meth:`flush`, which the run calls at
+    the end of each whole iteration: an iteration that a stop or an env failure cuts short
+    logs nothing, so that a resume, which redoes it, logs each step once in every backend
+    (MLflow and W&B cannot take a step back)."""
 
     def __init__(self, loggers: Sequence[Logger]):
         self.loggers = list(loggers)
+        self.pending: list[tuple[dict[str, float], int]] = []
 
     def log(self, metrics: Mapping[str, float], step: int) -> None:
         if metrics:
+            self.pending.append((dict(metrics), step))
+
+    def flush(self) -> None:
+        """Hand the metrics held so far to every logger."""
+        pending, self.pending = self.pending, []
+        for metrics, step in pending:
             for logger in self.loggers:
                 logger.log(metrics, step)
 
@@ -381,7 +393,12 @@ class Loggers:
 
     def finish(self, summary: Mapping[str, Any]) -> None:
         """The run's summary (summary.json), for loggers that keep one (``finish`` is
-        optional)."""
+        optional); the metrics held are flushed first (a run's last ones, its final
+        evaluations)."""
+        if summary.get("status") == "interrupted":
+            self.pending = []  # the iteration the stop cut short: its resume redoes it
+        else:
+            self.flush()
         for logger in self.loggers:
             finish = getattr(logger, "finish", None)
             if finish is not None:

@@ -51,7 +51,7 @@ class Rollout:
         try:
             obs, state, self.alive = run.envs.reset(seeds)
         except Exception as e:
-            raise run.env_failed(e, "reset()") from e
+            raise run.interrupts.failed(run.env_failed(e, "reset()")) from e
         for learner in run.learners:
             learner.receive(obs, state, self.alive, run.envs.action_mask)
 
@@ -86,7 +86,7 @@ class Rollout:
             try:
                 step = run.envs.step(actions)
             except Exception as e:
-                raise run.env_failed(e, "step()") from e
+                raise run.interrupts.failed(run.env_failed(e, "step()")) from e
             run.global_step += run.cfg.env.num_envs
             self._store(t, step)
             episodes += step.episodes

@@ -189,6 +189,8 @@ class Run:
         data["groups"] = copy.deepcopy(data["groups"])
         data["progress"]["evals"] = list(data["progress"]["evals"])
         self.boundary = (self.iteration, data)
+        if hasattr(self, "logger"):
+            self.logger.flush()  # the iteration is whole: its metrics go out
 
     def save(self, *names: str) -> None:
         """``checkpoints/<name>.pt`` for each name: one payload of this run as it stands at
@@ -283,7 +285,7 @@ class Run:
         try:
             result = self.evaluator(pol, episodes, ev.seed, first)
         except Exception as e:
-            raise self.env_failed(e, "an evaluation env") from e
+            raise self.interrupts.failed(self.env_failed(e, "an evaluation env")) from e
         for learner in self.learners:
             learner.train(True)
         return result

@@ -28,7 +28,7 @@ from hydra.experimental.callback import Callback
 from ppo_cli.config import EXECUTION_KEYS
 from ppo_cli.errors import ConfigError
 from ppo_cli.interrupts import Interrupted, signal_name
-from ppo_cli.locks import RunLock
+from ppo_cli.locks import InUse, RunLock
 
 STATUS = "status.json"
 log = logging.getLogger(__name__)
@@ -121,7 +121,10 @@ def run_job(run_dir: Path, overrides: list[str], config: Callable[[], dict[str, 
         write_status(run_dir, status="interrupted", signal=signal_name(stop.signum),
                      step=stop.step, overrides=overrides)
         raise
-    except ConfigError as e:  # the dir holds another run, or is in use: nothing is touched
+    except InUse as e:  # another process runs this job: its dir is left as it is
+        print(f"ppo-train: error: {e}", file=sys.stderr)
+        return math.nan
+    except ConfigError as e:  # the dir holds another run: nothing of it is touched
         print(f"ppo-train: error: {e}", file=sys.stderr)  # the job goes on: no exit
         write_status(run_dir, status="refused", error=str(e), overrides=overrides)
         return math.nan

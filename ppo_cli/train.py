@@ -68,9 +68,11 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
             write_json(run.run_dir / "summary.json", out)
             run.logger.finish(out)
         except Interrupted as stop:
-            interrupted(run, stop)
-            events.on_exception(run, stop)
-            provenance.end(run.run_dir, "interrupted", signal_name(stop.signum))
+            try:
+                interrupted(run, stop)
+            finally:  # also where a second signal (Abort) cuts the save short
+                events.on_exception(run, stop)
+                provenance.end(run.run_dir, "interrupted", signal_name(stop.signum))
             raise
         except BaseException as e:
             events.on_exception(run, e)
@@ -126,6 +128,8 @@ def interrupted(run: Run, stop: Interrupted) -> None:
     stop.checkpoint = run.save_boundary()
     stop.summary = out = interrupted_summary(run, signal_name(stop.signum), stop.checkpoint)
     stop.step = out["total_timesteps"]
+    if stop.checkpoint is None:  # stopped before its first env step: nothing to continue, and
+        return  # the run dir may start the run again
     write_json(run.run_dir / "summary.json", out)
     run.logger.text("interrupted", f"{signal_name(stop.signum)} at env step {run.global_step}; "
                     f"last.pt holds env step {stop.step}")

@@ -302,18 +302,23 @@ def test_a_sweeps_runs_in_the_hparams_tab_swept_keys_first(tmp_path: Path) -> No
     assert job_dirs(sweep) == jobs  # MLflow's copies of summary.json are not jobs
 
 
-def test_hparams_of_a_run_stopped_on_a_signal_hold_what_it_has(tmp_path: Path) -> None:
+def test_hparams_of_a_run_stopped_on_a_signal_wait_for_its_resume(tmp_path: Path) -> None:
     from tensorboard.plugins.hparams import api_pb2, metadata
 
     logger = TensorBoardLogger(tmp_path, hparams=run_hparams(TrainConfig()))
     logger.log({"perf/sps": 123.0}, 256)
     logger.finish({"status": "interrupted", "total_timesteps": 256, "sps": 123.0})
     logger.close()
+    with pytest.raises(KeyError, match="hparams"):  # TensorBoard keeps the first records:
+        hparams_data(tmp_path)  # none yet
+    logger = TensorBoardLogger(tmp_path, purge_step=257, hparams=run_hparams(TrainConfig()))
+    logger.finish({"status": "completed", "total_timesteps": 512, "sps": 123.0})
+    logger.close()
     data = hparams_data(tmp_path)
     exp = data[metadata.EXPERIMENT_TAG].experiment
     assert [m.name.tag for m in exp.metric_infos] == list(HPARAM_METRICS)
     assert not any(h.differs for h in exp.hparam_infos)  # a single run sweeps nothing
-    assert data[metadata.SESSION_END_INFO_TAG].session_end_info.status == api_pb2.STATUS_UNKNOWN
+    assert data[metadata.SESSION_END_INFO_TAG].session_end_info.status == api_pb2.STATUS_SUCCESS
     assert set(read_scalars(tmp_path)) == {"perf/sps"}
 
 

@@ -313,3 +313,110 @@ def test_a_preempted_submitit_job_saves_is_requeued_and_finishes(tmp_path: Path)
     assert "Requeued job" in logs  # submitit requeued it
     log = (job / "ppo_train.log").read_text()
     assert "SIGUSR2 at env step" in log and "resuming at env step" in log
+
+
+def test_the_stop_exceptions_cross_a_launchers_process_boundary() -> None:
+    import pickle
+
+    from ppo_cli.interrupts import Abort, Interrupted
+
+    stop = pickle.loads(pickle.dumps(Interrupted(signal.SIGTERM, 768)))
+    assert (stop.signum, stop.step, stop.exit_code) == (signal.SIGTERM, 768, 143)
+    assert pickle.loads(pickle.dumps(Abort(signal.SIGINT))).exit_code == 130
+
+
+def test_a_signal_to_the_process_group_stops_a_run_with_env_workers(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Ctrl-C in a terminal reaches the env worker processes too: they leave it to the run."""
+    real = rollout_module.Rollout._store
+
+    def store(self, t, data):  # type: ignore[no-untyped-def]
+        real(self, t, data)
+        if self.run.global_step == 600:
+            for proc in self.run.envs._procs:
+                os.kill(proc.pid, signal.SIGINT)
+            os.kill(os.getpid(), signal.SIGINT)
+
+    monkeypatch.setattr(rollout_module.Rollout, "_store", store)
+    run = tmp_path / "run"
+    args = [*RUN, "env.vectorization=subprocess", "env.num_workers=2"]
+    out = run_cli([*args, f"hydra.run.dir={run}"], cwd=tmp_path)
+    assert_stopped(out, run, signal.SIGINT, 512)
+    monkeypatch.undo()
+    assert run_cli([f"resume={run}"], cwd=tmp_path).returncode == 0
+    assert json.loads((run / "summary.json").read_text())["total_timesteps"] == 2048
+
+
+def test_a_stop_before_the_first_env_step_leaves_a_run_dir_to_start_again(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import ppo_cli.train as train_module
+
+    real = train_module.random_policy
+
+    def random_policy(*args, **kwargs):  # type: ignore[no-untyped-def]
+        os.kill(os.getpid(), signal.SIGINT)  # in the random policy's evaluation
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(train_module, "random_policy", random_policy)
+    run = tmp_path / "run"
+    out = run_cli([*RUN, f"hydra.run.dir={run}"], cwd=tmp_path)
+    assert out.returncode == 130 and "Traceback" not in out.stderr
+    assert out.stderr.strip().splitlines()[-1].endswith("(SIGINT); no checkpoint was written")
+    assert not (run / "summary.json").exists() and not (run / "checkpoints").exists()
+    monkeypatch.undo()
+    assert run_cli([*RUN, "total_timesteps=256", f"hydra.run.dir={run}"],
+                   cwd=tmp_path).returncode == 0
+
+
+def test_a_signal_after_a_jobs_last_safe_point_still_stops_the_sweep(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import ppo_cli.finals as finals
+
+    real = finals.summary
+
+    def summary(*args, **kwargs):  # type: ignore[no-untyped-def]
+        os.kill(os.getpid(), signal.SIGTERM)  # the job's training and evaluations are done
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(finals, "summary", summary)
+    sweep = tmp_path / "sweep"
+    args = ["-m", "seed=1,2", *RUN, "total_timesteps=256", f"hydra.sweep.dir={sweep}",
+            "hydra.sweep.subdir=s${seed}"]
+    out = run_cli(args, cwd=tmp_path)
+    assert out.returncode == 143 and "Traceback" not in out.stderr
+    assert "the same command goes on with the sweep" in out.stderr
+    assert json.loads((sweep / "s1" / "status.json").read_text())["status"] == "finished"
+    assert not (sweep / "s2").exists()
+    monkeypatch.undo()
+    again = run_cli(args, cwd=tmp_path)
+    assert again.returncode == 0 and "skipped" in again.stdout
+    assert json.loads((sweep / "s2" / "status.json").read_text())["status"] == "finished"
+
+
+def test_metrics_go_out_at_iteration_ends_only() -> None:
+    from ppo_cli.loggers import Loggers
+
+    seen: list[tuple[dict, int]] = []
+
+    class Recorder:
+        def log(self, metrics, step):  # type: ignore[no-untyped-def]
+            seen.append((dict(metrics), step))
+
+        def text(self, name, text):  # type: ignore[no-untyped-def]
+            pass
+
+        def close(self) -> None:
+            pass
+
+    loggers = Loggers([Recorder()])
+    loggers.log({"a": 1.0}, 256)
+    assert seen == []  # held until the iteration is whole
+    loggers.flush()
+    assert seen == [({"a": 1.0}, 256)]
+    loggers.log({"a": 2.0}, 512)  # the iteration a stop cut short: never sent
+    loggers.finish({"status": "interrupted"})
+    loggers.flush()
+    assert seen == [({"a": 1.0}, 256)]
+    loggers.log({"b": 3.0}, 512)
+    loggers.finish({"status": "completed"})  # the final evaluations go out with the summary
+    assert seen[-1] == ({"b": 3.0}, 512)

@@ -129,8 +129,7 @@ class _StatePickler(pickle.Pickler):
 
     def reducer_override(self, obj: Any) -> Any:
         if _EzPickle is not None and isinstance(obj, _EzPickle) and hasattr(obj, "__dict__"):
-            state = {k: None if _is_display(v) else v for k, v in vars(obj).items()
-                     if k not in ("_ezpickle_args", "_ezpickle_kwargs")}
+            state = {k: None if _is_display(v) else v for k, v in vars(obj).items()}
             return _rebuild, (type(obj), state)
         return NotImplemented
 
@@ -180,6 +179,12 @@ _ERROR = "ppo_cli.worker-error"
 
 
 def _worker(conn: Connection, make: Callable[[], AgentEnv], n: int) -> None:
+    import signal
+
+    from ppo_cli.interrupts import SIGNALS
+
+    for signum in SIGNALS:  # a signal to the process group: the parent stops, then closes us
+        signal.signal(signum, signal.SIG_IGN)
     venv = SyncVectorEnv([make() for _ in range(n)])
     conn.send((venv.agents, venv.obs_dim, venv.obs_dims, venv.state_dim,
                venv.observation_spaces, venv.action_spaces, venv.has_action_mask))
