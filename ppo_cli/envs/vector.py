@@ -180,11 +180,13 @@ _ERROR = "ppo_cli.worker-error"
 
 def _worker(conn: Connection, make: Callable[[], AgentEnv], n: int) -> None:
     import signal
+    import threading
 
     from ppo_cli.interrupts import SIGNALS
 
-    for signum in SIGNALS:  # a signal to the process group: the parent stops, then closes us
-        signal.signal(signum, signal.SIG_IGN)
+    if threading.current_thread() is threading.main_thread():  # a worker process
+        for signum in SIGNALS:  # a signal to the process group: the parent stops, closes us
+            signal.signal(signum, signal.SIG_IGN)
     venv = SyncVectorEnv([make() for _ in range(n)])
     conn.send((venv.agents, venv.obs_dim, venv.obs_dims, venv.state_dim,
                venv.observation_spaces, venv.action_spaces, venv.has_action_mask))
