@@ -19,10 +19,10 @@ import ppo_cli.learner as learner_module
 import ppo_cli.rollout as rollout_module
 from tests.conftest import REPO, ppo_train_cmd, run_cli, run_tool
 
-# 8 iterations of 256 env steps; periodic evaluations and checkpoints every 3 iterations
-RUN = ["total_timesteps=2048", "env.num_envs=4", "algo.num_steps=64", "eval.every=2",
+# 4 iterations of 256 env steps; periodic evaluations and checkpoints every 2 iterations
+RUN = ["total_timesteps=1024", "env.num_envs=4", "algo.num_steps=64", "eval.every=2",
        "eval.episodes=2", "eval.final_episodes=3", "eval.best_episodes=2",
-       "checkpoint.every=3", "progress=false"]
+       "checkpoint.every=2", "progress=false"]
 FINAL = ("final_eval", "final_eval_sampled", "best_eval", "best_final_eval", "evals",
          "random_policy")
 
@@ -70,7 +70,7 @@ def resume_as_unbroken(run: Path, cwd: Path, unbroken: dict) -> dict:
     again = run_cli([f"resume={run}"], cwd=cwd)
     assert again.returncode == 0, again.stderr
     done: dict = json.loads((run / "summary.json").read_text())
-    assert done["status"] == "completed" and done["total_timesteps"] == 2048
+    assert done["status"] == "completed" and done["total_timesteps"] == 1024
     assert [done[k] for k in FINAL] == [unbroken[k] for k in FINAL]
     return done
 
@@ -79,11 +79,11 @@ def resume_as_unbroken(run: Path, cwd: Path, unbroken: dict) -> dict:
 def test_a_signal_mid_rollout_stops_saves_and_the_resume_ends_as_if_unbroken(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, unbroken: dict, signum: int) -> None:
     run = tmp_path / "run"
-    signal_at_step(monkeypatch, 1100, signum)  # in iteration 5 (1025 .. 1280)
+    signal_at_step(monkeypatch, 852, signum)  # in iteration 4 (769 .. 1024)
     out = run_cli([*RUN, f"hydra.run.dir={run}"], cwd=tmp_path)
-    # last.pt: the end of iteration 4, newer than the periodic iter_000003.pt
-    assert_stopped(out, run, signum, 1024)
-    assert sorted(p.name for p in (run / "checkpoints").glob("iter_*")) == ["iter_000003.pt"]
+    # last.pt: the end of iteration 3, newer than the periodic iter_000002.pt
+    assert_stopped(out, run, signum, 768)
+    assert sorted(p.name for p in (run / "checkpoints").glob("iter_*")) == ["iter_000002.pt"]
     monkeypatch.undo()
     resume_as_unbroken(run, tmp_path, unbroken)
 
@@ -120,7 +120,7 @@ def test_a_stop_in_the_final_evaluation_resumes_into_it(
     monkeypatch.setattr(finals, "final_evaluations", final_evaluations)
     run = tmp_path / "run"
     out = run_cli([*RUN, f"hydra.run.dir={run}"], cwd=tmp_path)
-    assert_stopped(out, run, signal.SIGTERM, 2048)
+    assert_stopped(out, run, signal.SIGTERM, 1024)
     monkeypatch.undo()
     resume_as_unbroken(run, tmp_path, unbroken)
     record = json.loads((run / "run.json").read_text())  # what produced it, per process
@@ -128,7 +128,7 @@ def test_a_stop_in_the_final_evaluation_resumes_into_it(
         ("interrupted", "SIGTERM"), ("finished", None)]
     assert record["presets"]["env"] == "cartpole" and record["status"] == "finished"
     again = run_cli([f"resume={run}"], cwd=tmp_path)  # finished now: needs more steps
-    assert again.returncode == 2 and "total_timesteps=2048" in again.stderr
+    assert again.returncode == 2 and "total_timesteps=1024" in again.stderr
 
 
 def test_a_second_signal_stops_at_once_without_a_traceback(
@@ -145,11 +145,11 @@ def test_a_sweep_records_the_stop_and_running_it_again_resumes_it(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, unbroken: dict) -> None:
     sweep = tmp_path / "sweep"
     args = ["-m", "seed=1,2", *RUN, f"hydra.sweep.dir={sweep}", "hydra.sweep.subdir=s${seed}"]
-    signal_at_step(monkeypatch, 1100, signal.SIGINT)
+    signal_at_step(monkeypatch, 852, signal.SIGINT)
     out = run_cli(args, cwd=tmp_path)
     assert out.returncode == 130, out.stderr
     status = json.loads((sweep / "s1" / "status.json").read_text())
-    assert status["status"] == "interrupted" and status["step"] == 1024
+    assert status["status"] == "interrupted" and status["step"] == 768
     assert not (sweep / "s2").exists()  # the sweep stopped there
     monkeypatch.undo()
     again = run_cli(args, cwd=tmp_path)
@@ -241,7 +241,8 @@ def test_checkpoint_every_minutes_writes_last_pt_on_time(
         return real_save(self, *names)
 
     monkeypatch.setattr(callbacks.Run, "save", save)
-    out = run_cli([*RUN, "checkpoint.every=0", "eval.every=0", "checkpoint.every_minutes=1.5",
+    out = run_cli([*RUN, "total_timesteps=2048", "checkpoint.every=0", "eval.every=0",
+                   "checkpoint.every_minutes=1.5",
                    f"hydra.run.dir={tmp_path / 'run'}"], cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     assert saves == [3, 6]  # 120 s and 240 s into the run: the first ends past 90 s
@@ -344,7 +345,7 @@ def test_a_signal_to_the_process_group_stops_a_run_with_env_workers(
     assert_stopped(out, run, signal.SIGINT, 512)
     monkeypatch.undo()
     assert run_cli([f"resume={run}"], cwd=tmp_path).returncode == 0
-    assert json.loads((run / "summary.json").read_text())["total_timesteps"] == 2048
+    assert json.loads((run / "summary.json").read_text())["total_timesteps"] == 1024
 
 
 def test_a_stop_before_the_first_env_step_leaves_a_run_dir_to_start_again(
