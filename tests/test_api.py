@@ -101,6 +101,29 @@ def test_a_callbacks_stop_request_ends_the_run_with_last_pt(tmp_path: Path) -> N
     assert more["status"] == "completed" and more["total_timesteps"] == 1280
 
 
+def test_ctrl_c_in_the_api_stops_saves_and_raises_interrupted(tmp_path: Path) -> None:
+    import os
+    import signal
+
+    from ppo_cli.interrupts import Interrupted
+
+    class CtrlC(Callback):
+        def on_iteration_end(self, run: Any, metrics: Mapping[str, float]) -> bool:
+            if run.iteration == 2:
+                os.kill(os.getpid(), signal.SIGINT)  # taken at the next env step
+            return False
+
+    before = signal.getsignal(signal.SIGINT)
+    with pytest.raises(Interrupted) as stop:
+        ppo_cli.run(TINY, run_dir=tmp_path / "run", callbacks=[CtrlC()])
+    assert signal.getsignal(signal.SIGINT) is before  # the caller's handler again
+    assert stop.value.step == 512 and stop.value.summary is not None
+    assert stop.value.summary["status"] == "interrupted"
+    assert checkpoint.load(tmp_path / "run" / "checkpoints" / "last.pt")["global_step"] == 512
+    done = ppo_cli.run([f"resume={tmp_path / 'run'}"], run_dir=tmp_path / "run")
+    assert done["status"] == "completed" and done["total_timesteps"] == 1024
+
+
 def test_a_stop_requested_from_outside_the_loop(tmp_path: Path) -> None:
     """A StopRequest asked while the first iteration runs (here from its update, as a signal
     handler would between two steps) stops the run at that iteration's end."""
