@@ -6,6 +6,7 @@ the typed schema), so bad input gives one line and exit code 2 without creating 
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import re
@@ -269,6 +270,7 @@ def run(cfg: Any) -> float:
     hc = HydraConfig.get()
     run_dir = Path(hc.runtime.output_dir)
     with Interrupts() as stops:
+        stops.signum = SWEEP.signum  # a signal that came between two jobs of this sweep
         try:
             if hc.mode != RunMode.MULTIRUN:
                 from ppo_cli.locks import RunLock
@@ -437,6 +439,15 @@ def with_override(argv: list[str], override: str) -> list[str]:
     return [*argv[:at], override, *argv[at:]]
 
 
+# the stop mark of a sweep's own process, around its jobs
+SWEEP = Interrupts()
+
+
+def is_multirun(argv: list[str]) -> bool:
+    return any(a in ("-m", "--multirun") for a in argv) or any(
+        a.lstrip("+").startswith("hparams_search=") for a in argv)
+
+
 # the command line as the user gave it, for run.json (Hydra's task sees the argv ppo-train
 # hands it, with the overrides it adds)
 COMMAND: list[str] = []
@@ -455,9 +466,13 @@ def main(argv: list[str] | None = None) -> None:
     except ConfigError as e:
         fail(str(e))
     saved, sys.argv = sys.argv, [sys.argv[0], *with_job_name_excluded(args)]
+    SWEEP.signum = None
     try:
-        hydra.main(version_base=None, config_path=str(config_dir()),
-                   config_name="config")(run)()
+        # a sweep's process waits for its jobs (in launcher workers, or here) to stop on a
+        # signal and save, rather than ending them with a KeyboardInterrupt
+        with SWEEP if is_multirun(args) else contextlib.nullcontext():
+            hydra.main(version_base=None, config_path=str(config_dir()),
+                       config_name="config")(run)()
     except Interrupted as stop:  # the one line is printed: no traceback
         raise SystemExit(stop.exit_code) from None
     except Abort as stop:

@@ -126,5 +126,7 @@ class Interrupts:
         """Call the handler that was installed before ours for ``signum`` (a Python function:
         submitit's checkpoint-and-requeue in a SLURM job), if any."""
         handler = self.previous.get(signum)
+        if isinstance(getattr(handler, "__self__", None), Interrupts):
+            return  # a sweep's own mark (ppo-train's process around its jobs): not a requeue
         if callable(handler) and handler is not signal.default_int_handler:
             handler(signum, None)

@@ -421,3 +421,46 @@ def test_metrics_go_out_at_iteration_ends_only() -> None:
     loggers.log({"b": 3.0}, 512)
     loggers.finish({"status": "completed"})  # the final evaluations go out with the summary
     assert seen[-1] == ({"b": 3.0}, 512)
+
+
+def test_a_signal_between_two_jobs_stops_the_sweep_before_the_next(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Between jobs the sweep's own process holds the mark (cli.SWEEP); the next job takes it
+    at its first safe point. (A launcher's workers stop on the signal themselves.)"""
+    import ppo_cli.cli as cli
+    import ppo_cli.sweeps as sweeps
+
+    real = sweeps.write_status
+
+    def write_status(run_dir, **fields):  # type: ignore[no-untyped-def]
+        real(run_dir, **fields)
+        if fields.get("status") == "finished":
+            cli.SWEEP.request(signal.SIGTERM)  # as its handler does, once the job is over
+
+    monkeypatch.setattr(sweeps, "write_status", write_status)
+    sweep = tmp_path / "sweep"
+    args = ["-m", "seed=1,2", *RUN, "total_timesteps=256", f"hydra.sweep.dir={sweep}",
+            "hydra.sweep.subdir=s${seed}"]
+    out = run_cli(args, cwd=tmp_path)
+    assert out.returncode == 143 and "Traceback" not in out.stderr
+    assert json.loads((sweep / "s2" / "status.json").read_text())["status"] == "interrupted"
+    assert not (sweep / "s2" / "checkpoints").exists()  # it stopped before its first step
+    monkeypatch.undo()
+    again = run_cli(args, cwd=tmp_path)
+    assert again.returncode == 0 and "2 jobs finished, 0 failed" in again.stdout
+
+
+def test_chain_calls_the_handler_before_ours_but_not_a_sweeps_own() -> None:
+    from ppo_cli.interrupts import Interrupts
+
+    called = []
+    outer = Interrupts()
+    before = signal.signal(signal.SIGUSR2, lambda s, f: called.append(s))
+    try:
+        with Interrupts() as inner:
+            inner.chain(signal.SIGUSR2)  # submitit's handler, in a SLURM job: called
+        with outer, Interrupts() as inner:
+            inner.chain(signal.SIGUSR2)  # the sweep process's mark: not a requeue
+    finally:
+        signal.signal(signal.SIGUSR2, before)
+    assert called == [signal.SIGUSR2] and outer.signum is None
