@@ -170,6 +170,10 @@ class CheckpointConfig:
     # written, so that a kill -9 or a power cut loses at most about this much training
     # (0 = off)
     every_minutes: float = 0.0
+    # keep the env copies with their episodes in flight in checkpoints, so that a resume
+    # continues them (on the CPU, to the figures of a run never stopped); false: a resume
+    # starts new episodes, and each iteration skips pickling the envs (about 1 to 5% of it)
+    envs: bool = True
 
 
 @dataclass

@@ -57,7 +57,10 @@ class Rollout:
 
     def snapshot(self) -> dict[str, Any] | None:
         """The envs between two iterations (:func:`~ppo_cli.envs.vector.env_state`) and what
-        the learners hold of their last observation; None where the envs cannot be pickled."""
+        the learners hold of their last observation; None where the envs cannot be pickled
+        or ``checkpoint.envs`` is off."""
+        if not self.run.cfg.checkpoint.envs:
+            return None
         envs = env_state(self.run.envs)
         if envs is None:
             return None

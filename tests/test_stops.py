@@ -464,3 +464,15 @@ def test_chain_calls_the_handler_before_ours_but_not_a_sweeps_own() -> None:
     finally:
         signal.signal(signal.SIGUSR2, before)
     assert called == [signal.SIGUSR2] and outer.signum is None
+
+
+def test_checkpoint_envs_off_keeps_no_envs_and_resumes_into_new_episodes(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    signal_at_step(monkeypatch, 600, signal.SIGINT)
+    run = tmp_path / "run"
+    out = run_cli([*RUN, "checkpoint.envs=false", f"hydra.run.dir={run}"], cwd=tmp_path)
+    assert out.returncode == 130, out.stderr
+    assert torch.load(run / "checkpoints" / "last.pt", weights_only=False)["envs"] is None
+    monkeypatch.undo()
+    assert run_cli([f"resume={run}"], cwd=tmp_path).returncode == 0
+    assert json.loads((run / "summary.json").read_text())["total_timesteps"] == 1024
