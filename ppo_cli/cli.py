@@ -16,10 +16,10 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
-from ppo_cli.commands import EXIT_FAILED, CommandFailed, argv_of
+from ppo_cli.commands import EXIT_FAILED, CommandFailed, argv_of, error_line
 from ppo_cli.commands import fail as command_fail
 from ppo_cli.config import JOB_NAME_EXCLUDED, RESUME_CHANGEABLE
-from ppo_cli.errors import ConfigError, RunError
+from ppo_cli.errors import ConfigError
 from ppo_cli.interrupts import Abort, Interrupted, Interrupts, signal_name
 from ppo_cli.overrides import GROUPS
 
@@ -273,17 +273,14 @@ def run(cfg: Any) -> float:
         stops.signum = SWEEP.signum  # a signal that came between two jobs of this sweep
         try:
             if hc.mode != RunMode.MULTIRUN:
-                from ppo_cli.locks import RunLock
+                from ppo_cli.locks import InUse, RunLock
 
                 try:
-                    lock = RunLock(run_dir, f"resume={run_dir}" if cfg.resume else
-                                   f"hydra.run.dir={run_dir}").__enter__()
-                except ConfigError as e:
+                    with RunLock(run_dir, f"resume={run_dir}" if cfg.resume else
+                                 f"hydra.run.dir={run_dir}"):
+                        return objective(run_job(cfg, run_dir, "start", stops))
+                except InUse as e:  # run_job turns its own ConfigErrors into one line
                     fail(str(e))
-                try:
-                    return objective(run_job(cfg, run_dir, "start", stops))
-                finally:
-                    lock.__exit__()
 
             def config() -> dict[str, Any]:
                 from ppo_cli.config import from_omegaconf
@@ -347,8 +344,7 @@ def run_job(cfg: Any, run_dir: Path, action: str, stops: Interrupts | None = Non
         where = ("; no checkpoint was written" if not kept else
                  f"; last checkpoint {kept} (continue with resume={run_dir})"
                  if getattr(e, "resumable", True) else f"; last good checkpoint {kept}")
-        first = str(e).strip().splitlines()[0] if str(e).strip() else ""
-        what = first if isinstance(e, RunError) else f"{type(e).__name__}: {first}"
+        what = error_line(e)
         log.error(f"ppo-train: error: {what}; traceback in {logfile}{where}", exc_info=e)
         raise CommandFailed(EXIT_FAILED, what) from None
     log.info(final_line(summary, run_dir))
@@ -408,9 +404,7 @@ def with_sweep_dir(argv: list[str]) -> list[str]:
     from omegaconf import OmegaConf
 
     overrides = [argv[i] for i in override_positions(argv)]
-    multirun = any(a in ("-m", "--multirun") for a in argv) or any(
-        o.startswith(("hparams_search=", "+hparams_search=")) for o in overrides)
-    if not multirun or any(o.startswith("hydra.sweep.dir=") for o in overrides):
+    if not is_multirun(argv) or any(o.startswith("hydra.sweep.dir=") for o in overrides):
         return argv
     groups = [o for o in overrides if o.lstrip("+").split("=", 1)[0] in ("experiment",
               "hparams_search") and "," not in o]
@@ -444,8 +438,10 @@ SWEEP = Interrupts()
 
 
 def is_multirun(argv: list[str]) -> bool:
+    """A multirun: ``-m``, or an Optuna search preset among the overrides."""
     return any(a in ("-m", "--multirun") for a in argv) or any(
-        a.lstrip("+").startswith("hparams_search=") for a in argv)
+        argv[i].startswith(("hparams_search=", "+hparams_search="))
+        for i in override_positions(argv))
 
 
 # the command line as the user gave it, for run.json (Hydra's task sees the argv ppo-train

@@ -33,6 +33,14 @@ def first_line(e: BaseException) -> str:
     return (str(e).strip().splitlines() or [""])[0]
 
 
+def error_line(e: BaseException) -> str:
+    """The one line of a failure once work began: a RunError's own message, else the
+    exception's type and first line."""
+    from ppo_cli.errors import RunError
+
+    return first_line(e) if isinstance(e, RunError) else f"{type(e).__name__}: {first_line(e)}"
+
+
 def fail(prog: str, message: str, code: int = EXIT_BAD_INPUT) -> NoReturn:
     """Print ``prog: error: message`` and exit with ``code``."""
     print(f"{prog}: error: {message}", file=sys.stderr)

@@ -94,11 +94,6 @@ class Interrupts:
         if self.signum is not None:
             raise Interrupted(self.signum)
 
-    def failed(self, error: BaseException) -> BaseException:
-        """What an env's failure is once a stop was asked: the stop (a signal sent to the whole
-        process group also ends env worker processes), else the failure itself."""
-        return Interrupted(self.signum) if self.signum is not None else error
-
     # -- the handlers -------------------------------------------------------------------------
 
     def _handle(self, signum: int, frame: FrameType | None) -> None:

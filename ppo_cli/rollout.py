@@ -31,6 +31,7 @@ class Rollout:
         self.truncs = torch.zeros((T, E, A), dtype=torch.bool, device=device)
         self.dones = torch.zeros((T, E), dtype=torch.bool, device=device)
         self.alive: Any = None
+        self._snapshot: tuple[int, dict[str, Any] | None] | None = None  # (env step, snapshot)
         run.rollout = self
 
     @property
@@ -51,14 +52,21 @@ class Rollout:
         try:
             obs, state, self.alive = run.envs.reset(seeds)
         except Exception as e:
-            raise run.interrupts.failed(run.env_failed(e, "reset()")) from e
+            raise run.env_failed(e, "reset()") from e
         for learner in run.learners:
             learner.receive(obs, state, self.alive, run.envs.action_mask)
 
     def snapshot(self) -> dict[str, Any] | None:
         """The envs between two iterations (:func:`~ppo_cli.envs.vector.env_state`) and what
         the learners hold of their last observation; None where the envs cannot be pickled
-        or ``checkpoint.envs`` is off."""
+        or ``checkpoint.envs`` is off. Taken once per env step count: the envs only step here,
+        so the saves and the mark at one iteration's end share it."""
+        step = self.run.global_step
+        if self._snapshot is None or self._snapshot[0] != step:
+            self._snapshot = (step, self._take_snapshot())
+        return self._snapshot[1]
+
+    def _take_snapshot(self) -> dict[str, Any] | None:
         if not self.run.cfg.checkpoint.envs:
             return None
         envs = env_state(self.run.envs)
@@ -89,7 +97,7 @@ class Rollout:
             try:
                 step = run.envs.step(actions)
             except Exception as e:
-                raise run.interrupts.failed(run.env_failed(e, "step()")) from e
+                raise run.env_failed(e, "step()") from e
             run.global_step += run.cfg.env.num_envs
             self._store(t, step)
             episodes += step.episodes

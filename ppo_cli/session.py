@@ -189,8 +189,7 @@ class Run:
         data["groups"] = copy.deepcopy(data["groups"])
         data["progress"]["evals"] = list(data["progress"]["evals"])
         self.boundary = (self.iteration, data)
-        if hasattr(self, "logger"):
-            self.logger.flush()  # the iteration is whole: its metrics go out
+        self.logger.flush()  # the iteration is whole: its metrics go out
 
     def save(self, *names: str) -> None:
         """``checkpoints/<name>.pt`` for each name: one payload of this run as it stands at
@@ -285,13 +284,17 @@ class Run:
         try:
             result = self.evaluator(pol, episodes, ev.seed, first)
         except Exception as e:
-            raise self.interrupts.failed(self.env_failed(e, "an evaluation env")) from e
+            raise self.env_failed(e, "an evaluation env") from e
         for learner in self.learners:
             learner.train(True)
         return result
 
     def env_failed(self, e: Exception, call: str) -> EnvError:
-        """An env raised: keep the last completed iteration in last.pt, and say what failed."""
+        """An env raised: keep the last completed iteration in last.pt, and say what failed.
+        Once a stop was asked, the failure is the stop (a signal to the whole process group
+        also reaches env worker processes): :class:`~ppo_cli.interrupts.Interrupted` is
+        raised here instead."""
+        self.interrupts.check()
         last = self.save_boundary(before_first=False)
         what = (str(e) if isinstance(e, RemoteError) else f"{type(e).__name__}: {e}")
         what = what.strip().splitlines()[0]

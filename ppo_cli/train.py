@@ -22,7 +22,6 @@ import torch
 from ppo_cli.callbacks import Callback, CallbackList, default_callbacks
 from ppo_cli.config import TrainConfig
 from ppo_cli.envs.types import Episode
-from ppo_cli.errors import RunError
 from ppo_cli.evaluate import group_returns, random_policy
 from ppo_cli.files import write_json
 from ppo_cli.interrupts import Abort, Interrupted, Interrupts, signal_name
@@ -112,12 +111,11 @@ def loop(run: Run, events: Callback) -> bool:
 
 def ended(e: BaseException) -> tuple[str, str]:
     """(status, error line) of run.json for a run that raised."""
-    from ppo_cli.commands import first_line
+    from ppo_cli.commands import error_line
 
     if isinstance(e, Abort):
         return "interrupted", f"{signal_name(e.signum)} twice: stopped at once"
-    return "failed", first_line(e) if isinstance(e, RunError) else (
-        f"{type(e).__name__}: {first_line(e)}")
+    return "failed", error_line(e)
 
 
 def interrupted(run: Run, stop: Interrupted) -> None:
