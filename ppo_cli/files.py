@@ -29,6 +29,15 @@ def atomic_write(path: Path, write: Callable[[IO[Any]], None], binary: bool = Tr
         raise
 
 
+def read_json(path: Path) -> dict[str, Any] | None:
+    """A JSON object from ``path``; None where the file is missing, torn or not an object."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
 def write_json(path: Path, data: dict[str, Any]) -> None:
     """JSON (indented, with a final newline), written atomically (:func:`atomic_write`)."""
 

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from ppo_cli.errors import ConfigError
+from ppo_cli.files import read_json
 
 log = logging.getLogger(__name__)
 LOCK = ".ppo_cli.lock"
@@ -39,10 +40,7 @@ def holder(run_dir: Path) -> dict[str, Any] | None:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            try:
-                return dict(json.loads(Path(path).read_text() or "{}"))
-            except (OSError, ValueError):
-                return {}
+            return read_json(path) or {}
         fcntl.flock(fd, fcntl.LOCK_UN)
         return None
     finally:

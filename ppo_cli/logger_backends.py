@@ -1,4 +1,6 @@
-"""The loggers beyond TensorBoard: a CSV file, Weights & Biases and MLflow.
+"""The loggers beyond TensorBoard: a CSV file, Weights & Biases and MLflow; and
+:func:`open_loggers`, which opens a run's own loggers (these and TensorBoard) per
+``cfg.logger``.
 
 Each takes the same tags as TensorBoard at the same env steps (:mod:`ppo_cli.loggers`), and
 each continues, on a resume, what the run logged before: the CSV keeps its rows up to the
@@ -9,6 +11,7 @@ backend is opened, never before.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -22,8 +25,17 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any, Literal, cast
 
-from ppo_cli.files import atomic_write, write_json
-from ppo_cli.loggers import SweepInfo, flatten, summary_scalars
+from ppo_cli.errors import ConfigError
+from ppo_cli.files import atomic_write, read_json, write_json
+from ppo_cli.loggers import (
+    Logger,
+    SweepInfo,
+    TensorBoardLogger,
+    check_loggers,
+    flatten,
+    run_hparams,
+    summary_scalars,
+)
 
 if TYPE_CHECKING:
     from ppo_cli.config import TrainConfig
@@ -32,14 +44,6 @@ log = logging.getLogger(__name__)
 
 # summary statuses of a run whose training ended as it should (not on a signal or an error)
 ENDED = ("completed", "stopped")
-
-
-def _read_json(path: Path) -> dict[str, Any] | None:
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
-    return data if isinstance(data, dict) else None
 
 
 # -- CSV ---------------------------------------------------------------------------------------
@@ -161,7 +165,7 @@ class WandbLogger:
         import wandb
 
         run_dir = Path(run_dir)
-        saved = _read_json(run_dir / self.ID_FILE) if resumed_step is not None else None
+        saved = read_json(run_dir / self.ID_FILE) if resumed_step is not None else None
         run_id = str(saved["id"]) if saved and saved.get("id") else _new_run_id()
         write_json(run_dir / self.ID_FILE, {"id": run_id, "project": w.project,
                                             "entity": w.entity, "mode": w.mode})
@@ -248,7 +252,7 @@ class MlflowLogger:
         self.client = MlflowClient(self.uri)
         self.config = cfg.to_dict()
         self.status: str | None = None
-        saved = _read_json(run_dir / self.ID_FILE) if resumed_step is not None else None
+        saved = read_json(run_dir / self.ID_FILE) if resumed_step is not None else None
         self.run_id: str | None = None
         if saved and saved.get("run_id"):
             try:
@@ -321,3 +325,38 @@ class MlflowLogger:
         status = ("FINISHED" if self.status in ENDED else
                   "KILLED" if self.status == "interrupted" else "FAILED")
         self.client.set_terminated(self.run_id, status)
+
+
+# -- the run's own loggers ---------------------------------------------------------------------
+
+def open_loggers(cfg: TrainConfig, run_dir: Path, *, resumed_step: int | None = None,
+                 sweep: SweepInfo | None = None) -> list[Logger]:
+    """The run's own loggers, per ``cfg.logger``; ``resumed_step``: the env step a resumed run
+    continues from (each backend goes on with the run it logged to before). What
+    :func:`check_loggers` refuses is a :class:`ConfigError` before anything is written (a
+    sweep's jobs, which ppo-train does not check beforehand, fail so, one line each); a
+    backend that fails to open closes those opened before it."""
+    check_loggers(cfg)
+    names = list(dict.fromkeys(cfg.logger))
+    run_dir = Path(run_dir)
+    opened: list[Logger] = []
+    try:
+        for name in names:
+            if name == "tensorboard":
+                opened.append(TensorBoardLogger(
+                    run_dir, purge_step=resumed_step + 1 if resumed_step is not None else None,
+                    hparams=run_hparams(cfg, sweep)))
+            elif name == "csv":
+                opened.append(CSVLogger(run_dir, resumed_step))
+            elif name == "wandb":
+                opened.append(WandbLogger(cfg, run_dir, resumed_step, sweep))
+            elif name == "mlflow":
+                opened.append(MlflowLogger(cfg, run_dir, resumed_step, sweep))
+            else:  # config.validate refuses it first
+                raise ConfigError(f"logger: unknown logger {name!r}")
+    except BaseException:
+        for logger in reversed(opened):
+            with contextlib.suppress(Exception):  # the opening error is the one to see
+                logger.close()
+        raise
+    return opened

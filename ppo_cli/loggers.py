@@ -2,9 +2,9 @@
 
 A logger takes flat ``{tag: value}`` dicts at an env step, text (the hyperparameters), the
 run's summary once at its end (``finish``, optional) and is closed at the end of the run.
-:class:`Loggers` fans one call out to several: the run's own, which :func:`open_loggers` opens
-per ``cfg.logger`` (TensorBoard here; CSV, Weights & Biases and MLflow in
-:mod:`ppo_cli.logger_backends`), and whatever a caller of :func:`ppo_cli.run` passes in. Every
+:class:`Loggers` fans one call out to several: the run's own, which
+:func:`ppo_cli.logger_backends.open_loggers` opens per ``cfg.logger`` (TensorBoard here; CSV,
+Weights & Biases and MLflow there), and whatever a caller of :func:`ppo_cli.run` passes in. Every
 backend gets the same tags: ``section/name``, or ``section/<group>/name`` for one of several
 groups (:func:`tags` builds both). :func:`check_loggers` refuses, in one line before any
 training, a logger that cannot work (its package missing, its server unreachable).
@@ -12,7 +12,6 @@ training, a logger that cannot work (its package missing, its server unreachable
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import time
@@ -53,12 +52,9 @@ class SweepInfo:
     def swept(self) -> list[str]:
         """The keys the sweep sweeps, as ``sweep.json`` in its dir lists them
         (:class:`ppo_cli.sweeps.SweepEnd` writes it); none where it has no such file."""
-        path = Path(self.dir) / SWEEP_FILE
-        try:
-            keys = json.loads(path.read_text()).get("swept", [])
-        except (OSError, ValueError, AttributeError):
-            return []
-        return [str(k) for k in keys]
+        from ppo_cli.files import read_json
+
+        return [str(k) for k in (read_json(Path(self.dir) / SWEEP_FILE) or {}).get("swept", [])]
 
     def choices(self) -> dict[str, str]:
         """This job's overrides as ``{key: value}`` (``+`` and ``~`` dropped)."""
@@ -73,41 +69,6 @@ class SweepInfo:
 SWEEP_FILE = "sweep.json"
 # the optional package behind each backend: (module, pip package, ppo_cli extra)
 PACKAGES = {"wandb": ("wandb", "wandb", "wandb"), "mlflow": ("mlflow", "mlflow-skinny", "mlflow")}
-
-
-def open_loggers(cfg: TrainConfig, run_dir: Path, *, resumed_step: int | None = None,
-                 sweep: SweepInfo | None = None) -> list[Logger]:
-    """The run's own loggers, per ``cfg.logger``; ``resumed_step``: the env step a resumed run
-    continues from (each backend goes on with the run it logged to before). What
-    :func:`check_loggers` refuses is a :class:`ConfigError` before anything is written (a
-    sweep's jobs, which ppo-train does not check beforehand, fail so, one line each); a
-    backend that fails to open closes those opened before it."""
-    from ppo_cli import logger_backends as backends
-
-    check_loggers(cfg)
-    names = list(dict.fromkeys(cfg.logger))
-    run_dir = Path(run_dir)
-    opened: list[Logger] = []
-    try:
-        for name in names:
-            if name == "tensorboard":
-                opened.append(TensorBoardLogger(
-                    run_dir, purge_step=resumed_step + 1 if resumed_step is not None else None,
-                    hparams=run_hparams(cfg, sweep)))
-            elif name == "csv":
-                opened.append(backends.CSVLogger(run_dir, resumed_step))
-            elif name == "wandb":
-                opened.append(backends.WandbLogger(cfg, run_dir, resumed_step, sweep))
-            elif name == "mlflow":
-                opened.append(backends.MlflowLogger(cfg, run_dir, resumed_step, sweep))
-            else:  # config.validate refuses it first
-                raise ConfigError(f"logger: unknown logger {name!r}")
-    except BaseException:
-        for logger in reversed(opened):
-            with contextlib.suppress(Exception):  # the opening error is the one to see
-                logger.close()
-        raise
-    return opened
 
 
 # -- the checks before a run -------------------------------------------------------------------
@@ -298,11 +259,10 @@ def run_hparams(cfg: TrainConfig, sweep: SweepInfo | None = None) -> HParams:
     return HParams(values, first)
 
 
-def hparams_summaries(hparams: HParams, summary: Mapping[str, Any]) -> list[Any]:
-    """TensorBoard's three HParams summaries (experiment, session start, session end) of a run:
-    its hyperparameters and :data:`HPARAM_METRICS`. The swept keys are marked as the ones that
-    differ (the tab lists them first); a run stopped on a signal ends with status unknown
-    (its training is not over: a resume finishes it)."""
+def hparams_summaries(hparams: HParams) -> list[Any]:
+    """TensorBoard's three HParams summaries (experiment, session start, session end) of a run
+    that has ended: its hyperparameters and :data:`HPARAM_METRICS`. The swept keys are marked
+    as the ones that differ (the tab lists them first)."""
     from tensorboard.plugins.hparams import api_pb2, plugin_data_pb2
     from torch.utils.tensorboard.summary import hparams as hparams_pb
 
@@ -320,9 +280,7 @@ def hparams_summaries(hparams: HParams, summary: Mapping[str, Any]) -> list[Any]
         data.experiment.time_created_secs = time.time()
 
     def status(data: Any) -> None:
-        data.session_end_info.status = (api_pb2.STATUS_UNKNOWN  # stopped, to be resumed
-                                        if summary.get("status") == "interrupted"
-                                        else api_pb2.STATUS_SUCCESS)
+        data.session_end_info.status = api_pb2.STATUS_SUCCESS
         data.session_end_info.end_time_secs = time.time()
 
     edit(exp, mark_swept)
@@ -358,7 +316,7 @@ class TensorBoardLogger:
         writer = self.writer.file_writer
         assert writer is not None
         step = int(summary.get("total_timesteps") or 0)
-        for proto in hparams_summaries(self.hparams, summary):
+        for proto in hparams_summaries(self.hparams):
             writer.add_summary(proto, step)
         self.writer.flush()
 

@@ -62,13 +62,10 @@ def read_record(run_dir: Path) -> dict[str, Any] | None:
     """The run's record of what produced it (``run.json``, :mod:`ppo_cli.provenance`): its
     status, error line, presets, overrides and one attempt per process; None where there is
     none or it is unreadable (torn, or not such a record)."""
-    try:
-        data = json.loads((Path(run_dir) / RECORD).read_text())
-    except (OSError, ValueError):
-        return None
-    if not isinstance(data, dict) or not isinstance(data.get("attempts"), list):
-        return None
-    return data
+    from ppo_cli.files import read_json
+
+    data = read_json(Path(run_dir) / RECORD)
+    return data if data is not None and isinstance(data.get("attempts"), list) else None
 
 
 def read_presets(run_dir: Path) -> dict[str, str | None]:

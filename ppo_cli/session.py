@@ -31,7 +31,8 @@ from ppo_cli.evaluate import EvalResult, Evaluator, Policy
 from ppo_cli.groups import make_groups
 from ppo_cli.interrupts import Interrupts
 from ppo_cli.learner import GroupLearner
-from ppo_cli.loggers import Logger, Loggers, SweepInfo, close_all, open_loggers
+from ppo_cli.logger_backends import open_loggers
+from ppo_cli.loggers import Logger, Loggers, SweepInfo, close_all
 from ppo_cli.normalization import RewardScaler
 from ppo_cli.policy import joint_policy
 
