@@ -76,6 +76,13 @@ def group_entries(run: Run, finals: Finals) -> dict[str, Any]:
     return out
 
 
+def what_ran(run: Run) -> dict[str, Any]:
+    """The keys every summary.json starts with: env, presets, algo, seed and agents."""
+    cfg = run.cfg
+    return {"env": cfg.env.id, "env_preset": cfg.env.name, "algo": cfg.algo.name,
+            "seed": cfg.seed, "agents": list(run.envs.agents)}
+
+
 def interrupted_summary(run: Run, signal: str, last: Any) -> dict[str, Any]:
     """summary.json of a run stopped on a signal: what it has (env steps done as its last.pt
     holds them, the evaluations and the best so far), without final evaluations."""
@@ -83,9 +90,7 @@ def interrupted_summary(run: Run, signal: str, last: Any) -> dict[str, Any]:
     iteration, data = run.boundary if run.boundary is not None else (run.start_iteration, None)
     progress = data["progress"] if data is not None else run.progress.__dict__
     return {
-        "status": "interrupted", "signal": signal,
-        "env": cfg.env.id, "env_preset": cfg.env.name, "algo": cfg.algo.name, "seed": cfg.seed,
-        "agents": list(run.envs.agents),
+        "status": "interrupted", "signal": signal, **what_ran(run),
         # env steps and iterations in last.pt (the end of the last whole iteration)
         "total_timesteps": data["global_step"] if data is not None else run.global_step,
         "iteration": iteration,
@@ -108,9 +113,7 @@ def summary(run: Run, finals: Finals, status: str = "completed") -> dict[str, An
     checkpoints are. ``status``: completed, or stopped (a callback asked)."""
     cfg, progress = run.cfg, run.progress
     return {
-        "status": status,
-        "env": cfg.env.id, "env_preset": cfg.env.name, "algo": cfg.algo.name, "seed": cfg.seed,
-        "agents": list(run.envs.agents),
+        "status": status, **what_ran(run),
         "parameter_sharing": cfg.algo.parameter_sharing,
         "groups": group_entries(run, finals),
         "total_timesteps": run.global_step,

@@ -75,14 +75,19 @@ def resume_as_unbroken(run: Path, cwd: Path, unbroken: dict) -> dict:
     return done
 
 
+def run_stopped(tmp_path: Path, signum: int, step: int) -> Path:
+    """The run, stopped by ``signum`` (sent as the test arranged) with last.pt at ``step``."""
+    run = tmp_path / "run"
+    out = run_cli([*RUN, f"hydra.run.dir={run}"], cwd=tmp_path)
+    assert_stopped(out, run, signum, step)
+    return run
+
+
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_mid_rollout_stops_saves_and_the_resume_ends_as_if_unbroken(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, unbroken: dict, signum: int) -> None:
-    run = tmp_path / "run"
     signal_at_step(monkeypatch, 852, signum)  # in iteration 4 (769 .. 1024)
-    out = run_cli([*RUN, f"hydra.run.dir={run}"], cwd=tmp_path)
-    # last.pt: the end of iteration 3, newer than the periodic iter_000002.pt
-    assert_stopped(out, run, signum, 768)
+    run = run_stopped(tmp_path, signum, 768)  # the end of iteration 3, newer than iter_000002
     assert sorted(p.name for p in (run / "checkpoints").glob("iter_*")) == ["iter_000002.pt"]
     monkeypatch.undo()
     resume_as_unbroken(run, tmp_path, unbroken)
@@ -100,9 +105,7 @@ def test_a_stop_in_the_update_keeps_the_iteration_before(
         return real(*args, **kwargs)
 
     monkeypatch.setattr(learner_module, "ppo_update", ppo_update)
-    run = tmp_path / "run"
-    out = run_cli([*RUN, f"hydra.run.dir={run}"], cwd=tmp_path)
-    assert_stopped(out, run, signal.SIGINT, 512)
+    run = run_stopped(tmp_path, signal.SIGINT, 512)
     monkeypatch.undo()
     resume_as_unbroken(run, tmp_path, unbroken)
 
@@ -118,9 +121,7 @@ def test_a_stop_in_the_final_evaluation_resumes_into_it(
         return real(run)
 
     monkeypatch.setattr(finals, "final_evaluations", final_evaluations)
-    run = tmp_path / "run"
-    out = run_cli([*RUN, f"hydra.run.dir={run}"], cwd=tmp_path)
-    assert_stopped(out, run, signal.SIGTERM, 1024)
+    run = run_stopped(tmp_path, signal.SIGTERM, 1024)
     monkeypatch.undo()
     resume_as_unbroken(run, tmp_path, unbroken)
     record = json.loads((run / "run.json").read_text())  # what produced it, per process
@@ -141,10 +142,16 @@ def test_a_second_signal_stops_at_once_without_a_traceback(
         "ppo-train: stopped at once (SIGINT again)")
 
 
+def two_seeds(tmp_path: Path, *extra: str) -> tuple[Path, list[str]]:
+    """A sweep of the run over seeds 1 and 2 (job dirs ``s1``, ``s2``): its dir and command."""
+    sweep = tmp_path / "sweep"
+    return sweep, ["-m", "seed=1,2", *RUN, *extra, f"hydra.sweep.dir={sweep}",
+                   "hydra.sweep.subdir=s${seed}"]
+
+
 def test_a_sweep_records_the_stop_and_running_it_again_resumes_it(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, unbroken: dict) -> None:
-    sweep = tmp_path / "sweep"
-    args = ["-m", "seed=1,2", *RUN, f"hydra.sweep.dir={sweep}", "hydra.sweep.subdir=s${seed}"]
+    sweep, args = two_seeds(tmp_path)
     signal_at_step(monkeypatch, 852, signal.SIGINT)
     out = run_cli(args, cwd=tmp_path)
     assert out.returncode == 130, out.stderr
@@ -380,9 +387,7 @@ def test_a_signal_after_a_jobs_last_safe_point_still_stops_the_sweep(
         return real(*args, **kwargs)
 
     monkeypatch.setattr(finals, "summary", summary)
-    sweep = tmp_path / "sweep"
-    args = ["-m", "seed=1,2", *RUN, "total_timesteps=256", f"hydra.sweep.dir={sweep}",
-            "hydra.sweep.subdir=s${seed}"]
+    sweep, args = two_seeds(tmp_path, "total_timesteps=256")
     out = run_cli(args, cwd=tmp_path)
     assert out.returncode == 143 and "Traceback" not in out.stderr
     assert "the same command goes on with the sweep" in out.stderr
@@ -438,9 +443,7 @@ def test_a_signal_between_two_jobs_stops_the_sweep_before_the_next(
             cli.SWEEP.request(signal.SIGTERM)  # as its handler does, once the job is over
 
     monkeypatch.setattr(sweeps, "write_status", write_status)
-    sweep = tmp_path / "sweep"
-    args = ["-m", "seed=1,2", *RUN, "total_timesteps=256", f"hydra.sweep.dir={sweep}",
-            "hydra.sweep.subdir=s${seed}"]
+    sweep, args = two_seeds(tmp_path, "total_timesteps=256")
     out = run_cli(args, cwd=tmp_path)
     assert out.returncode == 143 and "Traceback" not in out.stderr
     assert json.loads((sweep / "s2" / "status.json").read_text())["status"] == "interrupted"
