@@ -32,6 +32,7 @@ class Rollout:
         self.dones = torch.zeros((T, E), dtype=torch.bool, device=device)
         self.alive: Any = None
         self._snapshot: tuple[int, dict[str, Any] | None] | None = None  # (env step, snapshot)
+        self._envs_saved = run.cfg.checkpoint.envs  # off, or once the envs failed to pickle
         run.rollout = self
 
     @property
@@ -67,10 +68,11 @@ class Rollout:
         return self._snapshot[1]
 
     def _take_snapshot(self) -> dict[str, Any] | None:
-        if not self.run.cfg.checkpoint.envs:
+        if not self._envs_saved:
             return None
         envs = env_state(self.run.envs)
-        if envs is None:
+        if envs is None:  # they will not pickle at a later iteration either: not tried again
+            self._envs_saved = False
             return None
         return {"envs": envs, "alive": _copy(self.alive),
                 "learners": {g.group.name: g.carry() for g in self.run.learners}}

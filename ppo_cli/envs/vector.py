@@ -19,6 +19,7 @@ from multiprocessing.connection import Connection
 from typing import Any
 
 import numpy as np
+from gymnasium.utils import EzPickle
 
 from ppo_cli.envs.spaces import numpy_actions
 from ppo_cli.envs.types import ARRAYS, AgentEnv, Episode, VecStep
@@ -128,16 +129,10 @@ class _StatePickler(pickle.Pickler):
     surface it holds is left out: training does not render)."""
 
     def reducer_override(self, obj: Any) -> Any:
-        if _EzPickle is not None and isinstance(obj, _EzPickle) and hasattr(obj, "__dict__"):
+        if isinstance(obj, EzPickle) and hasattr(obj, "__dict__"):
             state = {k: None if _is_display(v) else v for k, v in vars(obj).items()}
             return _rebuild, (type(obj), state)
         return NotImplemented
-
-
-try:
-    from gymnasium.utils import EzPickle as _EzPickle
-except ImportError:  # pragma: no cover - gymnasium is a dependency
-    _EzPickle = None  # type: ignore[assignment,misc]
 
 
 def dumps_state(obj: Any) -> bytes:
