@@ -54,7 +54,11 @@ def describe(info: dict[str, Any]) -> str:
 
 
 class InUse(ConfigError):
-    """The run dir is held by another live process."""
+    """The run dir is held by another live process (``info``: :func:`holder`'s record)."""
+
+    def __init__(self, what: str, run_dir: Path, info: dict[str, Any]):
+        super().__init__(f"{what}: {run_dir} is in use by {describe(info)}; wait for it to end "
+                         "or stop it (Ctrl-C saves and stops it)")
 
 
 class RunLock:
@@ -77,9 +81,8 @@ class RunLock:
                     time.sleep(0.1)
                     continue
                 os.close(fd)
-                who = describe(holder(self.run_dir) or {})
-                raise InUse(f"{self.what or self.run_dir}: {self.run_dir} is in use by {who}; "
-                            "wait for it to end or stop it (Ctrl-C saves and stops it)") from None
+                raise InUse(self.what or str(self.run_dir), self.run_dir,
+                            holder(self.run_dir) or {}) from None
             except OSError as e:  # a file system without flock (some NFS mounts)
                 log.warning(f"ppo-train: cannot lock {self.run_dir} ({e.strerror}); going on "
                             "without the one-process-per-run-dir check")
@@ -104,5 +107,4 @@ def check_free(run_dir: Path, what: str) -> None:
     """ConfigError where a live process holds ``run_dir`` (before anything is written)."""
     info = holder(run_dir)
     if info is not None:
-        raise InUse(f"{what}: {run_dir} is in use by {describe(info)}; wait for it to "
-                          "end or stop it (Ctrl-C saves and stops it)")
+        raise InUse(what, run_dir, info)
