@@ -30,6 +30,14 @@ def pytest_configure(config: pytest.Config) -> None:
     torch.set_num_threads(1)
 
 
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """A test that runs a command as a process of its own is slow too: the dev loop
+    (``pytest -m "not slow"``) leaves out every process, training and learning bar."""
+    for item in items:
+        if item.get_closest_marker("e2e") and not item.get_closest_marker("slow"):
+            item.add_marker(pytest.mark.slow)
+
+
 def examples(n: int) -> int:
     """How many examples a property test that asks for ``n`` runs under this profile."""
     return n if PROFILE["name"] == "full" else max(10, n // 10)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
 import torch
 
 from ppo_cli.config import EnvConfig
@@ -29,6 +30,7 @@ def test_masked_head_never_samples_masked_actions() -> None:
     assert (head.mode(dist) != 0).all() and (head.mode(dist) != 3).all()
 
 
+@pytest.mark.slow
 def test_adapters_expose_masks() -> None:
     env = make_env(MASKED)
     assert env.has_action_mask and env.obs_dim == 4
@@ -48,6 +50,7 @@ def test_adapters_expose_masks() -> None:
         venv.close()
 
 
+@pytest.mark.slow
 def test_training_and_evaluation_only_take_legal_actions(tmp_path: Path, tiny) -> None:
     # the env raises on an illegal action, so finishing is the check
     summary = train(tiny(env=MASKED), tmp_path / "masked")
@@ -56,6 +59,7 @@ def test_training_and_evaluation_only_take_legal_actions(tmp_path: Path, tiny) -
     train(tiny(env=env), tmp_path / "info")
 
 
+@pytest.mark.slow
 def test_masked_and_unmasked_groups_with_different_action_counts(tmp_path: Path, tiny) -> None:
     """A masked Discrete(4) group beside an unmasked Discrete(6) agent: the mask array is as
     wide as the larger space, the unmasked agent's row is all legal."""

@@ -67,6 +67,7 @@ class Recorder(Callback):
         self.summary = summary
 
 
+@pytest.mark.slow
 def test_a_logger_and_a_callback_see_every_metric_and_event(tmp_path: Path) -> None:
     logger, rec = ListLogger(), Recorder()
     summary = ppo_cli.run(TINY, run_dir=tmp_path / "run", callbacks=[rec], loggers=[logger])
@@ -86,6 +87,7 @@ def test_a_logger_and_a_callback_see_every_metric_and_event(tmp_path: Path) -> N
     assert rec.summary == summary
 
 
+@pytest.mark.slow
 def test_a_callbacks_stop_request_ends_the_run_with_last_pt(tmp_path: Path) -> None:
     rec = Recorder(stop_at=3)
     summary = ppo_cli.run([*TINY, "checkpoint.every=0"], run_dir=tmp_path / "run",
@@ -101,6 +103,7 @@ def test_a_callbacks_stop_request_ends_the_run_with_last_pt(tmp_path: Path) -> N
     assert more["status"] == "completed" and more["total_timesteps"] == 1280
 
 
+@pytest.mark.slow
 def test_ctrl_c_in_the_api_stops_saves_and_raises_interrupted(tmp_path: Path) -> None:
     import os
     import signal
@@ -124,6 +127,7 @@ def test_ctrl_c_in_the_api_stops_saves_and_raises_interrupted(tmp_path: Path) ->
     assert done["status"] == "completed" and done["total_timesteps"] == 1024
 
 
+@pytest.mark.slow
 def test_a_stop_requested_from_outside_the_loop(tmp_path: Path) -> None:
     """A StopRequest asked while the first iteration runs (here from its update, as a signal
     handler would between two steps) stops the run at that iteration's end."""
@@ -138,6 +142,7 @@ def test_a_stop_requested_from_outside_the_loop(tmp_path: Path) -> None:
     assert checkpoint.load(tmp_path / "run" / "checkpoints" / "last.pt")["iteration"] == 1
 
 
+@pytest.mark.slow
 def test_a_callback_may_leave_events_out(tmp_path: Path) -> None:
     """A plain object with only the events it needs (no Callback subclass)."""
 
@@ -182,6 +187,7 @@ def tiny_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return run
 
 
+@pytest.mark.slow
 def test_ppo_eval_and_video_act_through_the_policy_object(tiny_run: Path, monkeypatch,
                                                           capsys) -> None:
     """No learner (storage, optimizer) is built to evaluate or record a trained run."""

@@ -213,6 +213,7 @@ def test_update_reads_the_masked_distribution() -> None:
 
 # --- resume -----------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_resumed_run_starts_its_update_where_the_unbroken_run_was(
         tmp_path: Path, tiny, monkeypatch: pytest.MonkeyPatch) -> None:
     """A run resumed from its iteration-3 checkpoint enters its first update with the same

@@ -192,6 +192,7 @@ def test_multirun_sweep_writes_a_run_dir_per_job(tmp_path: Path) -> None:
     assert not (tmp_path / "outputs").exists()  # the sweep dir, not the single-run default
 
 
+@pytest.mark.slow
 def test_runs_from_any_directory_with_default_output_dir(tmp_path: Path) -> None:
     out = run_cli([*TINY, "checkpoint.every=0"], cwd=tmp_path)
     assert out.returncode == 0, out.stderr
@@ -225,6 +226,7 @@ BAD = [
 
 
 @pytest.mark.parametrize("args,needle", BAD, ids=[" ".join(a) for a, _ in BAD])
+@pytest.mark.slow
 def test_bad_input_one_line_nonzero_exit_no_run_dir(tmp_path: Path, args, needle) -> None:
     out = run_cli([*args, "progress=false"], cwd=tmp_path, timeout=120)
     assert out.returncode == 2
@@ -288,6 +290,7 @@ def test_resume_after_kill_finishes_at_same_step_count(tmp_path: Path) -> None:
     assert len(steps) == total // 256
 
 
+@pytest.mark.slow
 def test_existing_run_dir_is_not_overwritten_and_finished_run_needs_more_steps(
         tmp_path: Path) -> None:
     run = tmp_path / "run"
@@ -368,6 +371,7 @@ def testbest_on_disk(tmp_path: Path) -> None:
     assert best_on_disk(best, mine) is mine
 
 
+@pytest.mark.slow
 def test_resume_removes_stale_temp_files_and_keeps_a_better_best(tmp_path: Path,
                                                                  tiny) -> None:
     """A killed run may leave a save's temp file, and a best.pt newer (and better) than its
@@ -423,6 +427,7 @@ def test_target_kl_stops_the_epochs_early() -> None:
     assert stopped["approx_kl"] == 0.0  # the means are over the steps taken
 
 
+@pytest.mark.slow
 def test_target_kl_in_training_logs_the_epochs_done(tmp_path: Path, tiny) -> None:
     train(tiny(**{"algo.target_kl": 1e-9, "eval.every": 0}), tmp_path / "kl")
     train(tiny(**{"eval.every": 0}), tmp_path / "full")
@@ -430,6 +435,7 @@ def test_target_kl_in_training_logs_the_epochs_done(tmp_path: Path, tiny) -> Non
     assert [v for _, v in read_scalars(tmp_path / "full")["losses/update_epochs"]] == [4.0] * 4
 
 
+@pytest.mark.slow
 def test_lr_and_clip_annealing(tmp_path: Path, tiny, monkeypatch) -> None:
     """anneal_lr / anneal_clip: iteration i of N uses lr * (1 - (i - 1) / N) (logged as
     charts/learning_rate, and what Adam uses) and clip_coef * (1 - (i - 1) / N); a resume
@@ -467,6 +473,7 @@ def test_lr_and_clip_annealing(tmp_path: Path, tiny, monkeypatch) -> None:
         pytest.approx([lr] * 4))
 
 
+@pytest.mark.slow
 def test_target_return_and_reached(tmp_path: Path, tiny) -> None:
     """summary.json's reached: the env step of the first periodic evaluation whose return
     met eval.target_return; null when none did, or with no target."""

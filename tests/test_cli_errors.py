@@ -108,6 +108,7 @@ def test_hydra_flags_and_their_values_are_not_overrides() -> None:
     ("gym", "give a Gymnasium id (env.id=Acrobot-v1)"),
     ("pettingzoo", "give a PettingZoo env module (env.id=mpe2.simple_reference_v3)"),
 ])
+@pytest.mark.slow
 def test_open_env_presets_require_env_id(env: str, form: str) -> None:
     line = error_line([f"env={env}"])
     assert line.startswith(f"env.id: required with env={env}; ") and form in line
@@ -118,6 +119,7 @@ def test_empty_resume_is_refused() -> None:
     assert error_line(["resume="]).startswith("resume='': give the run directory")
 
 
+@pytest.mark.slow
 def test_renamed_env_versions_name_what_is_installed() -> None:
     with pytest.raises(ConfigError) as e:
         make_env(EnvConfig(family="pettingzoo", id="mpe2.simple_spread_v3"))
@@ -142,6 +144,7 @@ TINY = ["env.num_envs=4", "algo.num_steps=64", "eval.every=2", "eval.episodes=2"
         "eval.final_episodes=3", "progress=false"]
 
 
+@pytest.mark.slow
 def test_first_line_says_the_steps_run_and_the_log_holds_the_messages(tmp_path: Path) -> None:
     run = tmp_path / "run"
     out = run_cli([*TINY, "total_timesteps=2000", f"hydra.run.dir={run}"], cwd=tmp_path)
@@ -157,6 +160,7 @@ def test_first_line_says_the_steps_run_and_the_log_holds_the_messages(tmp_path: 
 
 @pytest.mark.parametrize("vectorization", [
     "sync", pytest.param("subprocess", marks=pytest.mark.e2e)])
+@pytest.mark.slow
 def test_env_that_raises_in_training_gives_one_line_log_and_checkpoint(
         tmp_path: Path, vectorization: str) -> None:
     """In process for sync copies; as a process of its own where the env raises in a worker
@@ -243,6 +247,7 @@ def bad_override(draw: st.DrawFn) -> str:
 @settings(max_examples=examples(250), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(bad=bad_override(), good=st.lists(st.sampled_from(
     ["seed=3", "algo.lr=1e-3", "env.num_envs=2", "progress=false"]), max_size=2))
+@pytest.mark.slow
 def test_fuzz_bad_overrides_give_one_line_and_exit_2(bad: str, good: list[str]) -> None:
     error_line([*good, bad])
 
@@ -260,6 +265,7 @@ def _every_bad_value() -> list[str]:
 
 
 @pytest.mark.parametrize("bad", _every_bad_value())
+@pytest.mark.slow
 def test_every_key_refuses_a_bad_value_in_one_line(bad: str) -> None:
     key = bad.split("=", 1)[0]
     assert error_line([bad]).startswith(key)

@@ -25,6 +25,7 @@ REQUIRED = {"gym": ["env.id=Acrobot-v1"], "pettingzoo": ["env.id=mpe2.simple_v3"
 
 @pytest.mark.parametrize("algo", ALGOS)
 @pytest.mark.parametrize("env", ENVS)
+@pytest.mark.slow
 def test_preset_composes_and_validates(env: str, algo: str) -> None:
     cfg = compose_cfg([f"env={env}", f"algo={algo}", *REQUIRED.get(env, [])])
     assert cfg.env.name == env
@@ -45,6 +46,7 @@ def test_tuned_files_name_existing_presets() -> None:
         assert algo in ALGOS and env in ENVS, name
 
 
+@pytest.mark.slow
 def test_tuned_values_apply_to_their_pair_only() -> None:
     """configs/tuned/<algo>_<env>.yaml applies when that pair is chosen, and only then."""
     schema = TrainConfig()

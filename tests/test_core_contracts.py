@@ -38,6 +38,7 @@ def learner(**algo: Any) -> GroupLearner:
     return GroupLearner(group, D, A * D, spaces.Discrete(3), False, cfg, torch.device("cpu"))
 
 
+@pytest.mark.slow
 def test_observation_statistics_leave_out_absent_agents() -> None:
     g = learner(norm_obs=True)
     obs = np.ones((E, A, D), np.float32)
@@ -227,6 +228,7 @@ def test_final_state_of_an_agent_truncated_mid_episode() -> None:
     assert step.final_obs[0, 0, 0] == 0.5
 
 
+@pytest.mark.slow
 def test_subprocess_env_count_and_clean_shutdown() -> None:
     cfg = EnvConfig(id="CartPole-v1", num_envs=3, vectorization="subprocess", num_workers=2)
     envs = make_vector_env(cfg)
@@ -239,6 +241,7 @@ def test_subprocess_env_count_and_clean_shutdown() -> None:
     assert [p.exitcode for p in procs] == [0, 0]
 
 
+@pytest.mark.slow
 def test_subprocess_workers_default_to_one_per_core() -> None:
     import os
 

@@ -11,6 +11,7 @@ from ppo_cli.train import train
 
 
 @pytest.mark.parametrize("vectorization", ["sync", "native"])
+@pytest.mark.slow
 def test_same_seed_same_results(tmp_path: Path, tiny, vectorization: str) -> None:
     runs = []
     for name in ("a", "b"):
@@ -25,6 +26,7 @@ def test_same_seed_same_results(tmp_path: Path, tiny, vectorization: str) -> Non
         assert sc1[tag] == sc2[tag], tag
 
 
+@pytest.mark.slow
 def test_different_seed_differs(tmp_path: Path, tiny) -> None:
     train(tiny(seed=1), tmp_path / "a")
     train(tiny(seed=2), tmp_path / "b")

@@ -190,6 +190,7 @@ def schema() -> None:
 
 
 @pytest.mark.parametrize("command", COMMANDS, ids=[c.where for c in COMMANDS])
+@pytest.mark.slow
 def test_doc_command(command: Command, schema: None, monkeypatch: pytest.MonkeyPatch) -> None:
     argv = _argv(command)
     if argv is None:

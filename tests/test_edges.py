@@ -96,6 +96,7 @@ def test_multidiscrete_of_two_dims_has_no_head() -> None:
         make_head(spaces.MultiDiscrete([[2, 2], [2, 2]]), 8)
 
 
+@pytest.mark.slow
 def test_subprocess_worker_errors_are_raised_in_the_trainer() -> None:
     cfg = EnvConfig(id="tests.envs_for_tests:FailingChainEnv", kwargs={"fail_at": 2},
                     num_envs=2, vectorization="subprocess", num_workers=2,

@@ -39,6 +39,7 @@ def cartpole_run(tmp_path_factory) -> Path:
 
 
 @pytest.mark.e2e
+@pytest.mark.slow
 def test_eval_matches_the_runs_final_evaluation_and_writes_json_and_video(
         cartpole_run: Path) -> None:
     """The last checkpoint, greedy, on the run's own seeded episodes, gives exactly the run's
@@ -63,6 +64,7 @@ def test_eval_matches_the_runs_final_evaluation_and_writes_json_and_video(
     assert list((cartpole_run / "evals" / "tb").glob("events.out.tfevents.*"))
 
 
+@pytest.mark.slow
 def test_a_second_evaluation_never_overwrites_the_first(cartpole_run: Path) -> None:
     from ppo_cli.eval_cli import run
 
@@ -75,6 +77,7 @@ def test_a_second_evaluation_never_overwrites_the_first(cartpole_run: Path) -> N
     assert json.loads(Path(first["json"]).read_text())["checkpoint"].endswith("best.pt")
 
 
+@pytest.mark.slow
 def test_random_policy_on_a_runs_env(cartpole_run: Path) -> None:
     from ppo_cli.eval_cli import run
 
@@ -83,6 +86,7 @@ def test_random_policy_on_a_runs_env(cartpole_run: Path) -> None:
     assert report["result"] == report["random_policy"]
 
 
+@pytest.mark.slow
 def test_a_preset_replaces_the_runs_env(spread_run: Path) -> None:
     """env=simple on a Simple Spread run: the preset's env, not Simple Spread's kwargs merged
     into it (N=3 would not build simple); its spaces then differ from the trained ones."""
@@ -91,6 +95,7 @@ def test_a_preset_replaces_the_runs_env(spread_run: Path) -> None:
     assert "agents ['agent_0'] differ from the trained agents" in p.stderr
 
 
+@pytest.mark.slow
 def test_random_policy_on_an_mpe_preset_with_video(tmp_path: Path) -> None:
     p = run_tool("ppo-eval", ["policy=random", "env=simple_spread", "episodes=4", "video=true",
                               "video.episodes=1", f"out={tmp_path / 'r'}"], tmp_path)
@@ -123,6 +128,7 @@ def spread_run(tmp_path_factory) -> Path:
     return run_dir
 
 
+@pytest.mark.slow
 def test_env_override_that_fits_and_one_that_does_not(spread_run: Path) -> None:
     ok = run_tool("ppo-eval", [str(spread_run), "episodes=2", "env.kwargs.local_ratio=0.9"],
                   spread_run)
@@ -135,6 +141,7 @@ def test_env_override_that_fits_and_one_that_does_not(spread_run: Path) -> None:
         "'agent_2', 'agent_3'] differ from the trained agents ['agent_0', 'agent_1', 'agent_2']"]
 
 
+@pytest.mark.slow
 def test_space_mismatch_names_the_agent_and_space(spread_run: Path) -> None:
     bad = run_tool("ppo-eval", [str(spread_run), "env.kwargs.continuous_actions=true"],
                    spread_run)
@@ -145,6 +152,7 @@ def test_space_mismatch_names_the_agent_and_space(spread_run: Path) -> None:
     assert "the agents were trained on Discrete(5)" in line
 
 
+@pytest.mark.slow
 def test_a_checkpoint_from_another_env_is_refused(cartpole_run: Path,
                                                   spread_run: Path) -> None:
     other = spread_run / "checkpoints" / "last.pt"
@@ -155,6 +163,7 @@ def test_a_checkpoint_from_another_env_is_refused(cartpole_run: Path,
         "agents ['agent_0', 'agent_1', 'agent_2']"]
 
 
+@pytest.mark.slow
 def test_bad_input_one_line(tmp_path: Path, cartpole_run: Path) -> None:
     (tmp_path / "norun").mkdir()
     torn = tmp_path / "torn"

@@ -117,6 +117,7 @@ def test_unsupported_space_names_the_agent() -> None:
         make_env(EnvConfig(family="pettingzoo", id="tests.envs_for_tests:graph_scout"))
 
 
+@pytest.mark.slow
 def test_training_with_mixed_groups(tmp_path: Path, tiny) -> None:
     """Discrete and Box agents in one env, each group with its own networks and metrics."""
     cfg = tiny(**{"env": MIXED, "algo.critic": "global", "algo.value_norm": True,
@@ -189,6 +190,7 @@ def test_groups_learn_their_own_tasks(tmp_path: Path, tiny) -> None:
                                        carrier["random_return_sum"]) + 5.0
 
 
+@pytest.mark.slow
 def test_cli_rejects_bad_groups(tmp_path: Path) -> None:
     common = ["env=simple_speaker_listener", "algo=mappo", "total_timesteps=800",
               "env.num_envs=2", "algo.num_steps=50", "progress=false"]
@@ -211,6 +213,7 @@ def test_cli_rejects_bad_groups(tmp_path: Path) -> None:
     assert summary["groups"]["l"]["agents"] == ["listener_0"]
 
 
+@pytest.mark.slow
 def test_multiwalker_trains_a_few_steps(tmp_path: Path, tiny) -> None:
     """SISL multiwalker (continuous actions, state from the walkers' observations) runs."""
     pytest.importorskip("Box2D")
@@ -232,6 +235,7 @@ def test_multiwalker_trains_a_few_steps(tmp_path: Path, tiny) -> None:
     assert [s for s, _ in losses] == [80, 160] and all(np.isfinite(v) for _, v in losses)
 
 
+@pytest.mark.slow
 def test_resume_with_several_groups(tmp_path: Path, tiny, monkeypatch) -> None:
     """A resumed run starts from the checkpoint's weights, optimizer state and value
     normalization, per group, and continues the run's progress."""
@@ -293,6 +297,7 @@ def test_team_reward() -> None:
 
 
 @pytest.mark.parametrize("mode", ["individual", "sum", "mean"])
+@pytest.mark.slow
 def test_groups_train_on_their_team_reward(tmp_path: Path, tiny, monkeypatch, mode) -> None:
     """The rewards a group's GAE sees: with algo.reward=sum|mean, its own agents' rewards
     summed (averaged) over the group, the other groups' rewards left out."""
@@ -369,6 +374,7 @@ def test_agent_id_one_hot_on_the_inputs_of_each_group(tmp_path: Path, tiny,
     assert torch.equal(scout.critic_in[:, 7:], torch.ones(12 * 2, 1))
 
 
+@pytest.mark.slow
 def test_training_through_subprocess_vectorization_matches_sync(tmp_path: Path, tiny,
                                                                monkeypatch) -> None:
     """env.vectorization=subprocess trains end to end, and its env arrays are those of sync
@@ -398,6 +404,7 @@ def test_training_through_subprocess_vectorization_matches_sync(tmp_path: Path, 
     assert len(sub_tags["charts/episode_length"]) == 4  # episodes ended in every iteration
 
 
+@pytest.mark.slow
 def test_subprocess_matches_sync_with_per_agent_actions() -> None:
     cfg = EnvConfig(family="pettingzoo", id="tests.envs_for_tests:mixed_teams", num_envs=3)
     sync = make_vector_env(cfg)

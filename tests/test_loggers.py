@@ -92,6 +92,7 @@ def read_csv(path: Path) -> tuple[list[str], list[dict[str, str]]]:
         return list(reader.fieldnames or []), rows
 
 
+@pytest.mark.slow
 def test_csv_has_every_tensorboard_scalar_at_its_steps(resumed: Path, board: Any) -> None:
     header, rows = read_csv(resumed / "progress.csv")
     assert header[0] == "step"
@@ -140,6 +141,7 @@ def mlflow_client(resumed: Path) -> Any:
     return MlflowClient((resumed.parent / "mlruns").as_uri())  # the default: beside the run
 
 
+@pytest.mark.slow
 def test_mlflow_has_every_tensorboard_scalar_in_one_run(resumed: Path, board: Any,
                                                         mlflow_client: Any,
                                                         tmp_path: Path) -> None:
@@ -186,6 +188,7 @@ def _key(item: Any) -> str:
     return "/".join(item.nested_key) or item.key
 
 
+@pytest.mark.slow
 def test_wandb_offline_has_every_tensorboard_scalar_in_one_run(resumed: Path,
                                                                board: Any) -> None:
     run_id = json.loads((resumed / "wandb_run.json").read_text())["id"]
@@ -243,6 +246,7 @@ SWEEP = ["-m", "seed=0,1", "algo.lr=0.001,0.002", "total_timesteps=256", "env.nu
          "logger=[tensorboard,wandb,mlflow]"]
 
 
+@pytest.mark.slow
 def test_a_sweeps_runs_in_the_hparams_tab_swept_keys_first(tmp_path: Path) -> None:
     from omegaconf import OmegaConf
     from tensorboard.plugins.hparams import api_pb2, metadata
@@ -408,6 +412,7 @@ def no_credentials(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     monkeypatch.setenv("NETRC", str(tmp_path / "netrc"))
 
 
+@pytest.mark.slow
 def test_wandb_online_without_credentials_is_refused(tmp_path: Path,
                                                       monkeypatch: pytest.MonkeyPatch) -> None:
     no_credentials(monkeypatch, tmp_path)

@@ -94,6 +94,7 @@ def test_vector_episode_stats_with_leaving_agents() -> None:
         assert e.return_mean == pytest.approx(e.return_sum / 3)
 
 
+@pytest.mark.slow
 def test_training_with_leaving_agents_runs_and_masks(tmp_path: Path, tiny,
                                                     monkeypatch) -> None:
     """Death masking: the rows of agents that have left are zero observations and are masked
@@ -149,6 +150,7 @@ def test_training_with_leaving_agents_runs_and_masks(tmp_path: Path, tiny,
     assert summary["final_eval"]["return_mean"] == 11.0
 
 
+@pytest.mark.slow
 def test_subprocess_action_masks_match_sync() -> None:
     """The masks a subprocess vector env hands on are its copies' own: those of sync copies
     with the same seeds, also after an episode ends and the copy resets."""
@@ -194,6 +196,7 @@ def test_aec_env_goes_through_aec_to_parallel() -> None:
     assert a.done and a.truncated.all()
 
 
+@pytest.mark.slow
 def test_aec_env_that_is_not_parallelizable_is_refused(tmp_path: Path) -> None:
     env_id = "tests.envs_for_tests:aec_not_parallelizable"
     with pytest.raises(ConfigError, match="AEC env.*is_parallelizable"):
@@ -217,6 +220,7 @@ def test_bad_pettingzoo_envs(env_id: str, kwargs: dict, needle: str) -> None:
         make_env(EnvConfig(family="pettingzoo", id=env_id, kwargs=kwargs))
 
 
+@pytest.mark.slow
 def test_subprocess_vector_env_matches_sync() -> None:
     sub = EnvConfig(**{**SPREAD.__dict__, "vectorization": "subprocess", "num_workers": 2})
     a, b = make_vector_env(SPREAD, num_envs=3), make_vector_env(sub, num_envs=3)
@@ -247,6 +251,7 @@ MPE2_SCENARIOS = [
 
 
 @pytest.mark.parametrize("env_id,kwargs", MPE2_SCENARIOS)
+@pytest.mark.slow
 def test_the_mpe2_fast_path_equals_parallel_env_step_for_step(env_id: str, kwargs: dict) -> None:
     """mpe2 scenarios step through the raw env (FastMpe2Env); over seeded episodes of random
     actions it gives what ``parallel_env()`` gives: observations, rewards, flags, live agents

@@ -52,6 +52,7 @@ def finals(sweep: Path, lr: str) -> list[float]:
     return out
 
 
+@pytest.mark.slow
 def test_plot_and_table_over_seeds(sweep: Path, tmp_path: Path) -> None:
     out = tmp_path / "fig"
     p = run_tool("ppo-plot", [str(sweep), "--out", str(out), "--smooth", "0.5"], tmp_path)
@@ -74,6 +75,7 @@ def test_plot_and_table_over_seeds(sweep: Path, tmp_path: Path) -> None:
     assert "algo=ppo env=cartpole algo.lr=0.001 (2 seeds)" in out.with_suffix(".svg").read_text()
 
 
+@pytest.mark.slow
 def test_labels_name_the_presets_and_the_overrides_that_differ(sweep: Path, a2c_run: Path,
                                                                tmp_path: Path) -> None:
     out = tmp_path / "fig"
@@ -98,6 +100,7 @@ def test_labels_name_the_presets_and_the_overrides_that_differ(sweep: Path, a2c_
     assert sorted(table_rows(out.with_suffix(".md"))) == names[:2]
 
 
+@pytest.mark.slow
 def test_by_a_preset_group_names_the_preset(sweep: Path, a2c_run: Path, tmp_path: Path) -> None:
     out = tmp_path / "fig"
     p = run_tool("ppo-plot", [str(sweep), str(a2c_run), "--by", "algo,algo.groups", "--out",
@@ -108,6 +111,7 @@ def test_by_a_preset_group_names_the_preset(sweep: Path, a2c_run: Path, tmp_path
                                                   "algo=a2c algo.groups={}": "1"}
 
 
+@pytest.mark.slow
 def test_labels_come_from_the_runs_record(a2c_run: Path, tmp_path: Path) -> None:
     """run.json's presets and overrides win over Hydra's files (and name a run without them)."""
     import shutil
@@ -131,6 +135,7 @@ def test_labels_come_from_the_runs_record(a2c_run: Path, tmp_path: Path) -> None
         "algo=a2c env=cartpole algo.ent_coef=0.0", "algo=a2c env=cartpole algo.ent_coef=0.01"]
 
 
+@pytest.mark.slow
 def test_any_tag_against_wall_time_and_by_key(sweep: Path, tmp_path: Path) -> None:
     out = tmp_path / "ent"
     p = run_tool("ppo-plot", [str(sweep), "--tag", "losses/entropy", "--x", "time",
@@ -141,6 +146,7 @@ def test_any_tag_against_wall_time_and_by_key(sweep: Path, tmp_path: Path) -> No
     assert "wall time (s)" in out.with_suffix(".svg").read_text()
 
 
+@pytest.mark.slow
 def test_bad_input(sweep: Path, tmp_path: Path) -> None:
     (tmp_path / "empty").mkdir()
     cases = [

@@ -84,6 +84,7 @@ def run_stopped(tmp_path: Path, signum: int, step: int) -> Path:
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.slow
 def test_a_signal_mid_rollout_stops_saves_and_the_resume_ends_as_if_unbroken(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, unbroken: dict, signum: int) -> None:
     signal_at_step(monkeypatch, 852, signum)  # in iteration 4 (769 .. 1024)
@@ -93,6 +94,7 @@ def test_a_signal_mid_rollout_stops_saves_and_the_resume_ends_as_if_unbroken(
     resume_as_unbroken(run, tmp_path, unbroken)
 
 
+@pytest.mark.slow
 def test_a_stop_in_the_update_keeps_the_iteration_before(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, unbroken: dict) -> None:
     real = learner_module.ppo_update
@@ -110,6 +112,7 @@ def test_a_stop_in_the_update_keeps_the_iteration_before(
     resume_as_unbroken(run, tmp_path, unbroken)
 
 
+@pytest.mark.slow
 def test_a_stop_in_the_final_evaluation_resumes_into_it(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, unbroken: dict) -> None:
     import ppo_cli.finals as finals
@@ -132,6 +135,7 @@ def test_a_stop_in_the_final_evaluation_resumes_into_it(
     assert again.returncode == 2 and "total_timesteps=1024" in again.stderr
 
 
+@pytest.mark.slow
 def test_a_second_signal_stops_at_once_without_a_traceback(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     signal_at_step(monkeypatch, 600, signal.SIGINT, times=2)
@@ -149,6 +153,7 @@ def two_seeds(tmp_path: Path, *extra: str) -> tuple[Path, list[str]]:
                    "hydra.sweep.subdir=s${seed}"]
 
 
+@pytest.mark.slow
 def test_a_sweep_records_the_stop_and_running_it_again_resumes_it(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, unbroken: dict) -> None:
     sweep, args = two_seeds(tmp_path)
@@ -166,6 +171,7 @@ def test_a_sweep_records_the_stop_and_running_it_again_resumes_it(
     assert done["status"] == "completed" and done["final_eval"] == unbroken["final_eval"]
 
 
+@pytest.mark.slow
 def test_ppo_eval_stopped_leaves_no_report(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
                                            ) -> None:
     import ppo_cli.evaluate as evaluate
@@ -199,6 +205,7 @@ def hold_lock(run: Path) -> subprocess.Popen:
     return proc
 
 
+@pytest.mark.slow
 def test_a_run_in_use_is_refused_and_a_killed_holder_does_not_block(tmp_path: Path) -> None:
     run = tmp_path / "run"
     assert run_cli([*RUN, "total_timesteps=256", "checkpoint.every=0",
@@ -226,6 +233,7 @@ def test_a_run_in_use_is_refused_and_a_killed_holder_does_not_block(tmp_path: Pa
     assert resume.returncode == 0, resume.stderr
 
 
+@pytest.mark.slow
 def test_checkpoint_every_minutes_writes_last_pt_on_time(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import ppo_cli.callbacks as callbacks
@@ -333,6 +341,7 @@ def test_the_stop_exceptions_cross_a_launchers_process_boundary() -> None:
     assert pickle.loads(pickle.dumps(Abort(signal.SIGINT))).exit_code == 130
 
 
+@pytest.mark.slow
 def test_a_signal_to_the_process_group_stops_a_run_with_env_workers(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """Ctrl-C in a terminal reaches the env worker processes too: they leave it to the run."""
@@ -355,6 +364,7 @@ def test_a_signal_to_the_process_group_stops_a_run_with_env_workers(
     assert json.loads((run / "summary.json").read_text())["total_timesteps"] == 1024
 
 
+@pytest.mark.slow
 def test_a_stop_before_the_first_env_step_leaves_a_run_dir_to_start_again(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import ppo_cli.train as train_module
@@ -376,6 +386,7 @@ def test_a_stop_before_the_first_env_step_leaves_a_run_dir_to_start_again(
                    cwd=tmp_path).returncode == 0
 
 
+@pytest.mark.slow
 def test_a_signal_after_a_jobs_last_safe_point_still_stops_the_sweep(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import ppo_cli.finals as finals
@@ -428,6 +439,7 @@ def test_metrics_go_out_at_iteration_ends_only() -> None:
     assert seen[-1] == ({"b": 3.0}, 512)
 
 
+@pytest.mark.slow
 def test_a_signal_between_two_jobs_stops_the_sweep_before_the_next(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """Between jobs the sweep's own process holds the mark (cli.SWEEP); the next job takes it
@@ -469,6 +481,7 @@ def test_chain_calls_the_handler_before_ours_but_not_a_sweeps_own() -> None:
     assert called == [signal.SIGUSR2] and outer.signum is None
 
 
+@pytest.mark.slow
 def test_checkpoint_envs_off_keeps_no_envs_and_resumes_into_new_episodes(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     signal_at_step(monkeypatch, 600, signal.SIGINT)

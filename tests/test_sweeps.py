@@ -27,6 +27,7 @@ def jobs(sweep: Path) -> dict[str, dict]:
             for d in sorted(sweep.iterdir()) if (d / "status.json").is_file()}
 
 
+@pytest.mark.slow
 def test_a_failed_job_is_recorded_and_the_others_finish(tmp_path: Path) -> None:
     sweep = tmp_path / "sw"
     p = run_cli(["-m", "algo.lr=1e-3,-1,2e-3", *TINY, f"hydra.sweep.dir={sweep}"], tmp_path)
@@ -56,6 +57,7 @@ def test_a_failed_job_is_recorded_and_the_others_finish(tmp_path: Path) -> None:
     assert float(table[0]["env_steps"]) == 512
 
 
+@pytest.mark.slow
 def test_an_env_that_raises_fails_its_job_only(tmp_path: Path) -> None:
     sweep = tmp_path / "sw"
     p = run_cli(["-m", "env=gym", "env.id=tests.envs_for_tests:FailingChainEnv",
@@ -67,6 +69,7 @@ def test_an_env_that_raises_fails_its_job_only(tmp_path: Path) -> None:
     assert "ValueError: chain broke at its step 30" in status[0]["error"]
 
 
+@pytest.mark.slow
 def test_an_interrupted_sweep_run_again_skips_finished_jobs_and_resumes_killed_ones(
         tmp_path: Path) -> None:
     sweep = tmp_path / "sw"
@@ -123,6 +126,7 @@ def test_nan_loss_stops_the_run_naming_the_loss_and_keeps_the_last_checkpoint(
     assert all(torch.isfinite(p).all() for p in kept["groups"]["agent"]["model"].values())
 
 
+@pytest.mark.slow
 def test_nan_loss_in_the_cli_is_one_line(tmp_path: Path) -> None:
     run_dir = tmp_path / "run"
     p = run_cli(["env=gym", "env.id=tests.envs_for_tests:NaNRewardChainEnv",
@@ -220,6 +224,7 @@ def test_sweep_presets_compose(tmp_path: Path) -> None:
             "array_parallelism"} <= set(slurm)
 
 
+@pytest.mark.slow
 def test_a_rerun_with_another_config_is_refused_and_touches_nothing(tmp_path: Path) -> None:
     """The same job dir for another config (as an experiment's fixed s<seed> dirs give)."""
     sweep = tmp_path / "sw"
@@ -243,6 +248,7 @@ def test_a_rerun_with_another_config_is_refused_and_touches_nothing(tmp_path: Pa
     assert json.loads((job / "status.json").read_text())["status"] == "finished"
 
 
+@pytest.mark.slow
 def test_a_job_dir_in_use_is_refused_and_a_released_lock_taken_again(tmp_path: Path) -> None:
     from ppo_cli.locks import RunLock
 

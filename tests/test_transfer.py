@@ -49,6 +49,7 @@ def spread_cfg(simple_run: Path, *extra: str):
                         f"init_from={simple_run}", "transfer.checkpoint=last", *TINY, *extra])
 
 
+@pytest.mark.slow
 def test_copies_exactly_the_mapped_weights_and_leaves_the_rest_fresh(simple_run: Path) -> None:
     cfg = spread_cfg(simple_run, *MAPS)
     fresh = learners_for(cfg)[0].agent.state_dict()
@@ -80,6 +81,7 @@ def test_copies_exactly_the_mapped_weights_and_leaves_the_rest_fresh(simple_run:
     assert learners[0].optimizer.state_dict()["state"] == {}
 
 
+@pytest.mark.slow
 def test_critic_fresh_and_heads_that_differ_stay_fresh(simple_run: Path) -> None:
     cfg = spread_cfg(simple_run, *MAPS[:2], "transfer.critic=fresh",
                      "env.kwargs.continuous_actions=true")  # a Gaussian head: other keys
@@ -94,6 +96,7 @@ def test_critic_fresh_and_heads_that_differ_stay_fresh(simple_run: Path) -> None
     assert not torch.equal(got["actor_body.2.weight"], fresh["actor_body.2.weight"])
 
 
+@pytest.mark.slow
 def test_summary_records_the_transfer(simple_run: Path, tmp_path: Path) -> None:
     summary = train(spread_cfg(simple_run, *MAPS), tmp_path, init=initializer(
         spread_cfg(simple_run, *MAPS)))
@@ -117,6 +120,7 @@ def test_summary_records_the_transfer(simple_run: Path, tmp_path: Path) -> None:
     ([*MAPS, "transfer.groups.agent=adversary"], "the source has no group 'adversary'"),
     ([*MAPS, "transfer.groups.blue=agent"], "transfer.groups.blue: no group 'blue'"),
 ])
+@pytest.mark.slow
 def test_transfers_that_cannot_be_done_name_the_layer_or_feature(simple_run: Path, extra,
                                                                  needle) -> None:
     if isinstance(extra, dict):  # slices as keys: YAML only (Hydra's override keys are names)
@@ -129,6 +133,7 @@ def test_transfers_that_cannot_be_done_name_the_layer_or_feature(simple_run: Pat
     assert needle in str(e.value)
 
 
+@pytest.mark.slow
 def test_a_group_without_counterpart(simple_run: Path, tmp_path: Path) -> None:
     """A source with two groups: a target group of another name has no counterpart."""
     src = tmp_path / "sl"
@@ -149,6 +154,7 @@ def test_parse_slice() -> None:
             parse_slice(bad, {}, 4, "w")
 
 
+@pytest.mark.slow
 def test_cli_refuses_a_source_that_is_not_a_run(tmp_path: Path) -> None:
     (tmp_path / "empty").mkdir()
     for source, needle in ((tmp_path / "missing", "no such run dir or checkpoint file"),
@@ -162,6 +168,7 @@ def test_cli_refuses_a_source_that_is_not_a_run(tmp_path: Path) -> None:
         assert not out.exists()
 
 
+@pytest.mark.slow
 def test_cli_refuses_a_map_before_training(simple_run: Path, tmp_path: Path) -> None:
     out = tmp_path / "out"
     p = run_cli(["env=simple_spread", "algo=mappo", f"init_from={simple_run}",
@@ -171,6 +178,7 @@ def test_cli_refuses_a_map_before_training(simple_run: Path, tmp_path: Path) -> 
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_transfer_keeps_source_untouched(simple_run: Path) -> None:
     before = copy.deepcopy(torch.load(simple_run / "checkpoints" / "last.pt",
                                       weights_only=False)["groups"]["agent"]["model"])

@@ -37,6 +37,7 @@ def random_actions(steps: int, agents: int, seed: int = 0, lean: bool = False
 
 
 @pytest.mark.parametrize("lean", [False, True])
+@pytest.mark.slow
 def test_adapter_equals_a_direct_vmas_rollout(lean: bool) -> None:
     """Same seed, same actions: the adapter's observations, rewards and flags are VMAS's, and
     after an episode ends the next observation is that of the copy VMAS reset (one batched
@@ -80,6 +81,7 @@ def test_adapter_equals_a_direct_vmas_rollout(lean: bool) -> None:
         assert torch.equal(next_obs, torch.stack(ref_obs, dim=1)), t
 
 
+@pytest.mark.slow
 def test_episode_statistics_come_from_the_copies_that_ended() -> None:
     env = balance()
     env.reset([3])
@@ -109,6 +111,7 @@ def cfg_for(**algo: object) -> TrainConfig:
 
 
 @pytest.mark.parametrize("norm_obs", [False, True])
+@pytest.mark.slow
 def test_batched_values_give_the_step_by_step_advantages(monkeypatch, norm_obs: bool) -> None:
     """Values computed for the whole rollout after it (and bootstrap values of the truncated
     copies from their final observations) give the advantages of values computed at every
@@ -159,6 +162,7 @@ def test_batched_values_give_the_step_by_step_advantages(monkeypatch, norm_obs: 
     torch.testing.assert_close(seen["b"].advantages, want.reshape(-1), rtol=1e-5, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_bad_vmas_input_is_one_line_before_training(tmp_path) -> None:
     for args, needle in [
         (["env.id=navigatoin"], "env.id='navigatoin': not a VMAS scenario (did you mean "
@@ -199,6 +203,7 @@ def test_a_short_mappo_run_on_vmas_beats_random(tmp_path) -> None:
     assert s["final_eval_greedy"]["terminated_rate"] > 0.0
 
 
+@pytest.mark.slow
 def test_a_vmas_run_from_the_command_line_then_ppo_eval_with_video(tmp_path) -> None:
     """ppo-train on a VMAS preset writes a run like any other; ppo-eval reproduces its final
     evaluation (the same batched episodes) and records a video of a VMAS episode."""
@@ -227,6 +232,7 @@ def test_a_vmas_run_from_the_command_line_then_ppo_eval_with_video(tmp_path) -> 
     assert_real_video(Path(report["video"]))
 
 
+@pytest.mark.slow
 def test_batched_evaluation_episodes_are_the_same_whichever_call_plays_them() -> None:
     """Episode j is copy j % 100 of the batch reset with seed + j // 100: a later slice, or a
     slice across two blocks, gives the same episodes as one long evaluation."""
@@ -250,6 +256,7 @@ def test_batched_evaluation_episodes_are_the_same_whichever_call_plays_them() ->
     ev.close()
 
 
+@pytest.mark.slow
 def test_the_vmas_rollout_makes_no_host_copies_per_step(tmp_path, monkeypatch) -> None:
     """With VMAS the rollout stays in tensors on the run's device: two more iterations of 25
     steps add no per-step ``.cpu()`` / ``.numpy()`` calls (on a GPU each would copy an array to
