@@ -46,6 +46,10 @@ class EnvConfig:
     # global state for a centralised critic: "auto" (env.state() where the env has one, else
     # the concatenation of all agents' observations), "env" (env.state(), required) or "concat"
     state: str = "auto"
+    # Gymnasium wrappers around each env copy, applied in order: a class path
+    # ("gymnasium.wrappers.TimeAwareObservation", "pkg.module:Class") or {_target_: <class path>,
+    # <kwarg>: <value>, ...}; env.family=gymnasium, not with env.vectorization=native
+    wrappers: list[Any] = field(default_factory=list)
     # named slices of an agent's observation, {name: "start:stop"}, for transfer maps
     # (transfer.obs_map); the MPE presets name their features
     obs_features: dict[str, str] = field(default_factory=dict)
@@ -76,6 +80,12 @@ class AlgoConfig:
     # the critic runs once per step instead of once per agent (a full batch,
     # num_minibatches=1, does so either way); no effect otherwise. The VMAS presets set it
     minibatch_by_step: bool = False
+    # recurrent policies (model.recurrent) train on sequences of this many steps, each started
+    # from the hidden state stored at its first step, as the official MAPPO code's
+    # data_chunk_length; minibatches draw whole sequences. null = the whole rollout
+    # (algo.num_steps) is one sequence per env copy and agent, as CleanRL's ppo_atari_lstm.
+    # Ignored by the MLP
+    chunk_length: int | None = None
     # passes over each rollout
     update_epochs: int = 4
     # normalize advantages per minibatch
@@ -136,6 +146,12 @@ class ModelConfig:
     critic_hidden: list[int] = field(default_factory=lambda: [64, 64])
     # "tanh" or "relu"
     activation: str = "tanh"
+    # a recurrent layer after the MLP of the actor and of the critic (each its own, the critic's
+    # on the global state under MAPPO): "gru" or "lstm"; null = the MLP alone. Its state is
+    # carried per agent through a rollout and reset where that agent's episode ends
+    recurrent: str | None = None
+    # the recurrent layer's hidden size (the official MAPPO code: 64)
+    recurrent_hidden: int = 64
 
 
 @dataclass
@@ -273,7 +289,7 @@ class TrainConfig:
         return asdict(self)
 
 
-CHOICES: dict[str, tuple[str, ...]] = {
+CHOICES: dict[str, tuple[str | None, ...]] = {
     "env.family": ("gymnasium", "pettingzoo", "vmas"),
     "env.vectorization": ("sync", "subprocess", "native"),
     "env.state": ("auto", "env", "concat"),
@@ -282,10 +298,16 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "algo.parameter_sharing": ("all", "group", "none"),
     "algo.value_loss": ("mse", "huber"),
     "model.activation": ("tanh", "relu"),
+    "model.recurrent": (None, "gru", "lstm"),
     "device": ("auto", "cpu", "cuda"),
     "transfer.critic": ("copy", "fresh"),
     "wandb.mode": ("offline", "online"),
 }
+
+def choices(allowed: tuple[str | None, ...]) -> str:
+    """``a, b, null``: a key's allowed values as the command line writes them."""
+    return ", ".join("null" if x is None else x for x in allowed)
+
 
 # the metric backends that ``logger`` may name (ppo_cli.loggers opens them)
 LOGGERS = ("tensorboard", "csv", "wandb", "mlflow")
@@ -301,6 +323,7 @@ POSITIVE: tuple[str, ...] = (
     "algo.huber_delta",
     "algo.clip_obs",
     "algo.clip_reward",
+    "model.recurrent_hidden",
     "eval.episodes",
     "eval.final_episodes",
     "eval.best_episodes",
@@ -345,6 +368,37 @@ def _floats(obj: Any, prefix: str = "") -> list[tuple[str, float]]:
     return out
 
 
+def _check_wrappers(env: EnvConfig) -> None:
+    from ppo_cli.envs.wrappers import wrapper_specs
+
+    if env.family != "gymnasium":
+        raise ConfigError(f"env.wrappers: Gymnasium wrappers wrap env.family=gymnasium envs, "
+                          f"not {env.family}")
+    if env.vectorization == "native":
+        raise ConfigError("env.wrappers: not with env.vectorization=native (the env's own "
+                          "vector implementation); use sync or subprocess")
+    wrapper_specs(env.wrappers)
+
+
+def _check_recurrent(cfg: TrainConfig) -> None:
+    """What a recurrent policy needs of the update: whole sequences per minibatch."""
+    a = cfg.algo
+    length = a.num_steps if a.chunk_length is None else a.chunk_length
+    if not 0 < length <= a.num_steps or a.num_steps % length:
+        raise ConfigError(f"algo.chunk_length={a.chunk_length!r}: must divide the rollout "
+                          f"(algo.num_steps={a.num_steps})")
+    sequences = cfg.env.num_envs * (a.num_steps // length)
+    if sequences % a.num_minibatches:
+        raise ConfigError(
+            f"algo.num_minibatches={a.num_minibatches}: a recurrent policy's minibatches hold "
+            f"whole sequences; it must divide env.num_envs * algo.num_steps / chunk length "
+            f"= {sequences}")
+    if a.minibatch_by_step:
+        raise ConfigError(f"algo.minibatch_by_step=true: a recurrent policy "
+                          f"(model.recurrent={cfg.model.recurrent}) draws whole sequences, not "
+                          f"env steps; set it false")
+
+
 def validate(cfg: TrainConfig) -> TrainConfig:
     """Raise :class:`ConfigError` naming the first bad key and value."""
     for key, value in _floats(cfg):
@@ -353,7 +407,7 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     for key, allowed in CHOICES.items():
         value = _get(cfg, key)
         if value not in allowed:
-            raise ConfigError(f"{key}={value!r}: must be one of {', '.join(allowed)}")
+            raise ConfigError(f"{key}={value!r}: must be one of {choices(allowed)}")
     for key in POSITIVE:
         value = _get(cfg, key)
         if not value > 0:
@@ -381,6 +435,10 @@ def validate(cfg: TrainConfig) -> TrainConfig:
             f"total_timesteps={cfg.total_timesteps}: smaller than one batch "
             f"(env.num_envs * algo.num_steps = {cfg.batch_size})"
         )
+    if cfg.model.recurrent is not None:
+        _check_recurrent(cfg)
+    if cfg.env.wrappers:
+        _check_wrappers(cfg.env)
     if a.clip_vloss and a.clip_coef is None:
         raise ConfigError("algo.clip_vloss=true: needs algo.clip_coef to be set")
     for key in ("eval.every", "checkpoint.every", "checkpoint.every_minutes"):

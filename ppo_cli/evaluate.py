@@ -5,7 +5,7 @@ from __future__ import annotations
 import copy
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import gymnasium as gym
 import numpy as np
@@ -16,6 +16,23 @@ from ppo_cli.groups import Group
 
 # (obs [P, A, D], legal-action mask [P, A, n] or None) -> one array [P, ...] per agent
 Policy = Callable[[np.ndarray, np.ndarray | None], Sequence[np.ndarray]]
+
+
+class Memory(Protocol):
+    """What a policy with memory (a recurrent one) is told by whoever plays its episodes: how
+    many copies play side by side, where a copy's episode starts anew, and which copies the
+    next call acts for (its rows, in that order)."""
+
+    def begin(self, copies: int) -> None: ...
+
+    def restart(self, copies: Sequence[int]) -> None: ...
+
+    def acting(self, copies: Sequence[int]) -> None: ...
+
+
+def memory_of(policy: Policy) -> Memory | None:
+    """The policy's memory, where it has one (:class:`Memory`)."""
+    return policy if hasattr(policy, "restart") else None  # type: ignore[return-value]
 
 
 def group_returns(agent_returns: np.ndarray, group: Group) -> dict[str, float]:
@@ -103,6 +120,9 @@ def evaluate(policy: Policy, envs: Sequence[AgentEnv], episodes: int, seed: int,
     terminated = np.zeros(episodes, dtype=bool)
     current: dict[int, int] = {}
     obs = np.zeros((P, len(envs[0].agents), envs[0].obs_dim), dtype=np.float32)
+    memory = memory_of(policy)
+    if memory is not None:
+        memory.begin(P)
     for k in range(P):
         j = queues[k].pop(0)
         current[k] = j
@@ -113,6 +133,8 @@ def evaluate(policy: Policy, envs: Sequence[AgentEnv], episodes: int, seed: int,
         active = sorted(current)
         masks = (np.stack([envs[k].action_mask for k in active])  # type: ignore[misc]
                  if envs[0].has_action_mask else None)
+        if memory is not None:
+            memory.acting(active)
         actions = policy(obs[active], masks)
         for row, k in enumerate(active):
             s = envs[k].step([x[row] for x in actions])
@@ -124,6 +146,8 @@ def evaluate(policy: Policy, envs: Sequence[AgentEnv], episodes: int, seed: int,
                 if queues[k]:
                     current[k] = queues[k].pop(0)
                     obs[k] = envs[k].reset(seed=seed + current[k])[0]
+                    if memory is not None:
+                        memory.restart([k])
                 else:
                     del current[k]
             else:
@@ -138,6 +162,7 @@ def evaluate_batch(policy: Policy, venv: Any, episodes: int, seed: int, first: i
     ``seed + j // B``, so that it is the same episode whichever call plays it. The copies of
     a block step as one batch; a copy's later episodes are not counted."""
     B, A = venv.num_envs, venv.num_agents
+    memory = memory_of(policy)
     returns = np.zeros((episodes, A))
     lengths = np.zeros(episodes, dtype=np.int64)
     terminated = np.zeros(episodes, dtype=bool)
@@ -146,10 +171,15 @@ def evaluate_batch(policy: Policy, venv: Any, episodes: int, seed: int, first: i
         pending = {j - block * B for j in range(max(first, block * B),
                                                 min(first + episodes, (block + 1) * B))}
         obs = venv.reset([seed + block])[0]
+        if memory is not None:
+            memory.begin(B)
+            memory.acting(range(B))
         while pending:
             if check is not None:
                 check()
             step = venv.step(policy(obs, None))
+            if memory is not None:  # the copies that ended began their next episode
+                memory.restart([e.index for e in step.episodes])
             for e in step.episodes:
                 if e.index in pending:
                     pending.discard(e.index)

@@ -19,7 +19,7 @@ from ppo_cli.envs.spaces import action_shape
 from ppo_cli.groups import Group
 from ppo_cli.normalization import RunningMeanStd
 from ppo_cli.policy import Array, GroupPolicy, as_tensor
-from ppo_cli.update import Batch, explained_variance, ppo_update
+from ppo_cli.update import Batch, Sequences, explained_variance, ppo_update
 
 
 def team_reward(reward: torch.Tensor, alive: torch.Tensor, mode: str) -> torch.Tensor:
@@ -31,6 +31,14 @@ def team_reward(reward: torch.Tensor, alive: torch.Tensor, mode: str) -> torch.T
     if mode == "mean":
         team = team / alive.sum(-1, keepdim=True).clamp(min=1)
     return team.expand_as(reward)
+
+
+def to_sequences(x: torch.Tensor, length: int) -> torch.Tensor:
+    """Rollout storage ``[T, E, A, ...]`` -> rows ``[C * length, ...]`` ordered sequence by
+    sequence: each run of ``length`` rows is one agent's consecutive steps in one env copy
+    (``C = T / length * E * A``)."""
+    T, E, A, *rest = x.shape
+    return x.reshape(T // length, length, E, A, *rest).movedim(1, 3).reshape(-1, *rest)
 
 
 class GroupLearner:
@@ -69,13 +77,28 @@ class GroupLearner:
         # batched pass after it (rollout_values), not at every step
         self.values = zeros(T, E, A)
         self.final_values = zeros(T, E, A)  # bootstrap values of truncated agents
-        # (step, critic inputs of the observation that ended it) for steps that truncated
+        # (step, critic inputs of the observation that ended it) for steps that truncated; a
+        # recurrent critic's (step, value) of it, taken at once from its state after the step
         self._finals: list[tuple[int, torch.Tensor, torch.Tensor]] = []
+        self._final_values: list[tuple[int, torch.Tensor]] = []
         self.masks = (zeros(T, E, A, self.n_actions, dtype=torch.bool)
                       if has_action_mask and discrete else None)
         self.next_obs, self.next_state = self.obs[0], self.state[0]
         self.next_alive = self.alive[0]
         self.next_mask: torch.Tensor | None = None
+        # a recurrent policy's states: the actor's and critic's at each step ([T, E, A, k, H],
+        # before that step's reset) and the steps where an agent's episode starts anew; the
+        # states carried from step to step, and where the next step starts an episode
+        self.recurrent = self.agent.recurrent
+        if self.recurrent:
+            memory = self.agent.actor_memory
+            assert memory is not None
+            self.actor_states = memory.initial(T, E, A, device=device)
+            self.critic_states = memory.initial(T, E, A, device=device)
+            self.starts = zeros(T, E, A, dtype=torch.bool)
+            self.actor_state = memory.initial(E, A, device=device)
+            self.critic_state = memory.initial(E, A, device=device)
+            self.next_start = torch.ones((E, A), dtype=torch.bool, device=device)
 
     # -- env arrays -> this group's network inputs -------------------------------------------
 
@@ -100,17 +123,29 @@ class GroupLearner:
         """This group's columns of the env's ``[..., A_all, n]`` action mask."""
         return self.policy.legal(mask)
 
-    def receive(self, obs: Array, state: Array, alive: Array, mask: Array | None) -> None:
-        """The env's next observation (training data: normalizer statistics are updated)."""
+    def receive(self, obs: Array, state: Array, alive: Array, mask: Array | None,
+                ended: torch.Tensor | None = None) -> None:
+        """The env's next observation (training data: normalizer statistics are updated).
+        ``ended [E, A_all]``: the agents whose episode ended at the step before (None: every
+        episode starts here, after a reset); a recurrent policy starts their state anew, and
+        that of agents not present."""
         self.next_obs, self.next_state = self.inputs(obs, state, alive)
         self.next_alive = as_tensor(alive, self.device)[:, self.sel].float()
         self.next_mask = self.legal(mask)
+        if self.recurrent:
+            absent = self.next_alive == 0
+            self.next_start = (absent | ended[:, self.sel]) if ended is not None else (
+                torch.ones_like(absent))
 
     def carry(self) -> dict[str, Any]:
-        """The last observation as received (normalized), which the next rollout starts from."""
-        return {k: None if v is None else v.clone() for k, v in (
-            ("obs", self.next_obs), ("state", self.next_state), ("alive", self.next_alive),
-            ("mask", self.next_mask))}
+        """The last observation as received (normalized), which the next rollout starts from,
+        and a recurrent policy's states."""
+        held = [("obs", self.next_obs), ("state", self.next_state), ("alive", self.next_alive),
+                ("mask", self.next_mask)]
+        if self.recurrent:
+            held += [("actor_state", self.actor_state), ("critic_state", self.critic_state),
+                     ("start", self.next_start)]
+        return {k: None if v is None else v.clone() for k, v in held}
 
     def set_carry(self, carry: dict[str, Any]) -> None:
         """Put back what :meth:`carry` returned."""
@@ -118,6 +153,21 @@ class GroupLearner:
         self.next_obs, self.next_state = carry["obs"].to(dev), carry["state"].to(dev)
         self.next_alive = carry["alive"].to(dev)
         self.next_mask = None if carry["mask"] is None else carry["mask"].to(dev)
+        if self.recurrent:
+            self.actor_state = carry["actor_state"].to(dev)
+            self.critic_state = carry["critic_state"].to(dev)
+            self.next_start = carry["start"].to(dev)
+
+    def _denormalized(self, v: torch.Tensor) -> torch.Tensor:
+        return self.value_norm.denormalize(v) if self.value_norm is not None else v
+
+    def _recurrent_value(self, obs: torch.Tensor, state: torch.Tensor, start: torch.Tensor
+                         ) -> tuple[torch.Tensor, torch.Tensor]:
+        """A recurrent critic's values (return units) of one step from its carried state, and
+        the state after it."""
+        v, after = self.agent.value_sequence(self.agent.critic_input(obs, state)[None],
+                                             self.critic_state, start[None])
+        return self._denormalized(v[0]), after
 
     def values_of(self, obs: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         """Values in return units (the critic's outputs, denormalized under value_norm)."""
@@ -125,7 +175,7 @@ class GroupLearner:
             v = self.agent.value(state).unsqueeze(-1).expand(*state.shape[:-1], len(self.rows))
         else:
             v = self.agent.value(self.agent.critic_input(obs, state))
-        return self.value_norm.denormalize(v) if self.value_norm is not None else v
+        return self._denormalized(v)
 
     # -- rollout --------------------------------------------------------------------------------
 
@@ -136,16 +186,38 @@ class GroupLearner:
         self.obs[t], self.state[t], self.alive[t] = self.next_obs, self.next_state, self.next_alive
         if self.masks is not None and self.next_mask is not None:
             self.masks[t] = self.next_mask
+        if self.recurrent:
+            return self._act_recurrent(t)
         dist = self.agent.dist(self.agent.actor_input(self.next_obs), self.next_mask)
         action = dist.sample()
         self.actions[t] = action
         self.logprobs[t] = dist.log_prob(action)
         return action
 
+    def _act_recurrent(self, t: int) -> torch.Tensor:
+        """One step of a recurrent actor and critic from their carried states (the critic's
+        value is taken here: its state moves with every step)."""
+        start = self.next_start
+        self.starts[t], self.actor_states[t] = start, self.actor_state
+        self.critic_states[t] = self.critic_state
+        mask = None if self.next_mask is None else self.next_mask[None]
+        dist, self.actor_state = self.agent.dist_sequence(
+            self.agent.actor_input(self.next_obs)[None], self.actor_state, start[None], mask)
+        action = dist.sample()
+        self.actions[t] = action[0]
+        self.logprobs[t] = dist.log_prob(action)[0]
+        self.values[t], self.critic_state = self._recurrent_value(
+            self.next_obs, self.next_state, start)
+        return action[0]
+
     @torch.no_grad()
     def bootstrap(self, t: int, final_obs: Array, final_state: Array) -> None:
         """Keep the observation that truncated step ``t``'s trajectories, to bootstrap from."""
         obs, state = self.inputs(final_obs, final_state, None)
+        if self.recurrent:  # the critic's state after step t is the one that saw the final obs
+            no_start = torch.zeros_like(self.next_start)
+            self._final_values.append((t, self._recurrent_value(obs, state, no_start)[0]))
+            return
         # copies: an env may hand out views of buffers that its next step overwrites
         self._finals.append((t, obs.clone(), state.clone()))
 
@@ -154,9 +226,14 @@ class GroupLearner:
         """The critic's values of the whole rollout (``values``, ``final_values``) in one
         batched pass each, and of the observation after it (returned). The weights and the
         normalizers' statistics do not change during a rollout, so these are the values a
-        step-by-step evaluation would give."""
-        self.values[:] = self.values_of(self.obs, self.state)
+        step-by-step evaluation would give. A recurrent critic's values were taken step by
+        step during the rollout (:meth:`act`, :meth:`bootstrap`)."""
         self.final_values.zero_()
+        if self.recurrent:
+            for t, value in self._final_values:
+                self.final_values[t] = value
+            return self._recurrent_value(self.next_obs, self.next_state, self.next_start)[0]
+        self.values[:] = self.values_of(self.obs, self.state)
         if self._finals:
             steps = [t for t, _, _ in self._finals]
             fv = self.values_of(torch.stack([o for _, o, _ in self._finals]),
@@ -187,9 +264,17 @@ class GroupLearner:
             advantages, returns = compute_gae(rew, self.values, next_values, term,
                                               episode_end, a.gamma, a.gae_lambda)
             self._finals.clear()  # this rollout's; the next one collects its own
-            mask = self.alive.reshape(-1)
-            flat_returns = returns.reshape(-1)
-            flat_values = self.values.reshape(-1)
+            self._final_values.clear()
+            # the rollout as rows: step-major, or, for a recurrent policy, sequence by sequence
+            length = a.chunk_length or a.num_steps
+
+            def flat(x: torch.Tensor) -> torch.Tensor:
+                return (to_sequences(x, length) if self.recurrent
+                        else x.reshape(-1, *x.shape[3:]))
+
+            mask = flat(self.alive)
+            flat_returns = flat(returns)
+            flat_values = flat(self.values)
             ev = explained_variance(flat_values, flat_returns, mask)
             if self.value_norm is not None:
                 # the critic learns normalized targets; the old values that value clipping is
@@ -203,20 +288,28 @@ class GroupLearner:
             # step: where minibatches hold whole steps, the update runs it once per step
             by_step = a.num_minibatches == 1 or a.minibatch_by_step
             shared = (len(self.rows) if by_step and self.agent.global_critic
-                      and not self.agent.agent_id and len(self.rows) > 1 else 1)
+                      and not self.agent.agent_id and len(self.rows) > 1
+                      and not self.recurrent else 1)
             critic_in = (self.state.reshape(n // shared, -1) if shared > 1 else
-                         self.agent.critic_input(self.obs, self.state).reshape(n, -1))
+                         flat(self.agent.critic_input(self.obs, self.state)))
+            sequences = None
+            if self.recurrent:
+                k, h = self.actor_states.shape[-2:]
+                sequences = Sequences(length, self.actor_states[::length].reshape(-1, k, h),
+                                      self.critic_states[::length].reshape(-1, k, h),
+                                      flat(self.starts).reshape(-1, length))
             batch = Batch(
-                actor_in=self.agent.actor_input(self.obs).reshape(n, -1),
+                actor_in=flat(self.agent.actor_input(self.obs)),
                 critic_in=critic_in,
                 critic_shared=shared,
-                actions=self.actions.reshape(n, *self.act_shape),
-                logprobs=self.logprobs.reshape(-1),
-                advantages=advantages.reshape(-1),
+                actions=flat(self.actions),
+                logprobs=flat(self.logprobs),
+                advantages=flat(advantages),
                 returns=flat_returns,
                 values=flat_values,
                 mask=mask,
-                action_mask=None if self.masks is None else self.masks.reshape(n, -1),
+                action_mask=None if self.masks is None else flat(self.masks),
+                sequences=sequences,
             )
         stats = ppo_update(self.agent, self.optimizer, batch, a, clip_coef, generator, check)
         stats["explained_variance"] = ev

@@ -1,4 +1,5 @@
-"""Actor (MLP body + action head) and critic (MLP on local observation or global state)."""
+"""Actor (MLP body, an optional recurrent layer, action head) and critic (the same on the
+local observation or the global state)."""
 
 from __future__ import annotations
 
@@ -28,6 +29,61 @@ def mlp(in_dim: int, hidden: list[int], activation: str) -> nn.Sequential:
         layers += [layer_init(nn.Linear(in_dim, size)), ACTIVATIONS[activation]()]
         in_dim = size
     return nn.Sequential(*layers)
+
+
+class Memory(nn.Module):
+    """A GRU or LSTM layer over per-row features whose state is reset where a row's episode
+    starts.
+
+    The state of ``N`` rows is one tensor ``[N, k, H]`` (``k`` = 1 for a GRU, 2 for an LSTM's
+    hidden and cell states), so that rollouts store and checkpoints keep it like any other
+    per-agent array. Weights are orthogonal with zero biases (CleanRL's ppo_atari_lstm and the
+    official MAPPO code).
+    """
+
+    def __init__(self, kind: str, in_dim: int, hidden: int):
+        super().__init__()
+        if kind not in ("gru", "lstm"):
+            raise ValueError(f"model.recurrent={kind!r}: must be gru or lstm")
+        self.kind, self.hidden = kind, hidden
+        self.parts = 2 if kind == "lstm" else 1
+        self.rnn: nn.GRU | nn.LSTM = (nn.LSTM if kind == "lstm" else nn.GRU)(in_dim, hidden)
+        for name, param in self.rnn.named_parameters():
+            if "bias" in name:
+                nn.init.constant_(param, 0.0)
+            else:
+                nn.init.orthogonal_(param, 1.0)
+
+    def initial(self, *rows: int, device: torch.device | str | None = None) -> torch.Tensor:
+        """The state of rows that have seen nothing: zeros ``[*rows, k, H]``."""
+        return torch.zeros(*rows, self.parts, self.hidden, device=device)
+
+    def _run(self, x: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        h = state.transpose(0, 1).contiguous()  # [k, N, H]: the layer's own layout
+        if isinstance(self.rnn, nn.LSTM):
+            y, (h1, c1) = self.rnn(x, (h[:1], h[1:]))
+            return y, torch.cat([h1, c1]).transpose(0, 1)
+        y, h1 = self.rnn(x, h)
+        return y, h1.transpose(0, 1)
+
+    def forward(self, x: torch.Tensor, state: torch.Tensor, starts: torch.Tensor
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``x [L, N, D]`` from ``state [N, k, H]``; ``starts [L, N]`` (bool) resets a row's
+        state to zeros before step ``l``. Returns the outputs ``[L, N, H]`` and the state after
+        the last step.
+
+        The layer runs over the spans between the steps where some row starts anew (one call
+        when no episode starts inside the sequence), which gives what a step-by-step loop
+        would.
+        """
+        keep = (~starts).to(x.dtype)
+        cuts = [0, *(torch.nonzero(starts[1:].any(1)).flatten() + 1).tolist(), x.shape[0]]
+        out = []
+        for lo, hi in zip(cuts[:-1], cuts[1:], strict=True):
+            state = state * keep[lo, :, None, None]
+            y, state = self._run(x[lo:hi], state)
+            out.append(y)
+        return (out[0] if len(out) == 1 else torch.cat(out)), state
 
 
 class CategoricalHead(nn.Module):
@@ -145,18 +201,39 @@ class ActorCritic(nn.Module):
         self.global_critic = critic == "global"
         self.agent_id = agent_id
         extra = num_agents if agent_id else 0
+        # a recurrent layer between each body and its output layer (model.recurrent)
+        rnn = model.recurrent_hidden if model.recurrent is not None else None
         self.actor_body = mlp(obs_dim + extra, model.actor_hidden, model.activation)
-        self.head = make_head(action_space, model.actor_hidden[-1])
+        self.head = make_head(action_space, rnn or model.actor_hidden[-1])
         critic_in = (state_dim if self.global_critic else obs_dim) + extra
+        # the critic: body, then its value layer (critic[0] and critic[1]; with a recurrent
+        # layer, critic_memory runs between the two)
         self.critic = nn.Sequential(
             mlp(critic_in, model.critic_hidden, model.activation),
-            layer_init(nn.Linear(model.critic_hidden[-1], 1), gain=1.0),
+            layer_init(nn.Linear(rnn or model.critic_hidden[-1], 1), gain=1.0),
         )
+        # built last, so that an MLP's initial weights from a seed stay what they were
+        self.actor_memory = self.critic_memory = None
+        if model.recurrent is not None:
+            self.actor_memory = Memory(model.recurrent, model.actor_hidden[-1],
+                                       model.recurrent_hidden)
+            self.critic_memory = Memory(model.recurrent, model.critic_hidden[-1],
+                                        model.recurrent_hidden)
         self.register_buffer("eye", torch.eye(num_agents), persistent=False)
 
+    @property
+    def recurrent(self) -> bool:
+        return self.actor_memory is not None
+
     def actor_parameters(self) -> list[nn.Parameter]:
-        """The actor's parameters (body and head); the critic's are ``self.critic``'s."""
-        return [*self.actor_body.parameters(), *self.head.parameters()]
+        """The actor's parameters (body, recurrent layer and head)."""
+        memory = [] if self.actor_memory is None else list(self.actor_memory.parameters())
+        return [*self.actor_body.parameters(), *memory, *self.head.parameters()]
+
+    def critic_parameters(self) -> list[nn.Parameter]:
+        """The critic's parameters (body, recurrent layer and value layer)."""
+        memory = [] if self.critic_memory is None else list(self.critic_memory.parameters())
+        return [*self.critic.parameters(), *memory]
 
     def _with_id(self, x: torch.Tensor) -> torch.Tensor:
         if not self.agent_id:
@@ -183,6 +260,34 @@ class ActorCritic(nn.Module):
 
     def value(self, critic_in: torch.Tensor) -> torch.Tensor:
         return self.critic(critic_in).squeeze(-1)
+
+    # -- recurrent: inputs [L, *rows, D], states [*rows, k, H], starts [L, *rows] -------------
+
+    @staticmethod
+    def _sequence(body: nn.Module, memory: Memory, x: torch.Tensor, state: torch.Tensor,
+                  starts: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        rows = x.shape[1:-1]
+        L, n = x.shape[0], int(np.prod(rows))
+        y, last = memory(body(x).reshape(L, n, -1), state.reshape(n, *state.shape[-2:]),
+                         starts.reshape(L, n))
+        return y.reshape(L, *rows, -1), last.reshape(*rows, *last.shape[-2:])
+
+    def dist_sequence(self, actor_in: torch.Tensor, state: torch.Tensor, starts: torch.Tensor,
+                      action_mask: torch.Tensor | None = None
+                      ) -> tuple[Distribution | MultiCategorical, torch.Tensor]:
+        """The action distributions of a sequence ``actor_in [L, *rows, D]`` from ``state``,
+        reset where ``starts``; and the state after it."""
+        assert self.actor_memory is not None
+        y, last = self._sequence(self.actor_body, self.actor_memory, actor_in, state, starts)
+        return self.head(y, action_mask), last
+
+    def value_sequence(self, critic_in: torch.Tensor, state: torch.Tensor, starts: torch.Tensor
+                       ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The values ``[L, *rows]`` of a sequence ``critic_in [L, *rows, C]``, and the state
+        after it."""
+        assert self.critic_memory is not None
+        y, last = self._sequence(self.critic[0], self.critic_memory, critic_in, state, starts)
+        return self.critic[1](y).squeeze(-1), last
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor, deterministic: bool = False,

@@ -4,7 +4,8 @@ A :class:`GroupPolicy` is what a trained group needs to act: its actor-critic, i
 normalizer and which rows of the env arrays are its agents'. The learner
 (:class:`ppo_cli.learner.GroupLearner`) holds one and adds the rollout storage, the optimizer
 and the update; ``ppo-eval``, video and :func:`ppo_cli.runs.load_agents` build one from a
-checkpoint without any of that. Recurrent state will live behind this seam.
+checkpoint without any of that. A recurrent actor's state per evaluation copy lives here
+(:class:`~ppo_cli.evaluate.Memory`).
 """
 
 from __future__ import annotations
@@ -51,6 +52,29 @@ class GroupPolicy:
         self.obs_norm = ObsNormalizer(obs_dim, state_dim, a.clip_obs) if a.norm_obs else None
         discrete = isinstance(action_space, gym.spaces.Discrete)
         self.n_actions = int(action_space.n) if discrete else 0  # type: ignore[attr-defined]
+        # a recurrent actor's state per evaluation copy [P, A_g, k, H], which copies start an
+        # episode at their next step, and the copies the next act() is for (:class:`Memory`)
+        self.state: torch.Tensor | None = None
+        self.fresh: torch.Tensor | None = None
+        self.copies: list[int] = []
+        if self.agent.recurrent:
+            self.begin(1)
+
+    # -- memory (a recurrent actor): see ppo_cli.evaluate.Memory --------------------------------
+
+    def begin(self, copies: int) -> None:
+        memory = self.agent.actor_memory
+        if memory is not None:
+            self.state = memory.initial(copies, len(self.rows), device=self.device)
+            self.fresh = torch.ones(copies, dtype=torch.bool, device=self.device)
+            self.copies = list(range(copies))
+
+    def restart(self, copies: Sequence[int]) -> None:
+        if self.fresh is not None:
+            self.fresh[list(copies)] = True
+
+    def acting(self, copies: Sequence[int]) -> None:
+        self.copies = list(copies)
 
     def rows_of(self, obs: Array) -> torch.Tensor:
         """This group's rows of ``obs [..., A_all, D]``, without the padding: ``[..., A_g, d]``
@@ -69,7 +93,20 @@ class GroupPolicy:
         o = self.rows_of(obs)
         if self.obs_norm is not None:
             o = self.obs_norm.obs(o)
-        return self.agent.act(o, deterministic, self.legal(mask)).cpu().numpy()
+        if self.state is None or self.fresh is None:
+            return self.agent.act(o, deterministic, self.legal(mask)).cpu().numpy()
+        if len(self.copies) != o.shape[0]:  # called on its own (no player said which copies)
+            self.begin(o.shape[0])
+        assert self.state is not None and self.fresh is not None
+        rows = self.copies
+        start = self.fresh[rows, None].expand(len(rows), len(self.rows))
+        legal = self.legal(mask)
+        dist, self.state[rows] = self.agent.dist_sequence(
+            self.agent.actor_input(o)[None], self.state[rows], start[None],
+            None if legal is None else legal[None])
+        self.fresh[rows] = False
+        action = self.agent.head.mode(dist) if deterministic else dist.sample()  # type: ignore
+        return action[0].cpu().numpy()
 
     def load(self, saved: dict[str, Any]) -> None:
         """The acting part of a checkpoint's group entry: model weights, observation
@@ -98,14 +135,37 @@ def joint_actions(parts: Sequence[HasGroup], per_group: Sequence[Any], num_agent
     return out
 
 
+class JointPolicy:
+    """An evaluation policy from the groups' actors (a :data:`~ppo_cli.evaluate.Policy`);
+    agents of groups not in ``policies`` act by ``others``. It passes on what the player of
+    its episodes says to the groups' memories (:class:`~ppo_cli.evaluate.Memory`)."""
+
+    def __init__(self, policies: Sequence[GroupPolicy], num_agents: int, deterministic: bool,
+                 others: Policy | None = None):
+        self.policies, self.num_agents = list(policies), num_agents
+        self.deterministic, self.others = deterministic, others
+
+    def __call__(self, obs: np.ndarray, masks: np.ndarray | None) -> list[np.ndarray]:
+        base = list(self.others(obs, masks)) if self.others is not None else None
+        return joint_actions(self.policies,
+                             [p.act(obs, masks, self.deterministic) for p in self.policies],
+                             self.num_agents, base)
+
+    def begin(self, copies: int) -> None:
+        for p in self.policies:
+            p.begin(copies)
+
+    def restart(self, copies: Sequence[int]) -> None:
+        for p in self.policies:
+            p.restart(copies)
+
+    def acting(self, copies: Sequence[int]) -> None:
+        for p in self.policies:
+            p.acting(copies)
+
+
 def joint_policy(policies: Sequence[GroupPolicy], num_agents: int, deterministic: bool,
                  others: Policy | None = None) -> Policy:
     """An evaluation policy from the groups' actors; agents of groups not in ``policies`` act
     by ``others`` (the random policy, to evaluate one group against random opponents)."""
-
-    def act(obs: np.ndarray, masks: np.ndarray | None) -> list[np.ndarray]:
-        base = list(others(obs, masks)) if others is not None else None
-        return joint_actions(policies, [p.act(obs, masks, deterministic) for p in policies],
-                             num_agents, base)
-
-    return act
+    return JointPolicy(policies, num_agents, deterministic, others)

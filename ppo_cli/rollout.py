@@ -112,13 +112,13 @@ class Rollout:
         reward, trunc = as_tensor(step.reward, device), as_tensor(step.truncated, device)
         self.rewards[t], self.terms[t], self.truncs[t], self.dones[t] = (
             reward, as_tensor(step.terminated, device), trunc, as_tensor(step.done, device))
+        ended = self.terms[t] | self.truncs[t] | self.dones[t][:, None]
         if run.reward_scaler is not None:
-            ended = self.terms[t] | self.truncs[t] | self.dones[t][:, None]
             self.rewards[t] = run.reward_scaler(reward, as_tensor(self.alive, device), ended)
         for learner in run.learners:
             if trunc[:, learner.sel].any():
                 learner.bootstrap(t, step.final_obs, step.final_state)
-            learner.receive(step.obs, step.state, step.alive, run.envs.action_mask)
+            learner.receive(step.obs, step.state, step.alive, run.envs.action_mask, ended)
         self.alive = step.alive
 
 

@@ -8,8 +8,8 @@ source group (same name, ``transfer.groups``, or the source's only group):
 - the first layer of the actor: the columns of the target features named in
   ``transfer.obs_map`` get the source features' columns, its biases are copied, and every
   other column keeps the fresh initialisation; with no map the input widths must match;
-- every later layer of the actor and its action head: copied where the shapes match, else
-  left fresh (both listed in the report);
+- every later layer of the actor, its recurrent layer (``model.recurrent``) and its action
+  head: copied where the shapes match, else left fresh (both listed in the report);
 - the critic likewise (``transfer.critic=copy``), its first layer through
   ``transfer.state_map`` (global critic) or ``obs_map`` (local critics), or left fresh
   (``transfer.critic=fresh``).
@@ -166,7 +166,8 @@ def initializer(cfg: TrainConfig) -> Callable[[Sequence[GroupLearner]], dict[str
                 obs_map = (_map(tr.obs_map, cfg.env.obs_features, target[actor_in].shape[1],
                                 src_cfg.env.obs_features, source[actor_in].shape[1], "obs_map")
                            if tr.obs_map else None)
-                copy_part(target, source, ("actor_body.", "head."), obs_map, name, report)
+                copy_part(target, source, ("actor_body.", "actor_memory.", "head."), obs_map,
+                          name, report)
                 if tr.critic == "copy":
                     critic_in = _linear_keys(target, "critic.")[0]
                     crit_map: list[tuple[slice, slice]] | None
@@ -183,9 +184,10 @@ def initializer(cfg: TrainConfig) -> Callable[[Sequence[GroupLearner]], dict[str
                         crit_map = obs_map
                     else:
                         crit_map = None
-                    copy_part(target, source, ("critic.",), crit_map, name, report)
+                    copy_part(target, source, ("critic.", "critic_memory."), crit_map, name, report)
                 else:
-                    report["fresh"] += [f"{name}/{k}" for k in target if k.startswith("critic.")]
+                    report["fresh"] += [f"{name}/{k}" for k in target
+                                        if k.startswith(("critic.", "critic_memory."))]
             learner.agent.load_state_dict(target)
         return report
 

@@ -99,6 +99,31 @@ def clip_grad_norm(params: list[nn.Parameter], max_norm: float) -> torch.Tensor:
 
 
 @dataclass
+class Sequences:
+    """A recurrent policy's batch: its rows are sequences of ``length`` consecutive rows (one
+    agent's steps in one env copy), each run from the states stored at its first step, and
+    reset where an episode starts inside it."""
+
+    length: int
+    actor_state: torch.Tensor  # [C, k, H] at each sequence's first step
+    critic_state: torch.Tensor  # [C, k, H]
+    starts: torch.Tensor  # [C, L] bool: the row's episode starts at this step
+
+    def time_major(self, x: torch.Tensor, steps: torch.Tensor | None) -> torch.Tensor:
+        """Rows ``[C * L, ...]`` -> the sequences ``steps`` (all when None), ``[L, B, ...]``."""
+        x = x.reshape(-1, self.length, *x.shape[1:])
+        return (x if steps is None else x[steps]).transpose(0, 1)
+
+    def select(self, x: torch.Tensor, steps: torch.Tensor | None) -> torch.Tensor:
+        return x if steps is None else x[steps]
+
+
+def row_major(x: torch.Tensor) -> torch.Tensor:
+    """``[L, B]`` outputs -> rows in the batch's order (sequence by sequence)."""
+    return x.transpose(0, 1).reshape(-1)
+
+
+@dataclass
 class Batch:
     """One rollout as flat rows ``[N]`` (``N = T * E * A``); values in the critic's space."""
 
@@ -115,13 +140,47 @@ class Batch:
     # consecutive rows (a global critic without agent ids sees the same input for every agent
     # of a step), so the critic runs once per step; minibatches then hold whole steps
     critic_shared: int = 1
+    # a recurrent policy's sequences (rows grouped by ``sequences.length``); minibatches then
+    # draw whole sequences
+    sequences: Sequences | None = None
+
+    @property
+    def unit(self) -> int:
+        """Rows per unit that minibatches draw: a sequence, a step's agents, or one row."""
+        return self.critic_shared if self.sequences is None else self.sequences.length
 
     def values_of(self, agent: ActorCritic, steps: torch.Tensor | None) -> torch.Tensor:
-        """The critic's values of the rows of ``steps`` (groups of ``critic_shared`` rows; all
+        """The critic's values of the rows of ``steps`` (units of :attr:`unit` rows; all
         rows when None)."""
+        seq = self.sequences
+        if seq is not None:
+            v, _ = agent.value_sequence(seq.time_major(self.critic_in, steps),
+                                        seq.select(seq.critic_state, steps),
+                                        seq.time_major(seq.starts.reshape(-1), steps))
+            return row_major(v)
         v = agent.value(self.critic_in if steps is None else self.critic_in[steps])
         k = self.critic_shared
         return v if k == 1 else v.unsqueeze(-1).expand(-1, k).reshape(-1)
+
+    def policy_of(self, agent: ActorCritic, steps: torch.Tensor | None,
+                  idx: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+        """The current policy's log-probabilities of the stored actions and its entropies, of
+        the rows ``idx`` (the units ``steps``; all rows when None)."""
+        seq = self.sequences
+        if seq is None:
+            def rows(x: torch.Tensor) -> torch.Tensor:
+                return x if idx is None else x[idx]
+
+            legal = None if self.action_mask is None else rows(self.action_mask)
+            dist = agent.dist(rows(self.actor_in), legal)
+            return dist.log_prob(rows(self.actions)), dist.entropy()
+        legal = (None if self.action_mask is None
+                 else seq.time_major(self.action_mask, steps))
+        dist, _ = agent.dist_sequence(seq.time_major(self.actor_in, steps),
+                                      seq.select(seq.actor_state, steps),
+                                      seq.time_major(seq.starts.reshape(-1), steps), legal)
+        return (row_major(dist.log_prob(seq.time_major(self.actions, steps))),
+                row_major(dist.entropy()))
 
 
 def ppo_update(
@@ -139,8 +198,8 @@ def ppo_update(
     Returns the means over all minibatch steps taken, ``epochs`` (full passes completed) and
     ``early_stop`` (1 when ``target_kl`` ended the update).
     """
-    k = batch.critic_shared
-    n = batch.mask.shape[0] // k  # minibatches are drawn over groups of k rows (one step)
+    k = batch.unit
+    n = batch.mask.shape[0] // k  # minibatches draw units of k rows (a sequence, or a step)
     size = n // algo.num_minibatches
     within = torch.arange(k, device=batch.mask.device)
     vclip = clip_coef if algo.clip_vloss else None
@@ -148,7 +207,7 @@ def ppo_update(
     stats: list[torch.Tensor] = []  # one row of the five per step; read back once at the end
     delta = algo.huber_delta if algo.value_loss == "huber" else None
     # one gradient norm over all parameters, or the actor's and the critic's each on its own
-    clip_groups = ([list(agent.actor_parameters()), list(agent.critic.parameters())]
+    clip_groups = ([agent.actor_parameters(), agent.critic_parameters()]
                    if algo.separate_grad_clip else [list(agent.parameters())])
     epochs = 0
     stop = False
@@ -167,9 +226,7 @@ def ppo_update(
                 return x if idx is None else x[idx]
 
             mask = rows(batch.mask)
-            legal = None if batch.action_mask is None else rows(batch.action_mask)
-            dist = agent.dist(rows(batch.actor_in), legal)
-            new_logprob = dist.log_prob(rows(batch.actions))
+            new_logprob, entropies = batch.policy_of(agent, steps, idx)
             adv = rows(batch.advantages)
             if algo.norm_adv:
                 adv = normalize(adv, mask)
@@ -180,7 +237,7 @@ def ppo_update(
                 break
             v_loss = value_loss(batch.values_of(agent, steps), rows(batch.values),
                                 rows(batch.returns), vclip, mask, delta)
-            entropy = masked_mean(dist.entropy(), mask)
+            entropy = masked_mean(entropies, mask)
             loss = pg_loss - algo.ent_coef * entropy + algo.vf_coef * v_loss
             optimizer.zero_grad()
             loss.backward()

@@ -9,7 +9,7 @@ import numpy as np
 
 from ppo_cli.envs.types import AgentEnv
 from ppo_cli.errors import ConfigError
-from ppo_cli.evaluate import Policy
+from ppo_cli.evaluate import Policy, memory_of
 
 
 def record(policy: Policy, env: AgentEnv, episodes: int, seed: int,
@@ -25,8 +25,14 @@ def record(policy: Policy, env: AgentEnv, episodes: int, seed: int,
                               "rgb_array supported by this env?)")
         frames.append(np.ascontiguousarray(frame[..., :3], dtype=np.uint8))
 
+    memory = memory_of(policy)
+    if memory is not None:
+        memory.begin(1)
+        memory.acting([0])
     for j in range(episodes):
         obs = env.reset(seed=seed + j)[0]
+        if memory is not None:
+            memory.restart([0])
         grab()
         while len(frames) < max_frames:
             mask = env.action_mask[None] if env.has_action_mask else None  # type: ignore[index]

@@ -167,3 +167,18 @@ def tiny_cartpole(**overrides) -> TrainConfig:
 def tiny():
     return tiny_cartpole
 
+
+def signal_at_step(monkeypatch: pytest.MonkeyPatch, step: int, signum: int,
+                   times: int = 1) -> None:
+    """A real signal to this process once the rollout reaches env step ``step``."""
+    from ppo_cli import rollout as rollout_module
+
+    real = rollout_module.Rollout._store
+
+    def store(self, t, data):  # type: ignore[no-untyped-def]
+        real(self, t, data)
+        if self.run.global_step == step:
+            for _ in range(times):
+                os.kill(os.getpid(), signum)
+
+    monkeypatch.setattr(rollout_module.Rollout, "_store", store)

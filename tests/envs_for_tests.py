@@ -288,3 +288,29 @@ class NaNRewardChainEnv(ChainEnv):
         self.steps += 1
         obs, reward, term, trunc, info = super().step(action)
         return obs, float("nan") if self.steps >= self.nan_at else reward, term, trunc, info
+
+
+class CueEnv(gym.Env):
+    """Memory: a cue (+1 or -1) is shown at the first of ``length`` steps only; at the last
+    step, the action that matches it earns +1 and the other -1. A policy without memory
+    scores 0 on average; one that remembers the cue scores 1."""
+
+    def __init__(self, length: int = 4):
+        self.length = length
+        self.observation_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.action_space = spaces.Discrete(2)
+
+    def _obs(self) -> np.ndarray:
+        cue = (2.0 * self.cue - 1.0) if self.t == 0 else 0.0
+        return np.array([cue, 1.0 if self.t == self.length - 1 else 0.0], np.float32)
+
+    def reset(self, *, seed: int | None = None, options: Any = None):
+        super().reset(seed=seed)
+        self.t, self.cue = 0, int(self.np_random.integers(2))
+        return self._obs(), {}
+
+    def step(self, action: int):
+        last = self.t == self.length - 1
+        reward = (1.0 if int(action) == self.cue else -1.0) if last else 0.0
+        self.t += 1
+        return self._obs(), reward, last, False, {}

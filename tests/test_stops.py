@@ -17,7 +17,7 @@ import torch
 
 import ppo_cli.learner as learner_module
 import ppo_cli.rollout as rollout_module
-from tests.conftest import REPO, ppo_train_cmd, run_cli, run_tool
+from tests.conftest import REPO, ppo_train_cmd, run_cli, run_tool, signal_at_step
 
 # 4 iterations of 256 env steps; periodic evaluations and checkpoints every 2 iterations
 RUN = ["total_timesteps=1024", "env.num_envs=4", "algo.num_steps=64", "eval.every=2",
@@ -34,20 +34,6 @@ def unbroken(tmp_path_factory: pytest.TempPathFactory) -> dict:
     out = run_cli([*RUN, f"hydra.run.dir={base / 'run'}"], cwd=base)
     assert out.returncode == 0, out.stderr
     return json.loads((base / "run" / "summary.json").read_text())
-
-
-def signal_at_step(monkeypatch: pytest.MonkeyPatch, step: int, signum: int,
-                   times: int = 1) -> None:
-    """A real signal to this process once the rollout reaches env step ``step``."""
-    real = rollout_module.Rollout._store
-
-    def store(self, t, data):  # type: ignore[no-untyped-def]
-        real(self, t, data)
-        if self.run.global_step == step:
-            for _ in range(times):
-                os.kill(os.getpid(), signum)
-
-    monkeypatch.setattr(rollout_module.Rollout, "_store", store)
 
 
 def assert_stopped(out: subprocess.CompletedProcess, run: Path, signum: int, step: int) -> None:

@@ -102,7 +102,7 @@ def reference() -> str:
             meaning = comment or "-"
             allowed = config.CHOICES.get(key)
             if allowed:
-                meaning += f" (one of: {', '.join(allowed)})"
+                meaning += f" (one of: {config.choices(allowed)})"
             if key in config.POSITIVE:
                 meaning += " (must be positive)"
             parts.append(f"| `{key}` | `{_cell(annotation)}` | `{_cell(_render(value))}` | "

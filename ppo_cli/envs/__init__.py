@@ -21,7 +21,7 @@ def make_env(cfg: EnvConfig) -> AgentEnv:
     if cfg.family == "gymnasium":
         from ppo_cli.envs.gymnasium_env import GymnasiumEnv
 
-        return GymnasiumEnv(cfg.id, dict(cfg.kwargs), cfg.max_episode_steps)
+        return GymnasiumEnv(cfg.id, dict(cfg.kwargs), cfg.max_episode_steps, cfg.wrappers)
     if cfg.family == "pettingzoo":
         from ppo_cli.envs.pettingzoo_env import PettingZooEnv
 

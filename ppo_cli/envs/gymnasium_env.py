@@ -61,8 +61,13 @@ class GymnasiumEnv:
     agents = ["agent_0"]
     has_env_state = False
 
-    def __init__(self, env_id: str, kwargs: dict[str, Any], max_episode_steps: int | None = None):
+    def __init__(self, env_id: str, kwargs: dict[str, Any], max_episode_steps: int | None = None,
+                 wrappers: Sequence[Any] = ()):
         self.env = make_gymnasium(env_id, kwargs, max_episode_steps)
+        if wrappers:
+            from ppo_cli.envs.wrappers import apply_wrappers
+
+            self.env = apply_wrappers(self.env, wrappers)
         where = f"env.id={env_id!r}"
         self._obs_space, self._mask_in_obs = mask_spec(self.env.observation_space)
         self.obs_dim = check_obs_space(self._obs_space, where)

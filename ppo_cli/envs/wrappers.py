@@ -1,0 +1,91 @@
+"""Gymnasium wrappers from config (``env.wrappers``), and the wrappers the presets use.
+
+Each entry of ``env.wrappers`` is a wrapper class path (``gymnasium.wrappers.TimeAwareObservation``
+or ``pkg.module:Class``) or a mapping ``{_target_: <class path>, <kwarg>: <value>, ...}`` as
+Hydra's ``instantiate`` writes it; they wrap each env copy in order, inside out (the first
+entry is applied first, after the env's TimeLimit).
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from ppo_cli.envs.loading import import_attr
+from ppo_cli.errors import ConfigError
+
+
+def wrapper_specs(specs: Sequence[Any]) -> list[tuple[str, str, dict[str, Any]]]:
+    """``env.wrappers`` as ``(key, class path, kwargs)``; a malformed entry is one line naming
+    it (``env.wrappers[1]``)."""
+    out: list[tuple[str, str, dict[str, Any]]] = []
+    for i, spec in enumerate(specs):
+        key = f"env.wrappers[{i}]"
+        if isinstance(spec, str):
+            out.append((key, spec, {}))
+            continue
+        if not isinstance(spec, dict) or not isinstance(spec.get("_target_"), str):
+            raise ConfigError(f"{key}={spec!r}: must be a wrapper class path or "
+                              "{_target_: <class path>, <kwarg>: <value>, ...}")
+        out.append((key, spec["_target_"], {k: v for k, v in spec.items() if k != "_target_"}))
+    return out
+
+
+def wrapper_class(path: str, key: str) -> type[gym.Wrapper[Any, Any, Any, Any]]:
+    """The class at ``pkg.module.Class`` or ``pkg.module:Class``; one line naming ``key``
+    unless it is a Gymnasium wrapper."""
+    if ":" in path:
+        cls = import_attr(path, key)
+    else:
+        module, _, name = path.rpartition(".")
+        if not module:
+            raise ConfigError(f"{key}={path!r}: give the wrapper's module too "
+                              "(gymnasium.wrappers.TimeAwareObservation)")
+        try:
+            cls = getattr(importlib.import_module(module), name)
+        except ImportError as e:
+            raise ConfigError(f"{key}={path!r}: cannot import module {module!r} ({e})") from None
+        except AttributeError:
+            raise ConfigError(f"{key}={path!r}: module {module!r} has no attribute "
+                              f"{name!r}") from None
+    if not (isinstance(cls, type) and issubclass(cls, gym.Wrapper)):
+        raise ConfigError(f"{key}={path!r}: {cls!r} is not a gymnasium.Wrapper")
+    return cls
+
+
+def apply_wrappers(env: gym.Env[Any, Any], specs: Sequence[Any]) -> gym.Env[Any, Any]:
+    """``env`` inside each wrapper of ``specs`` in order; a wrapper that cannot be built with
+    its kwargs is one line naming it."""
+    for key, path, kwargs in wrapper_specs(specs):
+        cls = wrapper_class(path, key)
+        try:
+            env = cls(env, **kwargs)
+        except Exception as e:
+            what = f"{type(e).__name__}: {e}".splitlines()[0]
+            raise ConfigError(f"{key}={path!r} with {kwargs!r}: the wrapper failed to "
+                              f"build ({what})") from None
+    return env
+
+
+class KeepObservation(gym.ObservationWrapper[Any, Any, Any]):
+    """Only the entries ``indices`` of a 1-D Box observation: ``indices=[0, 2]`` turns
+    CartPole into CartPoleNoVel (position and angle, no velocities), as rl-baselines3-zoo's
+    ``MaskVelocityWrapper`` does, so that the task needs memory."""
+
+    def __init__(self, env: gym.Env[Any, Any], indices: Sequence[int]):
+        super().__init__(env)
+        space = env.observation_space
+        if not (isinstance(space, gym.spaces.Box) and len(space.shape) == 1):
+            raise ValueError(f"needs a 1-D Box observation, not {space}")
+        self.indices = np.asarray(list(indices), dtype=np.int64)
+        if not len(self.indices) or self.indices.min() < 0 or self.indices.max() >= space.shape[0]:
+            raise ValueError(f"indices={list(indices)} outside the {space.shape[0]} entries")
+        self.observation_space = gym.spaces.Box(space.low[self.indices],
+                                                space.high[self.indices], dtype=space.dtype)
+
+    def observation(self, observation: Any) -> Any:
+        return observation[self.indices]
