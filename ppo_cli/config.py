@@ -80,11 +80,11 @@ class AlgoConfig:
     # the critic runs once per step instead of once per agent (a full batch,
     # num_minibatches=1, does so either way); no effect otherwise. The VMAS presets set it
     minibatch_by_step: bool = False
-    # recurrent policies (model.recurrent) train on sequences of this many steps, each started
-    # from the hidden state stored at its first step, as the official MAPPO code's
-    # data_chunk_length; minibatches draw whole sequences. null = the whole rollout
-    # (algo.num_steps) is one sequence per env copy and agent, as CleanRL's ppo_atari_lstm.
-    # Ignored by the MLP
+    # recurrent policies (model.recurrent) train on sequences of at most this many steps of one
+    # agent in one env copy (the official MAPPO code's data_chunk_length), cut where an episode
+    # starts and padded; each starts from the state stored at its first step (zeros at an
+    # episode start), and minibatches draw whole sequences. null = the whole rollout
+    # (algo.num_steps), as CleanRL's ppo_atari_lstm. Ignored by the MLP
     chunk_length: int | None = None
     # passes over each rollout
     update_epochs: int = 4
@@ -388,10 +388,10 @@ def _check_recurrent(cfg: TrainConfig) -> None:
         raise ConfigError(f"algo.chunk_length={a.chunk_length!r}: must divide the rollout "
                           f"(algo.num_steps={a.num_steps})")
     sequences = cfg.env.num_envs * (a.num_steps // length)
-    if sequences % a.num_minibatches:
+    if a.num_minibatches > sequences:
         raise ConfigError(
             f"algo.num_minibatches={a.num_minibatches}: a recurrent policy's minibatches hold "
-            f"whole sequences; it must divide env.num_envs * algo.num_steps / chunk length "
+            f"whole sequences; at most env.num_envs * algo.num_steps / chunk length "
             f"= {sequences}")
     if a.minibatch_by_step:
         raise ConfigError(f"algo.minibatch_by_step=true: a recurrent policy "

@@ -33,12 +33,51 @@ def team_reward(reward: torch.Tensor, alive: torch.Tensor, mode: str) -> torch.T
     return team.expand_as(reward)
 
 
-def to_sequences(x: torch.Tensor, length: int) -> torch.Tensor:
-    """Rollout storage ``[T, E, A, ...]`` -> rows ``[C * length, ...]`` ordered sequence by
-    sequence: each run of ``length`` rows is one agent's consecutive steps in one env copy
-    (``C = T / length * E * A``)."""
-    T, E, A, *rest = x.shape
-    return x.reshape(T // length, length, E, A, *rest).movedim(1, 3).reshape(-1, *rest)
+class Pieces:
+    """A recurrent policy's rollout ``[T, E, A, ...]`` as sequences: each agent's steps in one
+    env copy, cut at every ``length``-th step and where an episode starts, each piece padded
+    to ``length`` rows.
+
+    No episode starts inside a piece, so that the update runs each network once over all
+    pieces (a reset inside a sequence would split the layer's call); a piece starts from the
+    state stored at its first step, or from zeros where an episode starts there. Padding
+    rows repeat a real row and are left out of every loss by the mask.
+    """
+
+    def __init__(self, starts: torch.Tensor, length: int):
+        T, E, A = starts.shape
+        rows = E * A
+        grid = torch.zeros(T, dtype=torch.bool, device=starts.device)
+        grid[::length] = True
+        starts = starts.permute(1, 2, 0).reshape(-1)  # [rows * T], row by row
+        cut = starts | grid.repeat(rows)
+        piece = cut.long().cumsum(0) - 1
+        steps = torch.arange(rows * T, device=starts.device)
+        self.begin = steps[cut]  # each piece's first step (of the rows * T)
+        pos = steps - self.begin[piece]
+        index = torch.full((len(self.begin), length), -1, dtype=torch.long,
+                           device=starts.device)
+        index[piece, pos] = steps
+        self.valid = (index >= 0).reshape(-1)
+        self.index = index.clamp(min=0).reshape(-1)
+        self.length, self.T = length, T
+        self.reset = starts[self.begin]  # the piece begins an episode: from zeros
+
+    def rows(self, x: torch.Tensor) -> torch.Tensor:
+        """``x [T, E, A, ...]`` -> ``[pieces * length, ...]``."""
+        return x.movedim(0, 2).reshape(-1, *x.shape[3:])[self.index]
+
+    def first(self, states: torch.Tensor) -> torch.Tensor:
+        """Stored states ``[T, E, A, k, H]`` -> each piece's state at its first step."""
+        return states.movedim(0, 2).reshape(-1, *states.shape[3:])[self.begin]
+
+    def starts(self) -> torch.Tensor:
+        """``[pieces, length]``: a reset at the first step of the pieces that begin an
+        episode, nowhere else."""
+        out = torch.zeros((len(self.begin), self.length), dtype=torch.bool,
+                          device=self.begin.device)
+        out[:, 0] = self.reset
+        return out
 
 
 class GroupLearner:
@@ -265,14 +304,14 @@ class GroupLearner:
                                               episode_end, a.gamma, a.gae_lambda)
             self._finals.clear()  # this rollout's; the next one collects its own
             self._final_values.clear()
-            # the rollout as rows: step-major, or, for a recurrent policy, sequence by sequence
-            length = a.chunk_length or a.num_steps
+            # the rollout as rows: step-major, or, for a recurrent policy, in its pieces
+            pieces = (Pieces(self.starts, a.chunk_length or a.num_steps) if self.recurrent
+                      else None)
 
             def flat(x: torch.Tensor) -> torch.Tensor:
-                return (to_sequences(x, length) if self.recurrent
-                        else x.reshape(-1, *x.shape[3:]))
+                return pieces.rows(x) if pieces is not None else x.reshape(-1, *x.shape[3:])
 
-            mask = flat(self.alive)
+            mask = flat(self.alive) if pieces is None else flat(self.alive) * pieces.valid
             flat_returns = flat(returns)
             flat_values = flat(self.values)
             ev = explained_variance(flat_values, flat_returns, mask)
@@ -293,11 +332,9 @@ class GroupLearner:
             critic_in = (self.state.reshape(n // shared, -1) if shared > 1 else
                          flat(self.agent.critic_input(self.obs, self.state)))
             sequences = None
-            if self.recurrent:
-                k, h = self.actor_states.shape[-2:]
-                sequences = Sequences(length, self.actor_states[::length].reshape(-1, k, h),
-                                      self.critic_states[::length].reshape(-1, k, h),
-                                      flat(self.starts).reshape(-1, length))
+            if pieces is not None:
+                sequences = Sequences(pieces.length, pieces.first(self.actor_states),
+                                      pieces.first(self.critic_states), pieces.starts())
             batch = Batch(
                 actor_in=flat(self.agent.actor_input(self.obs)),
                 critic_in=critic_in,

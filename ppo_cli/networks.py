@@ -58,7 +58,22 @@ class Memory(nn.Module):
         """The state of rows that have seen nothing: zeros ``[*rows, k, H]``."""
         return torch.zeros(*rows, self.parts, self.hidden, device=device)
 
+    def _step(self, x: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """One step ``x [N, D]`` through the layer's cell (the layer's own weights), without
+        the sequence layer's per-call overhead: what a rollout step runs."""
+        rnn = self.rnn
+        weights: tuple[torch.Tensor, ...] = (rnn.weight_ih_l0, rnn.weight_hh_l0,  # type: ignore
+                                             rnn.bias_ih_l0, rnn.bias_hh_l0)
+        if self.kind == "lstm":
+            h, c = torch._VF.lstm_cell(x, (state[:, 0], state[:, 1]), *weights)
+            return h, torch.stack([h, c], 1)
+        h = torch._VF.gru_cell(x, state[:, 0], *weights)
+        return h, h[:, None]
+
     def _run(self, x: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        if x.shape[0] == 1:
+            y, after = self._step(x[0], state)
+            return y[None], after
         h = state.transpose(0, 1).contiguous()  # [k, N, H]: the layer's own layout
         if isinstance(self.rnn, nn.LSTM):
             y, (h1, c1) = self.rnn(x, (h[:1], h[1:]))

@@ -200,7 +200,6 @@ def ppo_update(
     """
     k = batch.unit
     n = batch.mask.shape[0] // k  # minibatches draw units of k rows (a sequence, or a step)
-    size = n // algo.num_minibatches
     within = torch.arange(k, device=batch.mask.device)
     vclip = clip_coef if algo.clip_vloss else None
     names = ("policy_loss", "value_loss", "entropy", "approx_kl", "clipfrac")
@@ -216,10 +215,11 @@ def ppo_update(
         # rounding, and costs a gather of every row per epoch)
         perm = (torch.randperm(n, generator=generator).to(batch.mask.device)
                 if algo.num_minibatches > 1 else None)
-        for start in range(0, n, size):
+        # equal parts (a recurrent policy's sequences vary in number: parts within one)
+        for steps in (torch.tensor_split(perm, algo.num_minibatches) if perm is not None
+                      else [None]):
             if check is not None:
                 check()
-            steps = perm[start:start + size] if perm is not None else None
             idx = steps if k == 1 or steps is None else (steps[:, None] * k + within).reshape(-1)
 
             def rows(x: torch.Tensor, idx: torch.Tensor | None = idx) -> torch.Tensor:

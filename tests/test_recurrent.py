@@ -19,7 +19,7 @@ from ppo_cli.config import ModelConfig, TrainConfig
 from ppo_cli.envs import make_vector_env
 from ppo_cli.errors import ConfigError
 from ppo_cli.groups import Group
-from ppo_cli.learner import GroupLearner, to_sequences
+from ppo_cli.learner import GroupLearner, Pieces
 from ppo_cli.networks import ActorCritic, Memory
 from tests.conftest import compose_cfg, run_cli, run_tool, signal_at_step, tiny_cartpole
 
@@ -147,8 +147,10 @@ def test_the_update_replays_the_rollouts_policy_and_values_from_the_stored_state
             out = _real(batch, agent, steps, idx)
             if len(_seen) < calls:  # the first epoch, before any step
                 rows = slice(None) if idx is None else idx
-                _seen.append((out[0].detach(), batch.logprobs[rows],
-                              batch.values_of(agent, steps).detach(), batch.values[rows]))
+                real_rows = batch.mask[rows] > 0  # not the padding of the pieces
+                _seen.append((out[0].detach()[real_rows], batch.logprobs[rows][real_rows],
+                              batch.values_of(agent, steps).detach()[real_rows],
+                              batch.values[rows][real_rows]))
             return out
 
         Batch.policy_of = spy  # type: ignore[method-assign]
@@ -165,13 +167,20 @@ def test_the_update_replays_the_rollouts_policy_and_values_from_the_stored_state
             torch.testing.assert_close(values, old_values)
 
 
-def test_to_sequences_keeps_each_agents_steps_together() -> None:
-    T, E, A = 6, 2, 3
-    x = torch.arange(T * E * A).reshape(T, E, A)
-    rows = to_sequences(x, 3).reshape(-1, 3)
-    assert rows.shape == (T // 3 * E * A, 3)
-    for seq in rows:  # consecutive steps of one (env, agent): stride E * A
-        assert torch.equal(seq[1:] - seq[:-1], torch.full((2,), E * A))
+def test_pieces_cut_each_agents_steps_at_the_chunk_grid_and_at_episode_starts() -> None:
+    """T=6 steps of E=1 copy and A=2 agents, chunks of 3: agent 0's episode starts at step 4,
+    agent 1's at 0. Pieces: agent 0 [0..2] [3] [4..5], agent 1 [0..2] [3..5]; each padded."""
+    starts = torch.zeros(6, 1, 2, dtype=torch.bool)
+    starts[4, 0, 0] = starts[0, 0, 1] = True
+    pieces = Pieces(starts, 3)
+    x = torch.arange(6 * 2).reshape(6, 1, 2)  # the value t * 2 + agent
+    rows = pieces.rows(x).reshape(-1, 3)
+    valid = pieces.valid.reshape(-1, 3)
+    got = [r[v].tolist() for r, v in zip(rows, valid, strict=True)]
+    assert got == [[0, 2, 4], [6], [8, 10], [1, 3, 5], [7, 9, 11]]
+    assert pieces.reset.tolist() == [False, False, True, True, False]
+    states = torch.arange(6 * 2).reshape(6, 1, 2, 1, 1).float()
+    assert pieces.first(states).flatten().tolist() == [0, 6, 8, 1, 7]
 
 
 def test_the_truncation_bootstrap_uses_the_state_that_saw_the_episode() -> None:
@@ -209,9 +218,9 @@ def test_the_truncation_bootstrap_uses_the_state_that_saw_the_episode() -> None:
 def test_recurrent_config_errors_are_one_line() -> None:
     with pytest.raises(ConfigError, match=r"algo.chunk_length=7: must divide the rollout"):
         tiny_cartpole(**{"model.recurrent": "gru", "algo.chunk_length": 7})
-    with pytest.raises(ConfigError, match=r"algo.num_minibatches=3: a recurrent policy"):
-        tiny_cartpole(**{"model.recurrent": "gru", "algo.num_minibatches": 3, "env.num_envs": 4,
-                    "algo.num_steps": 24, "algo.chunk_length": 12})
+    with pytest.raises(ConfigError, match=r"algo.num_minibatches=16: a recurrent policy"):
+        tiny_cartpole(**{"model.recurrent": "gru", "algo.num_minibatches": 16,
+                         "env.num_envs": 4, "algo.num_steps": 24, "algo.chunk_length": 12})
     with pytest.raises(ConfigError, match=r"algo.minibatch_by_step=true"):
         tiny_cartpole(**{"model.recurrent": "lstm", "algo.minibatch_by_step": True})
     with pytest.raises(ConfigError, match=r"model.recurrent='rnn': must be one of null, gru"):
