@@ -244,7 +244,7 @@ def test_cartpole_novel_hides_the_velocities() -> None:
     from ppo_cli.envs import make_env
 
     cfg = compose_cfg(["env=cartpole_novel"])
-    assert cfg.model.recurrent == "lstm"
+    assert cfg.model.recurrent == "gru"
     env = make_env(cfg.env)
     plain = gym.make("CartPole-v1")
     obs = env.reset(seed=5)[0]
@@ -377,3 +377,33 @@ def test_actor_critic_without_memory_has_no_recurrent_parameters() -> None:
     n = sum(p.numel() for p in gru.parameters()) - sum(p.numel() for p in mlp.parameters())
     # two GRUs of 64 -> 16 minus the head and value layer's narrower inputs
     assert n == 2 * (3 * 16 * (64 + 16) + 6 * 16) - (64 - 16) * 2 - (64 - 16)
+
+
+@pytest.mark.slow
+def test_recurrent_runs_on_each_family_and_records_a_video(tmp_path: Path) -> None:
+    """A few iterations of each family with a recurrent policy: Gymnasium (env=cartpole_novel,
+    then ppo-eval with a video), PettingZoo (algo=rmappo on simple_spread, agents with their
+    own states), VMAS (batched copies on torch tensors)."""
+    from tests.test_eval import assert_real_video
+
+    runs = {
+        "gym": ["env=cartpole_novel", "total_timesteps=512", "env.num_envs=4"],
+        "mpe": ["algo=rmappo", "env=simple_spread", "total_timesteps=800", "env.num_envs=2",
+                "algo.num_steps=40", "algo.num_minibatches=2"],
+        "vmas": ["algo=mappo", "env=vmas", "env.id=navigation", "env.max_episode_steps=20",
+                 "env.num_envs=8", "algo.num_steps=20", "total_timesteps=480",
+                 "model=lstm", "+env.kwargs.n_agents=2"],
+    }
+    for name, args in runs.items():
+        run = tmp_path / name
+        r = run_cli([*args, "eval.every=2", "eval.episodes=2", "eval.final_episodes=3",
+                     "eval.best_episodes=3", f"hydra.run.dir={run}"], cwd=tmp_path)
+        assert r.returncode == 0, (name, r.stderr)
+        summary = json.loads((run / "summary.json").read_text())
+        assert summary["final_eval"]["episodes"] == 3, name
+    gym_run = tmp_path / "gym"
+    r = run_tool("ppo-eval", [str(gym_run), "episodes=2", "video=true", "video.episodes=1"],
+                 cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    (video,) = (gym_run / "videos").glob("*")
+    assert_real_video(video)

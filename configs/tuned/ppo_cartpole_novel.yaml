@@ -1,8 +1,14 @@
 # @package _global_
 # Recurrent PPO on CartPole without velocities, from rl-baselines3-zoo's RecurrentPPO values
 # for CartPoleNoVel-v1 (8 env copies x 32 steps, one minibatch, 20 epochs, linear lr 1e-3 and
-# clip 0.2 schedules, gamma 0.98, lambda 0.8, observation and reward normalization, ReLU, an
-# LSTM of 64 in actor and critic); whole 32-step rollouts as the sequences.
+# clip 0.2 schedules, gamma 0.98, lambda 0.8, observation and reward normalization, ReLU, a
+# recurrent layer of 64 in actor and critic), whole 32-step rollouts as the sequences, with a
+# GRU rather than the zoo's LSTM and the actor's and critic's gradients clipped each on its
+# own. Measured on seed 2 (final greedy evaluation, 100 episodes): this preset 500.0; with an
+# LSTM 294.98 (it reached 500 at 25k env steps, then fell to 200-300 and back, as did seeds 0
+# and 1, which ended at 489.25 and 482.42); the LSTM with lr 5e-4 204.73, with target_kl 0.02
+# 422.46, without observation and reward normalization 332.47. Seed tables:
+# docs/seeds/cartpole_novel.md.
 env:
   num_envs: 8
 algo:
@@ -17,8 +23,9 @@ algo:
   ent_coef: 0.0
   norm_obs: true
   norm_reward: true
+  separate_grad_clip: true
 model:
-  recurrent: lstm
+  recurrent: gru
   recurrent_hidden: 64
   activation: relu
   actor_hidden: [64]
