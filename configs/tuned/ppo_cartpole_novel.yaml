@@ -3,12 +3,12 @@
 # for CartPoleNoVel-v1 (8 env copies x 32 steps, one minibatch, 20 epochs, linear lr 1e-3 and
 # clip 0.2 schedules, gamma 0.98, lambda 0.8, observation and reward normalization, ReLU, a
 # recurrent layer of 64 in actor and critic), whole 32-step rollouts as the sequences, with a
-# GRU rather than the zoo's LSTM and the actor's and critic's gradients clipped each on its
-# own. Measured on seed 2 (final greedy evaluation, 100 episodes): this preset 500.0; with an
-# LSTM 294.98 (it reached 500 at 25k env steps, then fell to 200-300 and back, as did seeds 0
-# and 1, which ended at 489.25 and 482.42); the LSTM with lr 5e-4 204.73, with target_kl 0.02
-# 422.46, without observation and reward normalization 332.47. Seed tables:
-# docs/seeds/cartpole_novel.md.
+# GRU rather than the zoo's LSTM, 10 epochs rather than 20, and the actor's and critic's
+# gradients clipped each on its own. With the zoo's 20 epochs the policy reached 500 and fell
+# back, on every seed tried (final greedy evaluation, 100 episodes): with an LSTM 489.25 /
+# 482.42 / 294.98 on seeds 0 / 1 / 2 (on seed 2 with lr 5e-4 204.73, with target_kl 0.02
+# 422.46, without observation and reward normalization 332.47), with a GRU 209.42 / - /
+# 500.0; 10 epochs and the GRU gave 500.0 on seed 0. Seed tables: docs/seeds/cartpole_novel.md.
 env:
   num_envs: 8
 algo:
@@ -17,7 +17,7 @@ algo:
   anneal_clip: true
   num_steps: 32
   num_minibatches: 1
-  update_epochs: 20
+  update_epochs: 10
   gamma: 0.98
   gae_lambda: 0.8
   ent_coef: 0.0
