@@ -42,6 +42,10 @@ nav:
           - CartPole: seeds/cartpole.md
           - CartPole, one gradient norm: seeds/cartpole_joint_clip.md
           - MAPPO, Simple Spread: seeds/spread_mappo.md
+          - rMAPPO, Simple Spread: seeds/spread_rmappo.md
+          - Recurrent PPO, CartPole without velocities: seeds/cartpole_novel.md
+          - Recurrent PPO (GRU), CartPole without velocities: seeds/cartpole_novel_gru.md
+          - MLP PPO, CartPole without velocities: seeds/cartpole_novel_mlp.md
           - IPPO, Simple Spread: seeds/spread_ippo.md
           - IPPO, Simple Spread, MAPPO's values: seeds/spread_ippo_mappo_values.md
           - IPPO, Simple Spread, observation normalization: seeds/spread_ippo_norm_obs.md

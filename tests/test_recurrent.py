@@ -244,7 +244,7 @@ def test_cartpole_novel_hides_the_velocities() -> None:
     from ppo_cli.envs import make_env
 
     cfg = compose_cfg(["env=cartpole_novel"])
-    assert cfg.model.recurrent == "gru"
+    assert cfg.model.recurrent == "lstm"
     env = make_env(cfg.env)
     plain = gym.make("CartPole-v1")
     obs = env.reset(seed=5)[0]
@@ -392,7 +392,7 @@ def test_recurrent_runs_on_each_family_and_records_a_video(tmp_path: Path) -> No
                 "algo.num_steps=40", "algo.num_minibatches=2"],
         "vmas": ["algo=mappo", "env=vmas", "env.id=navigation", "env.max_episode_steps=20",
                  "env.num_envs=8", "algo.num_steps=20", "total_timesteps=480",
-                 "model=lstm", "+env.kwargs.n_agents=2"],
+                 "model=lstm", "algo.minibatch_by_step=false", "+env.kwargs.n_agents=2"],
     }
     for name, args in runs.items():
         run = tmp_path / name

@@ -1,14 +1,15 @@
 # @package _global_
 # Recurrent PPO on CartPole without velocities, from rl-baselines3-zoo's RecurrentPPO values
-# for CartPoleNoVel-v1 (8 env copies x 32 steps, one minibatch, 20 epochs, linear lr 1e-3 and
-# clip 0.2 schedules, gamma 0.98, lambda 0.8, observation and reward normalization, ReLU, a
-# recurrent layer of 64 in actor and critic), whole 32-step rollouts as the sequences, with a
-# GRU rather than the zoo's LSTM, 10 epochs rather than 20, and the actor's and critic's
-# gradients clipped each on its own. With the zoo's 20 epochs the policy reached 500 and fell
-# back, on every seed tried (final greedy evaluation, 100 episodes): with an LSTM 489.25 /
-# 482.42 / 294.98 on seeds 0 / 1 / 2 (on seed 2 with lr 5e-4 204.73, with target_kl 0.02
-# 422.46, without observation and reward normalization 332.47), with a GRU 209.42 / - /
-# 500.0; 10 epochs and the GRU gave 500.0 on seed 0. Seed tables: docs/seeds/cartpole_novel.md.
+# for CartPoleNoVel-v1 (8 env copies x 32 steps, one minibatch, linear lr 1e-3 and clip 0.2
+# schedules, gamma 0.98, lambda 0.8, observation and reward normalization, ReLU, an LSTM of 64
+# in actor and critic), whole 32-step rollouts as the sequences, with 10 epochs rather than
+# the zoo's 20 and the actor's and critic's gradients clipped each on its own. With 20 epochs
+# the policy reached 500 and fell back on every seed tried (final greedy evaluation, 100
+# episodes): 489.25 / 482.42 / 294.98 on seeds 0 / 1 / 2 (on seed 2 with lr 5e-4 204.73,
+# with target_kl 0.02 422.46, without observation and reward normalization 332.47; with a GRU
+# 209.42 on seed 0 and 500.0 on seed 2). With 10 epochs: 500.00 on seeds 0-4 with the LSTM,
+# 500.00 on 4 of 5 with a GRU (seed 4: 243.57), which also trains at half the speed on the
+# CPU. Seed tables: docs/seeds/cartpole_novel.md, cartpole_novel_gru.md.
 env:
   num_envs: 8
 algo:
@@ -25,7 +26,7 @@ algo:
   norm_reward: true
   separate_grad_clip: true
 model:
-  recurrent: gru
+  recurrent: lstm
   recurrent_hidden: 64
   activation: relu
   actor_hidden: [64]
