@@ -212,3 +212,28 @@ def test_preset_feature_names_match_the_mpe_observations() -> None:
                     want = obs[i] if local is None else obs[i, f[local]]
                     np.testing.assert_array_equal(state[s], want)
         env.close()
+
+
+@pytest.mark.slow
+def test_recurrent_layers_are_copied_from_a_recurrent_source_and_fresh_from_an_mlp(
+        simple_run: Path, tmp_path: Path) -> None:
+    """Into an rMAPPO run: from the MLP run the GRUs stay fresh (reported), the rest as
+    before; from a recurrent Simple run the GRUs are the source's."""
+    cfg = spread_cfg(simple_run, *MAPS, "model=gru")
+    learners = learners_for(cfg)
+    report = initializer(cfg)(learners)
+    memory = [k for k in learners[0].agent.state_dict() if "_memory." in k]
+    assert memory and sorted(report["fresh"]) == sorted(f"agent/{k}" for k in memory)
+    recurrent_src = tmp_path / "simple_gru"
+    train(compose_cfg(["env=simple", "total_timesteps=400", "env.num_envs=2",
+                       "algo.num_steps=100", "algo.num_minibatches=2", "model=gru", *TINY]),
+          recurrent_src)
+    cfg = spread_cfg(recurrent_src, *MAPS, "model=gru")
+    learners = learners_for(cfg)
+    report = initializer(cfg)(learners)
+    got = learners[0].agent.state_dict()
+    src = torch.load(recurrent_src / "checkpoints" / "last.pt",
+                     weights_only=False)["groups"]["agent"]["model"]
+    assert report["fresh"] == []
+    for key in memory:
+        assert torch.equal(got[key], src[key]), key
