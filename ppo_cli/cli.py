@@ -128,6 +128,7 @@ def _compose(overrides: list[str]) -> Any:
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
+    register_schema()  # the base config the presets build on (idempotent)
     try:
         with initialize_config_dir(str(config_dir()), version_base=None):
             return compose("config", overrides=overrides)
