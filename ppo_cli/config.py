@@ -146,6 +146,10 @@ class ModelConfig:
     critic_hidden: list[int] = field(default_factory=lambda: [64, 64])
     # "tanh" or "relu"
     activation: str = "tanh"
+    # the observation encoder before the actor's and the critic's MLPs: "auto" (a CNN for image
+    # observations, 3-D Boxes channels last or first, uint8 scaled by 1/255; none otherwise),
+    # "cnn", or "mlp" (the flattened observation straight into the MLP)
+    encoder: str = "auto"
     # a recurrent layer after the MLP of the actor and of the critic (each its own, the critic's
     # on the global state under MAPPO): "gru" or "lstm"; null = the MLP alone. Its state is
     # carried per agent through a rollout and reset where that agent's episode ends
@@ -299,6 +303,7 @@ CHOICES: dict[str, tuple[str | None, ...]] = {
     "algo.value_loss": ("mse", "huber"),
     "model.activation": ("tanh", "relu"),
     "model.recurrent": (None, "gru", "lstm"),
+    "model.encoder": ("auto", "mlp", "cnn"),
     "device": ("auto", "cpu", "cuda"),
     "transfer.critic": ("copy", "fresh"),
     "wandb.mode": ("offline", "online"),

@@ -86,12 +86,13 @@ class GroupLearner:
 
     def __init__(self, group: Group, obs_dim: int, state_dim: int,
                  action_space: gym.Space[Any], has_action_mask: bool, cfg: TrainConfig,
-                 device: torch.device):
+                 device: torch.device, obs_space: gym.Space[Any] | None = None):
         a = cfg.algo
         T, E, A = a.num_steps, cfg.env.num_envs, len(group.indices)
         self.group, self.algo, self.device = group, a, device
         # the acting part (networks, observation statistics), shared with evaluation
-        self.policy = GroupPolicy(group, obs_dim, state_dim, action_space, cfg, device)
+        self.policy = GroupPolicy(group, obs_dim, state_dim, action_space, cfg, device,
+                                  obs_space)
         self.agent, self.obs_norm = self.policy.agent, self.policy.obs_norm
         self.rows, self.sel, self.obs_dim = self.policy.rows, self.policy.sel, obs_dim
         # fused Adam: one kernel for all parameters (CPU and CUDA, torch >= 2.4)

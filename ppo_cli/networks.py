@@ -12,6 +12,7 @@ from torch import nn
 from torch.distributions import Categorical, Distribution, Independent, Normal
 
 from ppo_cli.config import ModelConfig
+from ppo_cli.errors import ConfigError
 
 ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU}
 
@@ -29,6 +30,83 @@ def mlp(in_dim: int, hidden: list[int], activation: str) -> nn.Sequential:
         layers += [layer_init(nn.Linear(in_dim, size)), ACTIVATIONS[activation]()]
         in_dim = size
     return nn.Sequential(*layers)
+
+
+def image_layout(space: gym.Space[Any] | None
+                 ) -> tuple[tuple[int, int, int], bool, float] | None:
+    """``((C, H, W), channels_last, scale)`` of an image observation (a 3-D Box: channels
+    first where the first axis is at most 4 and the last is not, else channels last; uint8
+    pixels scaled by 1/255); None for any other space."""
+    if not isinstance(space, gym.spaces.Box) or len(space.shape) != 3:
+        return None
+    a, b, c = (int(x) for x in space.shape)
+    last = not (a <= 4 < c)
+    shape = (c, a, b) if last else (a, b, c)
+    return shape, last, (1.0 / 255.0 if space.dtype == np.uint8 else 1.0)
+
+
+class ImageEncoder(nn.Module):
+    """Flattened image rows ``[..., H * W * C]`` -> features ``[..., F]``: the Nature CNN
+    (Mnih et al. 2015: 8x8/4, 4x4/2, 3x3/1 convolutions, 32-64-64 channels) for frames of 36
+    pixels a side or more, and for small grids (MiniGrid's 7x7, MinAtar's 10x10) two 3x3
+    convolutions (16, 32 channels, padded) that keep every cell."""
+
+    def __init__(self, shape: tuple[int, int, int], channels_last: bool, scale: float):
+        super().__init__()
+        C, H, W = shape
+        self.shape, self.channels_last, self.scale = shape, channels_last, scale
+        if min(H, W) >= 36:
+            layers = [nn.Conv2d(C, 32, 8, 4), nn.ReLU(), nn.Conv2d(32, 64, 4, 2), nn.ReLU(),
+                      nn.Conv2d(64, 64, 3, 1), nn.ReLU()]
+        elif min(H, W) >= 3:
+            layers = [nn.Conv2d(C, 16, 3, padding=1), nn.ReLU(),
+                      nn.Conv2d(16, 32, 3, padding=1), nn.ReLU()]
+        else:
+            raise ConfigError(f"model.encoder=cnn: the image {H}x{W} (channels {C}) is too "
+                              "small for a convolution (3 pixels a side at least); use "
+                              "model.encoder=mlp")
+        for layer in layers:
+            if isinstance(layer, nn.Conv2d):
+                nn.init.orthogonal_(layer.weight, float(np.sqrt(2)))
+                assert layer.bias is not None
+                nn.init.constant_(layer.bias, 0.0)
+        self.convs = nn.Sequential(*layers, nn.Flatten())
+        with torch.no_grad():
+            self.out_dim = int(self.convs(torch.zeros(1, C, H, W)).shape[1])
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        C, H, W = self.shape
+        lead = x.shape[:-1]
+        img = x.reshape(-1, H, W, C).permute(0, 3, 1, 2) if self.channels_last else (
+            x.reshape(-1, C, H, W))
+        return self.convs(img * self.scale).reshape(*lead, self.out_dim)
+
+
+class EncodedBody(nn.Module):
+    """An image encoder on the first ``obs_dim`` inputs, its features with the rest (agent
+    ids) into the MLP."""
+
+    def __init__(self, encoder: ImageEncoder, obs_dim: int, extra: int, hidden: list[int],
+                 activation: str):
+        super().__init__()
+        self.encoder, self.obs_dim = encoder, obs_dim
+        self.mlp = mlp(encoder.out_dim + extra, hidden, activation)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        features = self.encoder(x[..., :self.obs_dim])
+        if x.shape[-1] > self.obs_dim:
+            features = torch.cat([features, x[..., self.obs_dim:]], dim=-1)
+        return self.mlp(features)
+
+
+def encoder_for(model: ModelConfig, obs_space: gym.Space[Any] | None
+                ) -> tuple[tuple[int, int, int], bool, float] | None:
+    """The image layout a CNN encodes under ``model.encoder`` (None: the MLP alone)."""
+    layout = image_layout(obs_space)
+    if model.encoder == "cnn" and layout is None:
+        raise ConfigError(f"model.encoder=cnn: the observation {obs_space} is not an image "
+                          "(a 3-D Box)")
+    return layout if model.encoder != "mlp" else None
 
 
 class Memory(nn.Module):
@@ -208,6 +286,7 @@ class ActorCritic(nn.Module):
         model: ModelConfig,
         critic: str = "local",
         agent_id: bool = False,
+        obs_space: gym.Space[Any] | None = None,
     ):
         super().__init__()
         if critic not in ("local", "global"):
@@ -218,13 +297,19 @@ class ActorCritic(nn.Module):
         extra = num_agents if agent_id else 0
         # a recurrent layer between each body and its output layer (model.recurrent)
         rnn = model.recurrent_hidden if model.recurrent is not None else None
-        self.actor_body = mlp(obs_dim + extra, model.actor_hidden, model.activation)
+        # a CNN on image observations (model.encoder), in front of each MLP
+        self.image = encoder_for(model, obs_space)
+        if self.image is not None and self.global_critic:
+            raise ConfigError("algo.critic=global with image observations: a centralised "
+                              "critic over images is not supported yet; use algo.critic=local")
+        self.actor_body = self._body(obs_dim, extra, model.actor_hidden, model.activation)
         self.head = make_head(action_space, rnn or model.actor_hidden[-1])
         critic_in = (state_dim if self.global_critic else obs_dim) + extra
         # the critic: body, then its value layer (critic[0] and critic[1]; with a recurrent
         # layer, critic_memory runs between the two)
         self.critic = nn.Sequential(
-            mlp(critic_in, model.critic_hidden, model.activation),
+            self._body(obs_dim, extra, model.critic_hidden, model.activation)
+            if self.image is not None else mlp(critic_in, model.critic_hidden, model.activation),
             layer_init(nn.Linear(rnn or model.critic_hidden[-1], 1), gain=1.0),
         )
         # built last, so that an MLP's initial weights from a seed stay what they were
@@ -235,6 +320,11 @@ class ActorCritic(nn.Module):
             self.critic_memory = Memory(model.recurrent, model.critic_hidden[-1],
                                         model.recurrent_hidden)
         self.register_buffer("eye", torch.eye(num_agents), persistent=False)
+
+    def _body(self, obs_dim: int, extra: int, hidden: list[int], activation: str) -> nn.Module:
+        if self.image is None:
+            return mlp(obs_dim + extra, hidden, activation)
+        return EncodedBody(ImageEncoder(*self.image), obs_dim, extra, hidden, activation)
 
     @property
     def recurrent(self) -> bool:

@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from ppo_cli.config import TrainConfig
+from ppo_cli.errors import ConfigError
 from ppo_cli.evaluate import Policy
 from ppo_cli.groups import Group
 from ppo_cli.networks import ActorCritic
@@ -38,7 +39,8 @@ class GroupPolicy:
     ``[..., indices, :obs_dim]`` of the env arrays."""
 
     def __init__(self, group: Group, obs_dim: int, state_dim: int,
-                 action_space: gym.Space[Any], cfg: TrainConfig, device: torch.device):
+                 action_space: gym.Space[Any], cfg: TrainConfig, device: torch.device,
+                 obs_space: gym.Space[Any] | None = None):
         a = cfg.algo
         self.group, self.device, self.obs_dim = group, device, obs_dim
         self.rows = np.asarray(group.indices)
@@ -48,7 +50,12 @@ class GroupPolicy:
             slice(lo, hi) if list(self.rows) == list(range(lo, hi))
             else torch.as_tensor(self.rows, device=device))
         self.agent = ActorCritic(obs_dim, state_dim, len(self.rows), action_space, cfg.model,
-                                 critic=a.critic, agent_id=a.agent_id).to(device)
+                                 critic=a.critic, agent_id=a.agent_id,
+                                 obs_space=obs_space).to(device)
+        if a.norm_obs and self.agent.image is not None:
+            raise ConfigError("algo.norm_obs=true with a CNN on image observations: pixels "
+                              "are scaled (uint8 by 1/255), not normalized; set "
+                              "algo.norm_obs=false or model.encoder=mlp")
         self.obs_norm = ObsNormalizer(obs_dim, state_dim, a.clip_obs) if a.norm_obs else None
         discrete = isinstance(action_space, gym.spaces.Discrete)
         self.n_actions = int(action_space.n) if discrete else 0  # type: ignore[attr-defined]

@@ -234,7 +234,8 @@ def load_agents(data: dict[str, Any], env_cfg: EnvConfig | None = None) -> Train
                 raise ConfigError(f"checkpoint has no group {g.name!r} (it has "
                                   f"{', '.join(data['groups'])})")
             policy = GroupPolicy(g, env.obs_dims[g.indices[0]], env.state_dim,
-                                 env.action_spaces[g.agents[0]], cfg, torch.device("cpu"))
+                                 env.action_spaces[g.agents[0]], cfg, torch.device("cpu"),
+                                 env.observation_spaces[g.agents[0]])
             policy.load(data["groups"][g.name])
             policy.train(False)
             policies.append(policy)

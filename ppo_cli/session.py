@@ -147,7 +147,7 @@ class Run:
         self.learners = [
             GroupLearner(g, envs.obs_dims[g.indices[0]], envs.state_dim,
                          envs.action_spaces[g.agents[0]], envs.has_action_mask, cfg,
-                         self.device)
+                         self.device, envs.observation_spaces[g.agents[0]])
             for g in self.groups]
         self.agent_spaces = [envs.action_spaces[name] for name in envs.agents]  # agent order
         self.reward_scaler = (RewardScaler((cfg.env.num_envs, envs.num_agents), a.gamma,

@@ -118,12 +118,35 @@ class MultiBinaryActionEnv(ChainEnv):
         self.action_space = spaces.MultiBinary(3)
 
 
-class ImageObsEnv(ChainEnv):
-    """Image observations, out of scope."""
+class PixelChainEnv(gym.Env):
+    """A task seen only as an image: a 2 x ``length`` grid of one channel (uint8, channels
+    last); the goal is a lit pixel at one end of the top row (which end is drawn at reset),
+    the agent a lit pixel in the bottom row, starting in the middle. Each step costs 0.05;
+    reaching the goal pays 1 and ends the episode, the other end ends it with nothing. A
+    policy that cannot see walks one way: half its episodes reach the goal."""
 
-    def __init__(self) -> None:
-        super().__init__()
-        self.observation_space = spaces.Box(0, 255, (8, 8, 3), np.uint8)
+    def __init__(self, length: int = 7):
+        self.length = length
+        self.observation_space = spaces.Box(0, 255, (3, length, 1), np.uint8)
+        self.action_space = spaces.Discrete(2)
+
+    def _image(self) -> np.ndarray:
+        img = np.zeros((3, self.length, 1), dtype=np.uint8)
+        img[0, self.goal, 0] = 255
+        img[2, self.pos, 0] = 255
+        return img
+
+    def reset(self, *, seed: int | None = None, options: Any = None):
+        super().reset(seed=seed)
+        self.pos = self.length // 2
+        self.goal = 0 if self.np_random.integers(2) else self.length - 1
+        return self._image(), {}
+
+    def step(self, action: int):
+        self.pos = min(self.length - 1, max(0, self.pos + (1 if action == 1 else -1)))
+        ended = self.pos in (0, self.length - 1)
+        reward = (1.0 if self.pos == self.goal else 0.0) - 0.05
+        return self._image(), reward, ended, False, {}
 
 
 class MultiDiscreteChainEnv(ChainEnv):

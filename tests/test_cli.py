@@ -219,8 +219,10 @@ BAD = [
     (["+algo.no_such_key=1"], "no_such_key"),
     (["env=gym", "env.id=MountainCarContinuous-v0", "+env.kwargs.nope=1"], "env.kwargs"),
     (["env=gym", "env.id=tests.envs_for_tests:MultiBinaryActionEnv"], "action space MultiBinary"),
-    (["env=gym", "env.id=tests.envs_for_tests:ImageObsEnv"], "image observation"),
-    (["env=gym", "env.id=CarRacing-v3"], None),  # box2d missing or image obs: both clear
+    (["env=gym", "env.id=tests.envs_for_tests:PixelChainEnv", "algo.norm_obs=true"],
+     "algo.norm_obs=true with a CNN"),
+    (["env=gym", "env.id=tests.envs_for_tests:PixelChainEnv", "model.encoder=cnn",
+      "+env.kwargs.length=2"], "too small for a convolution"),
     (["env.vectorization=native", "env=gym", "env.id=Acrobot-v1"], "env.vectorization"),
 ]
 

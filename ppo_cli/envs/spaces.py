@@ -12,16 +12,13 @@ import numpy as np
 
 from ppo_cli.errors import ConfigError
 
-SUPPORTED_OBS = "Box, Discrete, MultiDiscrete, MultiBinary and Dict/Tuple of these"
+SUPPORTED_OBS = ("Box (3-D Boxes are images: model.encoder), Discrete, MultiDiscrete, "
+                 "MultiBinary and Dict/Tuple of these")
 SUPPORTED_ACTIONS = "Discrete, MultiDiscrete (1-D), Box (1-D, finite bounds)"
 
 
 def check_obs_space(space: gym.Space[Any], where: str) -> int:
     """Size of the flattened observation; a clear error for spaces that cannot be flattened."""
-    if isinstance(space, gym.spaces.Box) and len(space.shape) == 3 and space.dtype == np.uint8:
-        raise ConfigError(
-            f"{where}: image observation {space} is not supported (supported: {SUPPORTED_OBS})"
-        )
     if isinstance(space, gym.spaces.Dict | gym.spaces.Tuple):
         for sub in space.spaces.values() if isinstance(space, gym.spaces.Dict) else space.spaces:
             check_obs_space(sub, where)
