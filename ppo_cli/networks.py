@@ -82,11 +82,50 @@ class ImageEncoder(nn.Module):
         return self.convs(img * self.scale).reshape(*lead, self.out_dim)
 
 
-class EncodedBody(nn.Module):
-    """An image encoder on the first ``obs_dim`` inputs, its features with the rest (agent
-    ids) into the MLP."""
+# parts of a flattened observation, in flatten order: (size, image layout or None)
+Segments = list[tuple[int, tuple[tuple[int, int, int], bool, float] | None]]
 
-    def __init__(self, encoder: ImageEncoder, obs_dim: int, extra: int, hidden: list[int],
+
+def obs_segments(space: gym.Space[Any]) -> Segments:
+    """The parts of ``space``'s flattened observation (``gym.spaces.flatten``'s order): an
+    image Box each on its own, the other parts merged where they are next to each other."""
+    if isinstance(space, gym.spaces.Dict | gym.spaces.Tuple):
+        subs = space.spaces.values() if isinstance(space, gym.spaces.Dict) else space.spaces
+        out: Segments = []
+        for sub in subs:
+            for size, layout in obs_segments(sub):
+                if layout is None and out and out[-1][1] is None:
+                    out[-1] = (out[-1][0] + size, None)
+                else:
+                    out.append((size, layout))
+        return out
+    return [(int(gym.spaces.flatdim(space)), image_layout(space))]
+
+
+class ObsEncoder(nn.Module):
+    """A CNN on each image part of a flattened observation; the other parts (a Dict's vector
+    entries) pass as they are; the features of all parts concatenated."""
+
+    def __init__(self, segments: Segments):
+        super().__init__()
+        self.sizes = [size for size, _ in segments]
+        self.parts = nn.ModuleList(
+            [nn.Identity() if layout is None else ImageEncoder(*layout)
+             for _, layout in segments])
+        self.out_dim = sum(size if layout is None else part.out_dim  # type: ignore[misc]
+                           for (size, layout), part in zip(segments, self.parts, strict=True))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        pieces = x.split(self.sizes, dim=-1)
+        out = [part(piece) for part, piece in zip(self.parts, pieces, strict=True)]
+        return out[0] if len(out) == 1 else torch.cat(out, dim=-1)
+
+
+class EncodedBody(nn.Module):
+    """An observation encoder on the first ``obs_dim`` inputs, its features with the rest
+    (agent ids) into the MLP."""
+
+    def __init__(self, encoder: ObsEncoder, obs_dim: int, extra: int, hidden: list[int],
                  activation: str):
         super().__init__()
         self.encoder, self.obs_dim = encoder, obs_dim
@@ -99,14 +138,19 @@ class EncodedBody(nn.Module):
         return self.mlp(features)
 
 
-def encoder_for(model: ModelConfig, obs_space: gym.Space[Any] | None
-                ) -> tuple[tuple[int, int, int], bool, float] | None:
-    """The image layout a CNN encodes under ``model.encoder`` (None: the MLP alone)."""
-    layout = image_layout(obs_space)
-    if model.encoder == "cnn" and layout is None:
-        raise ConfigError(f"model.encoder=cnn: the observation {obs_space} is not an image "
-                          "(a 3-D Box)")
-    return layout if model.encoder != "mlp" else None
+def encoder_for(model: ModelConfig, obs_space: gym.Space[Any] | None) -> Segments | None:
+    """The observation's parts when a CNN encodes some of them under ``model.encoder`` (None:
+    the MLP alone). A PettingZoo ``{observation, action_mask}`` Dict is its observation."""
+    if obs_space is None:
+        return None
+    from ppo_cli.envs.spaces import mask_spec
+
+    segments = obs_segments(mask_spec(obs_space)[0])
+    has_image = any(layout is not None for _, layout in segments)
+    if model.encoder == "cnn" and not has_image:
+        raise ConfigError(f"model.encoder=cnn: the observation {obs_space} has no image (a 3-D "
+                          "Box)")
+    return segments if has_image and model.encoder != "mlp" else None
 
 
 class Memory(nn.Module):
@@ -324,7 +368,7 @@ class ActorCritic(nn.Module):
     def _body(self, obs_dim: int, extra: int, hidden: list[int], activation: str) -> nn.Module:
         if self.image is None:
             return mlp(obs_dim + extra, hidden, activation)
-        return EncodedBody(ImageEncoder(*self.image), obs_dim, extra, hidden, activation)
+        return EncodedBody(ObsEncoder(self.image), obs_dim, extra, hidden, activation)
 
     @property
     def recurrent(self) -> bool:

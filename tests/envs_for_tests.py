@@ -149,6 +149,27 @@ class PixelChainEnv(gym.Env):
         return self._image(), reward, ended, False, {}
 
 
+class DictPixelChainEnv(PixelChainEnv):
+    """PixelChainEnv's image with the step count beside it: a Dict of an image and a vector."""
+
+    def __init__(self, length: int = 7):
+        super().__init__(length)
+        self.observation_space = spaces.Dict({
+            "image": spaces.Box(0, 255, (3, length, 1), np.uint8),
+            "steps": spaces.Box(0.0, 100.0, (1,), np.float32)})
+
+    def reset(self, *, seed: int | None = None, options: Any = None):
+        image, info = super().reset(seed=seed)
+        self.t = 0
+        return {"image": image, "steps": np.zeros(1, np.float32)}, info
+
+    def step(self, action: int):
+        image, reward, ended, truncated, info = super().step(action)
+        self.t += 1
+        return ({"image": image, "steps": np.array([self.t], np.float32)}, reward, ended,
+                truncated, info)
+
+
 class MultiDiscreteChainEnv(ChainEnv):
     """ChainEnv driven by the first of two MultiDiscrete action dimensions."""
 

@@ -13,7 +13,7 @@ import torch
 
 from ppo_cli.config import ModelConfig
 from ppo_cli.errors import ConfigError
-from ppo_cli.networks import ActorCritic, ImageEncoder, image_layout
+from ppo_cli.networks import ActorCritic, ImageEncoder, ObsEncoder, image_layout, obs_segments
 from tests.conftest import run_cli, run_tool
 
 PIXELS = "tests.envs_for_tests:PixelChainEnv"
@@ -58,7 +58,7 @@ def test_the_encoder_is_chosen_for_images_and_refused_where_it_cannot_serve() ->
                        obs_space=box(7, 7, 3)).image is None
     assert ActorCritic(4, 4, 1, space, ModelConfig(), obs_space=box(4, dtype=np.float32)
                        ).image is None
-    with pytest.raises(ConfigError, match="model.encoder=cnn: the observation .* is not an "
+    with pytest.raises(ConfigError, match="model.encoder=cnn: the observation .* has no "
                                           "image"):
         ActorCritic(4, 4, 1, space, ModelConfig(encoder="cnn"),
                     obs_space=box(4, dtype=np.float32))
@@ -92,3 +92,41 @@ def test_a_cnn_run_on_an_image_env_trains_evaluates_and_beats_random(tmp_path: P
     (path,) = (run / "evals").glob("last_greedy_*.json")
     got = json.loads(path.read_text())["result"]["episode_return_sum"]["mean"]
     assert got == pytest.approx(summary["final_eval"]["return_mean"])
+
+
+def test_a_dict_of_an_image_and_vectors_gets_a_cnn_on_the_image_only() -> None:
+    """MiniGrid's shape of observation: the image, a direction and a vector. The flattened
+    observation's parts keep gym.spaces.flatten's order; the CNN reads the image part, the
+    others pass as they are."""
+    space = gym.spaces.Dict({"image": box(7, 7, 3), "direction": gym.spaces.Discrete(4),
+                             "pos": gym.spaces.Box(-1, 1, (2,), np.float32)})
+    segments = obs_segments(space)
+    assert segments == [(4, None), (147, ((3, 7, 7), True, 1 / 255)), (2, None)]
+    torch.manual_seed(0)
+    encoder = ObsEncoder(segments)
+    sample = space.sample()
+    flat = torch.as_tensor(gym.spaces.flatten(space, sample), dtype=torch.float32)[None]
+    image = encoder.parts[1](torch.as_tensor(sample["image"], dtype=torch.float32).reshape(1, -1))
+    want = torch.cat([torch.nn.functional.one_hot(torch.tensor([int(sample["direction"])]), 4),
+                      image, torch.as_tensor(sample["pos"])[None]], dim=-1)
+    torch.testing.assert_close(encoder(flat), want.float())
+    net = ActorCritic(153, 153, 1, gym.spaces.Discrete(3), ModelConfig(), obs_space=space)
+    assert net.image == segments
+    # PettingZoo's {observation, action_mask}: the observation part is encoded
+    masked = gym.spaces.Dict({"observation": box(7, 7, 3),
+                              "action_mask": gym.spaces.MultiBinary(3)})
+    assert ActorCritic(147, 147, 1, gym.spaces.Discrete(3), ModelConfig(),
+                       obs_space=masked).image == [(147, ((3, 7, 7), True, 1 / 255))]
+
+
+@pytest.mark.slow
+def test_a_dict_image_env_trains_a_few_steps(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    r = run_cli(["env=gym", "env.id=tests.envs_for_tests:DictPixelChainEnv",
+                 "env.max_episode_steps=20", "env.num_envs=2", "algo.num_steps=16",
+                 "total_timesteps=64", "eval.every=0", "eval.final_episodes=2",
+                 f"hydra.run.dir={run}"], cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    model = torch.load(run / "checkpoints" / "last.pt", weights_only=False)["groups"]["agent"][
+        "model"]
+    assert any(k.startswith("actor_body.encoder.parts.0.convs") for k in model)  # "image"
