@@ -46,6 +46,7 @@ nav:
           - Recurrent PPO, CartPole without velocities: seeds/cartpole_novel.md
           - Recurrent PPO (GRU), CartPole without velocities: seeds/cartpole_novel_gru.md
           - MLP PPO, CartPole without velocities: seeds/cartpole_novel_mlp.md
+          - PPO with a CNN, MiniGrid DoorKey: seeds/minigrid_doorkey.md
           - IPPO, Simple Spread: seeds/spread_ippo.md
           - IPPO, Simple Spread, MAPPO's values: seeds/spread_ippo_mappo_values.md
           - IPPO, Simple Spread, observation normalization: seeds/spread_ippo_norm_obs.md

@@ -130,3 +130,22 @@ def test_a_dict_image_env_trains_a_few_steps(tmp_path: Path) -> None:
     model = torch.load(run / "checkpoints" / "last.pt", weights_only=False)["groups"]["agent"][
         "model"]
     assert any(k.startswith("actor_body.encoder.parts.0.convs") for k in model)  # "image"
+
+
+@pytest.mark.slow
+def test_a_short_minigrid_run_beats_random(tmp_path: Path) -> None:
+    """env=minigrid_doorkey's wrapper and CNN on MiniGrid-Empty-5x5-v0 (reach the goal), 4k
+    env steps. Measured over the 50 evaluation episodes: the random policy 0.20, a policy that
+    does nothing 0.0 (it never reaches the goal), the trained policy sampled 0.47 (greedy
+    0.00: the argmax policy turns in place, as on DoorKey's seeds 1 and 2). The bar: sampled
+    above 0.35."""
+    pytest.importorskip("minigrid")
+    run = tmp_path / "run"
+    r = run_cli(["env=minigrid_doorkey", "env.id=minigrid:MiniGrid-Empty-5x5-v0",
+                 "total_timesteps=4096", "algo.lr=1e-3", "algo.num_steps=32",
+                 "algo.num_minibatches=4", "algo.update_epochs=4", "eval.every=0",
+                 "eval.final_episodes=50", f"hydra.run.dir={run}"], cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["random_policy"]["return_mean"] < 0.25
+    assert summary["final_eval_sampled"]["return_mean"] > 0.35
