@@ -23,7 +23,7 @@ from ppo_cli.api import compose
 from ppo_cli.config import TrainConfig
 from ppo_cli.envs import make_vector_env
 from ppo_cli.groups import make_groups
-from ppo_cli.learner import GroupLearner
+from ppo_cli.learner import make_learners
 
 
 def measure(cfg: TrainConfig, rollouts: int) -> tuple[float, float]:
@@ -32,9 +32,7 @@ def measure(cfg: TrainConfig, rollouts: int) -> tuple[float, float]:
     envs = make_vector_env(cfg.env)
     groups = make_groups(envs.agents, envs.observation_spaces, envs.action_spaces,
                          cfg.algo.parameter_sharing, cfg.algo.groups)
-    learners = [GroupLearner(g, envs.obs_dims[g.indices[0]], envs.state_dim,
-                             envs.action_spaces[g.agents[0]], envs.has_action_mask, cfg,
-                             torch.device("cpu")) for g in groups]
+    learners = make_learners(envs, groups, cfg, torch.device("cpu"))
     T, E, A = cfg.algo.num_steps, cfg.env.num_envs, envs.num_agents
     obs, state, alive = envs.reset([cfg.seed + i for i in range(E)])
     for g in learners:

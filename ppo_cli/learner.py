@@ -372,3 +372,12 @@ class GroupLearner:
 
     def train(self, mode: bool = True) -> None:
         self.policy.train(mode)
+
+
+def make_learners(envs: Any, groups: list[Group], cfg: TrainConfig, device: torch.device
+                  ) -> list[GroupLearner]:
+    """One learner per group, for ``envs`` (an env or vector env: its agents' spaces and
+    observation sizes)."""
+    return [GroupLearner(g, envs.obs_dims[g.indices[0]], envs.state_dim,
+                         envs.action_spaces[g.agents[0]], envs.has_action_mask, cfg, device,
+                         envs.observation_spaces[g.agents[0]]) for g in groups]

@@ -30,7 +30,7 @@ from ppo_cli.errors import ConfigError, EnvError, RemoteError
 from ppo_cli.evaluate import EvalResult, Evaluator, Policy
 from ppo_cli.groups import make_groups
 from ppo_cli.interrupts import Interrupts
-from ppo_cli.learner import GroupLearner
+from ppo_cli.learner import GroupLearner, make_learners
 from ppo_cli.logger_backends import open_loggers
 from ppo_cli.loggers import Logger, Loggers, SweepInfo, close_all
 from ppo_cli.normalization import RewardScaler
@@ -144,11 +144,7 @@ class Run:
         a = cfg.algo
         self.groups = make_groups(envs.agents, envs.observation_spaces, envs.action_spaces,
                                   a.parameter_sharing, a.groups)
-        self.learners = [
-            GroupLearner(g, envs.obs_dims[g.indices[0]], envs.state_dim,
-                         envs.action_spaces[g.agents[0]], envs.has_action_mask, cfg,
-                         self.device, envs.observation_spaces[g.agents[0]])
-            for g in self.groups]
+        self.learners = make_learners(envs, self.groups, cfg, self.device)
         self.agent_spaces = [envs.action_spaces[name] for name in envs.agents]  # agent order
         self.reward_scaler = (RewardScaler((cfg.env.num_envs, envs.num_agents), a.gamma,
                                            a.clip_reward) if a.norm_reward else None)

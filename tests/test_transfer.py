@@ -13,7 +13,7 @@ import torch
 from ppo_cli.envs import make_env
 from ppo_cli.errors import ConfigError
 from ppo_cli.groups import make_groups
-from ppo_cli.learner import GroupLearner
+from ppo_cli.learner import GroupLearner, make_learners
 from ppo_cli.train import train
 from ppo_cli.transfer import initializer, parse_slice
 from tests.conftest import compose_cfg, run_cli
@@ -37,9 +37,7 @@ def learners_for(cfg) -> list[GroupLearner]:
     env = make_env(cfg.env)
     groups = make_groups(env.agents, env.observation_spaces, env.action_spaces,
                          cfg.algo.parameter_sharing, cfg.algo.groups)
-    out = [GroupLearner(g, env.obs_dims[g.indices[0]], env.state_dim,
-                        env.action_spaces[g.agents[0]], env.has_action_mask, cfg,
-                        torch.device("cpu")) for g in groups]
+    out = make_learners(env, groups, cfg, torch.device("cpu"))
     env.close()
     return out
 
