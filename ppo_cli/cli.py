@@ -52,13 +52,16 @@ def register_schema() -> None:
 
     from ppo_cli.config import TrainConfig
 
+    store = ConfigStore.instance()
+    if "base_config.yaml" in store.repo:  # once per process: it never changes
+        return
     node = OmegaConf.structured(TrainConfig)
     node.env.id = "???"  # every env preset names its id; env=gym and env=pettingzoo leave it
     OmegaConf.set_struct(node.env.kwargs, False)
     for open_node in (node.algo.groups, node.env.obs_features, node.env.state_features,
                       node.transfer.obs_map, node.transfer.state_map, node.transfer.groups):
         OmegaConf.set_struct(open_node, False)
-    ConfigStore.instance().store(name="base_config", node=node)
+    store.store(name="base_config", node=node)
 
 
 def fail(message: str) -> NoReturn:
@@ -128,7 +131,7 @@ def _compose(overrides: list[str]) -> Any:
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
-    register_schema()  # the base config the presets build on (idempotent)
+    register_schema()  # the base config the presets build on (stored once per process)
     try:
         with initialize_config_dir(str(config_dir()), version_base=None):
             return compose("config", overrides=overrides)

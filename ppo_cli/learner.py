@@ -60,7 +60,7 @@ class Pieces:
         index[piece, pos] = steps
         self.valid = (index >= 0).reshape(-1)
         self.index = index.clamp(min=0).reshape(-1)
-        self.length, self.T = length, T
+        self.length = length
         self.reset = starts[self.begin]  # the piece begins an episode: from zeros
 
     def rows(self, x: torch.Tensor) -> torch.Tensor:

@@ -214,6 +214,8 @@ class Memory(nn.Module):
         would.
         """
         keep = (~starts).to(x.dtype)
+        if x.shape[0] == 1:  # a rollout's or an evaluation's step
+            return self._run(x, state * keep[0, :, None, None])
         cuts = [0, *(torch.nonzero(starts[1:].any(1)).flatten() + 1).tolist(), x.shape[0]]
         out = []
         for lo, hi in zip(cuts[:-1], cuts[1:], strict=True):
@@ -348,12 +350,11 @@ class ActorCritic(nn.Module):
                               "critic over images is not supported yet; use algo.critic=local")
         self.actor_body = self._body(obs_dim, extra, model.actor_hidden, model.activation)
         self.head = make_head(action_space, rnn or model.actor_hidden[-1])
-        critic_in = (state_dim if self.global_critic else obs_dim) + extra
+        critic_in = state_dim if self.global_critic else obs_dim
         # the critic: body, then its value layer (critic[0] and critic[1]; with a recurrent
         # layer, critic_memory runs between the two)
         self.critic = nn.Sequential(
-            self._body(obs_dim, extra, model.critic_hidden, model.activation)
-            if self.image is not None else mlp(critic_in, model.critic_hidden, model.activation),
+            self._body(critic_in, extra, model.critic_hidden, model.activation),
             layer_init(nn.Linear(rnn or model.critic_hidden[-1], 1), gain=1.0),
         )
         # built last, so that an MLP's initial weights from a seed stay what they were
