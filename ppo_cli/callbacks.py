@@ -207,7 +207,16 @@ class StopRequest(Callback):
         self.reason = None  # answered: the same object may serve a later run
 
 
+class SelfPlaySnapshots(Callback):
+    """A turn-based game's opponent pool takes its snapshots (:mod:`ppo_cli.selfplay`)."""
+
+    def on_iteration_end(self, run: Run, metrics: Mapping[str, float]) -> bool:
+        if run.selfplay is not None:
+            run.selfplay.iteration_end(run.iteration)
+        return False
+
+
 def default_callbacks() -> list[Callback]:
     """The trainer's own callbacks, in the order they run at each iteration's end (a caller's
     callbacks, a :class:`StopRequest` among them, run after these)."""
-    return [NanStop(), PeriodicEval(), ProgressBar(), Checkpoints()]
+    return [NanStop(), SelfPlaySnapshots(), PeriodicEval(), ProgressBar(), Checkpoints()]

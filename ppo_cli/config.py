@@ -25,11 +25,14 @@ from ppo_cli.errors import ConfigError
 class EnvConfig:
     # preset name, written into summary.json
     name: str = "cartpole"
-    # "gymnasium", "pettingzoo" or "vmas" (batched VMAS scenarios, see ppo_cli.envs.vmas_env)
+    # "gymnasium", "pettingzoo" (parallel: agents move at once), "aec" (PettingZoo's turn-based
+    # games: one agent moves at a time, see ppo_cli.envs.aec_env) or "vmas" (batched VMAS
+    # scenarios, see ppo_cli.envs.vmas_env)
     family: str = "gymnasium"
     # gymnasium: a registered id ("CartPole-v1") or a class path ("pkg.module:MyEnv");
     # pettingzoo: a module with parallel_env()/env() ("mpe2.simple_spread_v4") or a
-    # "pkg.module:factory" returning a ParallelEnv; vmas: a scenario name ("navigation")
+    # "pkg.module:factory" returning a ParallelEnv; aec: a module with env()
+    # ("pettingzoo.classic.connect_four_v3") or a factory path; vmas: a scenario name
     id: str = "CartPole-v1"
     # passed to the env constructor
     kwargs: dict[str, Any] = field(default_factory=dict)
@@ -217,6 +220,27 @@ class TransferConfig:
 
 
 @dataclass
+class SelfPlayConfig:
+    """Turn-based games (``env.family=aec``): every seat plays the learner, and some episodes
+    a past snapshot of it, so that training does not cycle (ppo_cli.selfplay)."""
+
+    # add a snapshot of the learner's policy to the opponent pool every this many iterations
+    # (0 = no pool)
+    snapshot_every: int = 10
+    # snapshots kept in the pool; the oldest leaves first
+    pool_size: int = 20
+    # the chance that an episode faces a snapshot from the pool (drawn uniformly, at a random
+    # seat) rather than the learner itself; that seat's moves are not trained on
+    opponent_prob: float = 0.5
+    # the chance that an episode faces the uniformly random legal policy instead
+    random_prob: float = 0.0
+    # the fixed earlier snapshot that the final evaluation (and ppo-eval opponent=reference)
+    # plays against: the policy when this share of the iterations is done, kept in
+    # checkpoints/reference.pt
+    reference_at: float = 0.5
+
+
+@dataclass
 class WandbConfig:
     """Weights & Biases (``logger=[...,wandb]``; the ``wandb`` extra): offline by default, in the
     run dir's ``wandb/`` folder, uploaded later with ``wandb sync``."""
@@ -255,6 +279,7 @@ class TrainConfig:
     model: ModelConfig = field(default_factory=ModelConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
+    selfplay: SelfPlayConfig = field(default_factory=SelfPlayConfig)
     seed: int = 1
     # env steps to train for (summed over env copies; one step of a multi-agent env counts once)
     total_timesteps: int = 100_000
@@ -294,7 +319,7 @@ class TrainConfig:
 
 
 CHOICES: dict[str, tuple[str | None, ...]] = {
-    "env.family": ("gymnasium", "pettingzoo", "vmas"),
+    "env.family": ("gymnasium", "pettingzoo", "aec", "vmas"),
     "env.vectorization": ("sync", "subprocess", "native"),
     "env.state": ("auto", "env", "concat"),
     "algo.critic": ("local", "global"),
@@ -385,6 +410,17 @@ def _check_wrappers(env: EnvConfig) -> None:
     wrapper_specs(env.wrappers)
 
 
+def _check_turns(cfg: TrainConfig) -> None:
+    """What a turn-based game (env.family=aec) cannot serve."""
+    if cfg.model.recurrent is not None:
+        raise ConfigError(f"model.recurrent={cfg.model.recurrent}: not with env.family=aec (a "
+                          "turn-based game's agents act one at a time; the policy sees the "
+                          "whole board): set model.recurrent=null")
+    if cfg.env.state == "env":
+        raise ConfigError("env.state='env': a turn-based PettingZoo env has no state() here; "
+                          "use env.state=auto (every agent's observation, concatenated)")
+
+
 def _check_recurrent(cfg: TrainConfig) -> None:
     """What a recurrent policy needs of the update: whole sequences per minibatch."""
     a = cfg.algo
@@ -440,6 +476,18 @@ def validate(cfg: TrainConfig) -> TrainConfig:
             f"total_timesteps={cfg.total_timesteps}: smaller than one batch "
             f"(env.num_envs * algo.num_steps = {cfg.batch_size})"
         )
+    if cfg.env.family == "aec":
+        _check_turns(cfg)
+    sp = cfg.selfplay
+    for key in ("opponent_prob", "random_prob", "reference_at"):
+        if not 0.0 <= getattr(sp, key) <= 1.0:
+            raise ConfigError(f"selfplay.{key}={getattr(sp, key)!r}: must be in [0, 1]")
+    if sp.opponent_prob + sp.random_prob > 1.0:
+        raise ConfigError(f"selfplay.opponent_prob={sp.opponent_prob} + selfplay.random_prob="
+                          f"{sp.random_prob}: the chances of an opponent add up to more than 1")
+    for key in ("snapshot_every", "pool_size"):
+        if getattr(sp, key) < 0:
+            raise ConfigError(f"selfplay.{key}={getattr(sp, key)!r}: must be non-negative")
     if cfg.model.recurrent is not None:
         _check_recurrent(cfg)
     if cfg.env.wrappers:
@@ -540,6 +588,8 @@ REQUIRED_FORMS = {
                              "(env.id=your_pkg.your_module:YourEnv)",
     ("env.id", "pettingzoo"): "a PettingZoo env module (env.id=mpe2.simple_reference_v3) or a "
                               "factory path (env.id=your_pkg.your_module:make_env)",
+    ("env.id", "aec"): "a PettingZoo turn-based env module (env.id=pettingzoo.classic.go_v5) "
+                       "or a factory path (env.id=your_pkg.your_module:make_env)",
     ("env.id", "vmas"): "a VMAS scenario (env.id=navigation, balance, simple_spread, ...)",
 }
 

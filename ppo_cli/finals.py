@@ -12,6 +12,7 @@ from typing import Any
 
 from ppo_cli import checkpoint
 from ppo_cli.evaluate import random_policy
+from ppo_cli.games import GameEvaluator, is_game, matches
 from ppo_cli.policy import joint_policy
 from ppo_cli.session import Run
 
@@ -22,6 +23,9 @@ class Finals:
     headline: str  # the mode eval.deterministic names
     vs_random: dict[str, dict[str, float]]  # per group, the others acting at random
     best: dict[str, Any] | None  # best.pt's policy; None without periodic evaluations
+    # a turn-based game's win / draw / loss rates per seat, greedy: {"vs_random": {agent:
+    # {...}}, "vs_snapshot": ...} (ppo_cli.games.matches); None for other envs
+    games: dict[str, Any] | None = None
 
 
 def final_evaluations(run: Run) -> Finals:
@@ -42,7 +46,26 @@ def final_evaluations(run: Run) -> Finals:
             mixed = joint_policy([learner.policy], run.envs.num_agents, ev.deterministic,
                                  others)
             vs_random[g.name] = run.evaluate(ev.final_episodes, mixed).group_returns(g)
-    return Finals(modes, mode, vs_random, best_policy_evaluation(run, mode))
+    games = game_matches(run) if is_game(run.cfg.env) else None
+    return Finals(modes, mode, vs_random, best_policy_evaluation(run, mode), games)
+
+
+def game_matches(run: Run) -> dict[str, Any]:
+    """The last policy (greedy) at each seat of ``eval.final_episodes`` games against the
+    random legal policy, and against the run's reference snapshot where it keeps one."""
+    ev = run.cfg.eval
+    assert isinstance(run.evaluator, GameEvaluator)
+    for learner in run.learners:
+        learner.train(False)
+    policy = joint_policy([g.policy for g in run.learners], run.envs.num_agents, True)
+    out = {"vs_random": matches(run.evaluator, policy, None, ev.final_episodes, ev.seed)}
+    reference = run.selfplay.reference_policy() if run.selfplay is not None else None
+    if reference is not None:
+        out["vs_snapshot"] = {**matches(run.evaluator, policy, reference, ev.final_episodes,
+                                        ev.seed), "step": run.selfplay.reference_step}
+    for learner in run.learners:
+        learner.train(True)
+    return out
 
 
 def best_policy_evaluation(run: Run, mode: str) -> dict[str, Any] | None:
@@ -130,6 +153,8 @@ def summary(run: Run, finals: Finals, status: str = "completed") -> dict[str, An
         # best.pt's policy (the best periodic evaluation, scored on eval.best_episodes) over
         # the final evaluation's episodes, headline mode; null without periodic evaluations
         "best_final_eval": finals.best,
+        # a turn-based game: the last policy's win / draw / loss rates at each seat (greedy)
+        "games": finals.games,
         "random_policy": progress.random_policy,
         "best_eval": progress.best,
         "target_return": cfg.eval.target_return,

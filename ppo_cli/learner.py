@@ -13,7 +13,7 @@ from typing import Any
 import gymnasium as gym
 import torch
 
-from ppo_cli.advantages import compute_gae
+from ppo_cli.advantages import compute_gae, compute_gae_turns
 from ppo_cli.config import TrainConfig
 from ppo_cli.envs.spaces import action_shape
 from ppo_cli.groups import Group
@@ -90,6 +90,9 @@ class GroupLearner:
         a = cfg.algo
         T, E, A = a.num_steps, cfg.env.num_envs, len(group.indices)
         self.group, self.algo, self.device = group, a, device
+        # a turn-based game (env.family=aec): ``alive`` is the agent whose move it is, and
+        # advantages run over each agent's own moves (compute_gae_turns)
+        self.turns = cfg.env.family == "aec"
         # the acting part (networks, observation statistics), shared with evaluation
         self.policy = GroupPolicy(group, obs_dim, state_dim, action_space, cfg, device,
                                   obs_space)
@@ -301,8 +304,13 @@ class GroupLearner:
             last_values = self.rollout_values()
             next_values = torch.cat([self.values[1:], last_values[None]])
             next_values = torch.where(trunc, self.final_values, next_values)
-            advantages, returns = compute_gae(rew, self.values, next_values, term,
-                                              episode_end, a.gamma, a.gae_lambda)
+            if self.turns:  # a turn-based game: each agent's transitions are its own moves
+                advantages, returns = compute_gae_turns(
+                    rew, self.values, next_values, self.alive, term, episode_end, a.gamma,
+                    a.gae_lambda)
+            else:
+                advantages, returns = compute_gae(rew, self.values, next_values, term,
+                                                  episode_end, a.gamma, a.gae_lambda)
             self._finals.clear()  # this rollout's; the next one collects its own
             self._final_values.clear()
             # the rollout as rows: step-major, or, for a recurrent policy, in its pieces

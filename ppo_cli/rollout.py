@@ -31,6 +31,7 @@ class Rollout:
         self.truncs = torch.zeros((T, E, A), dtype=torch.bool, device=device)
         self.dones = torch.zeros((T, E), dtype=torch.bool, device=device)
         self.alive: Any = None
+        self.obs: Any = None  # the envs' last observations, as they gave them
         self._snapshot: tuple[int, dict[str, Any] | None] | None = None  # (env step, snapshot)
         self._envs_saved = run.cfg.checkpoint.envs  # off, or once the envs failed to pickle
         run.rollout = self
@@ -54,6 +55,9 @@ class Rollout:
             obs, state, self.alive = run.envs.reset(seeds)
         except Exception as e:
             raise run.env_failed(e, "reset()") from e
+        self.obs = obs
+        if run.selfplay is not None:
+            run.selfplay.draw(range(run.cfg.env.num_envs))
         for learner in run.learners:
             learner.receive(obs, state, self.alive, run.envs.action_mask)
 
@@ -74,7 +78,7 @@ class Rollout:
         if envs is None:  # they will not pickle at a later iteration either: not tried again
             self._envs_saved = False
             return None
-        return {"envs": envs, "alive": _copy(self.alive),
+        return {"envs": envs, "alive": _copy(self.alive), "obs": _copy(self.obs),
                 "learners": {g.group.name: g.carry() for g in self.run.learners}}
 
     def restore(self, snap: dict[str, Any]) -> None:
@@ -84,7 +88,7 @@ class Rollout:
             set_env_state(run.envs, snap["envs"])
         except Exception as e:
             raise run.env_failed(e, "restoring the saved envs") from e
-        self.alive = snap["alive"]
+        self.alive, self.obs = snap["alive"], snap.get("obs")
         for learner in run.learners:
             learner.set_carry(snap["learners"][learner.group.name])
 
@@ -96,6 +100,8 @@ class Rollout:
             run.interrupts.check()
             actions = joint_actions(run.learners, [g.act(t) for g in run.learners],
                                     run.envs.num_agents)
+            if run.selfplay is not None:  # a game's seats that a past snapshot plays
+                run.selfplay.play(t, actions, self.obs, run.envs.action_mask)
             try:
                 step = run.envs.step(actions)
             except Exception as e:
@@ -119,7 +125,9 @@ class Rollout:
             if trunc[:, learner.sel].any():
                 learner.bootstrap(t, step.final_obs, step.final_state)
             learner.receive(step.obs, step.state, step.alive, run.envs.action_mask, ended)
-        self.alive = step.alive
+        self.alive, self.obs = step.alive, step.obs
+        if run.selfplay is not None:
+            run.selfplay.draw(torch.nonzero(self.dones[t]).flatten().tolist())
 
 
 def _copy(x: Any) -> Any:

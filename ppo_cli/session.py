@@ -27,7 +27,8 @@ from ppo_cli import checkpoint
 from ppo_cli.config import TrainConfig
 from ppo_cli.envs import make_vector_env
 from ppo_cli.errors import ConfigError, EnvError, RemoteError
-from ppo_cli.evaluate import EvalResult, Evaluator, Policy
+from ppo_cli.evaluate import EvalResult, Policy
+from ppo_cli.games import make_evaluator
 from ppo_cli.groups import make_groups
 from ppo_cli.interrupts import Interrupts
 from ppo_cli.learner import GroupLearner, make_learners
@@ -138,7 +139,7 @@ class Run:
     def _build(self, init: Init | None, resume_from: dict[str, Any] | None) -> None:
         cfg, envs, ev = self.cfg, self.envs, self.cfg.eval
         most = max(ev.episodes, ev.final_episodes, ev.best_episodes)
-        self.evaluator = Evaluator(cfg.env, min(ev.num_envs, most), self.device)
+        self.evaluator = make_evaluator(cfg.env, min(ev.num_envs, most), self.device)
         self.evaluator.check = self.interrupts.check
         self._owned.append(self.evaluator)
         a = cfg.algo
@@ -149,6 +150,12 @@ class Run:
         self.reward_scaler = (RewardScaler((cfg.env.num_envs, envs.num_agents), a.gamma,
                                            a.clip_reward) if a.norm_reward else None)
         self.generator = torch.Generator().manual_seed(cfg.seed)
+        # a turn-based game's opponent pool (ppo_cli.selfplay)
+        self.selfplay: Any = None
+        if cfg.env.family == "aec":
+            from ppo_cli.selfplay import SelfPlay
+
+            self.selfplay = SelfPlay(self)
         self.progress = Progress()
         self.start_iteration = self.iteration = self.global_step = 0
         if init is not None and resume_from is None:
@@ -174,6 +181,7 @@ class Run:
             "progress": self.progress.__dict__.copy(),
             "agents": list(self.envs.agents),
             "envs": self.rollout.snapshot() if self.rollout is not None else None,
+            "selfplay": self.selfplay.state_dict() if self.selfplay is not None else None,
         }
 
     def mark(self) -> None:
@@ -219,6 +227,8 @@ class Run:
         if self.reward_scaler is not None and data.get("reward_scaler") is not None:
             self.reward_scaler.load_state_dict(data["reward_scaler"],
                                                episodes_continue=self.env_snapshot is not None)
+        if self.selfplay is not None and data.get("selfplay") is not None:
+            self.selfplay.load_state_dict(data["selfplay"])
         checkpoint.set_rng_state(data["rng"])
         self.generator.set_state(data["rng"]["generator"])
         self.progress = Progress(**copy.deepcopy(data["progress"]))

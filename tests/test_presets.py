@@ -14,7 +14,8 @@ from ppo_cli.envs import make_env
 from tests.conftest import compose_cfg
 
 # the open presets need an id from the command line: the README's examples
-EXAMPLE_IDS = {"gym": "Acrobot-v1", "pettingzoo": "mpe2.simple_reference_v3", "vmas": "navigation"}
+EXAMPLE_IDS = {"gym": "Acrobot-v1", "pettingzoo": "mpe2.simple_reference_v3", "vmas": "navigation",
+               "aec": "pettingzoo.classic.tictactoe_v3"}
 
 
 def test_every_env_preset_is_covered() -> None:
@@ -32,14 +33,19 @@ def test_env_preset_builds_resets_and_steps(name: str) -> None:
     env = make_env(cfg)
     try:
         obs, state, alive = env.reset(seed=3)
-        assert obs.shape[0] == len(env.agents) and alive.all()
+        assert obs.shape[0] == len(env.agents)
+        # every agent is present; in a turn-based game, the one whose move it is
+        assert alive.sum() == 1 if cfg.family == "aec" else alive.all()
         assert np.isfinite(obs).all() and np.isfinite(state).all()
         for i, space in enumerate(env.action_spaces.values()):
             space.seed(3 + i)
         again, _, _ = make_env(cfg).reset(seed=3)
         np.testing.assert_array_equal(obs, again)  # the seed reaches the env
         for _ in range(5):
-            step = env.step([space.sample() for space in env.action_spaces.values()])
+            masks = env.action_mask if env.has_action_mask else None
+            step = env.step([space.sample(None if masks is None else
+                                          masks[i, :space.n].astype(np.int8))
+                             for i, space in enumerate(env.action_spaces.values())])
             assert step.obs.shape == obs.shape and step.reward.shape == (len(env.agents),)
             assert np.isfinite(step.reward).all()
             if step.done:

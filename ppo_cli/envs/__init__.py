@@ -2,7 +2,8 @@
 :mod:`~ppo_cli.envs.spaces` (supported spaces and conversions), :mod:`~ppo_cli.envs.loading`
 (ids, class paths, versions), :mod:`~ppo_cli.envs.vector` (copies side by side or in worker
 processes), and one adapter file per family: :mod:`~ppo_cli.envs.gymnasium_env`,
-:mod:`~ppo_cli.envs.pettingzoo_env` (with :mod:`~ppo_cli.envs.mpe2_fast`) and
+:mod:`~ppo_cli.envs.pettingzoo_env` (with :mod:`~ppo_cli.envs.mpe2_fast`),
+:mod:`~ppo_cli.envs.aec_env` (turn-based games) and
 :mod:`~ppo_cli.envs.vmas_env`. This module builds them from an :class:`EnvConfig`."""
 
 from __future__ import annotations
@@ -26,11 +27,15 @@ def make_env(cfg: EnvConfig) -> AgentEnv:
         from ppo_cli.envs.pettingzoo_env import PettingZooEnv
 
         return PettingZooEnv(cfg.id, dict(cfg.kwargs), cfg.state)
+    if cfg.family == "aec":
+        from ppo_cli.envs.aec_env import TurnBasedEnv
+
+        return TurnBasedEnv(cfg.id, dict(cfg.kwargs))
     if cfg.family == "vmas":
         from ppo_cli.envs.vmas_env import VmasEnv
 
         return VmasEnv(cfg.id, dict(cfg.kwargs), cfg.max_episode_steps)
-    raise ConfigError(f"env.family={cfg.family!r}: must be gymnasium, pettingzoo or vmas")
+    raise ConfigError(f"env.family={cfg.family!r}: must be gymnasium, pettingzoo, aec or vmas")
 
 
 def is_batched(cfg: EnvConfig) -> bool:

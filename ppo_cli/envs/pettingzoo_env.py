@@ -73,8 +73,8 @@ def make_parallel(env_id: str, kwargs: dict[str, Any]) -> Any:
     ):
         if not env.metadata.get("is_parallelizable", False):
             raise ConfigError(
-                f"env.id={env_id!r}: an AEC env that PettingZoo cannot convert to the parallel "
-                "API (metadata is_parallelizable is not set)"
+                f"env.id={env_id!r}: a turn-based AEC env (agents move one at a time; "
+                "metadata is_parallelizable is not set): use env=aec (env.family=aec)"
             )
         env = aec_to_parallel(env)
     if not (isinstance(env, ParallelEnv) or hasattr(env, "possible_agents")):

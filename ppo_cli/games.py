@@ -1,0 +1,117 @@
+"""Evaluation for turn-based games (``env.family=aec``): the policy in one seat, an opponent in
+the others.
+
+A game's evaluation episode seats the evaluated policy at one seat and an opponent (the
+uniformly random legal policy, or a fixed earlier snapshot) at the others; episode ``j`` takes
+seat ``j % seats``, so each seat plays its share. Its return is the evaluated seat's, so that
+periodic evaluations, best.pt, ``eval.target_return`` and the summary's headline read "the
+mean return against random, over the seats" (in a zero-sum game with +1 / -1 / 0 outcomes:
+the win rate less the loss rate). :func:`matches` gives the win, draw and loss rates per seat.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ppo_cli.evaluate import EvalResult, Evaluator, Policy, evaluate, random_policy
+
+
+def seated(policy: Policy, opponent: Policy, seat: int) -> Policy:
+    """``policy``'s action for the agent at ``seat``, ``opponent``'s for the others."""
+
+    def act(obs: np.ndarray, masks: np.ndarray | None) -> list[np.ndarray]:
+        mine, theirs = policy(obs, masks), list(opponent(obs, masks))
+        theirs[seat] = mine[seat]
+        return theirs
+
+    return act
+
+
+def ordinal(seat: int) -> str:
+    return {0: "first", 1: "second", 2: "third"}.get(seat, f"seat {seat + 1}")
+
+
+class GameEvaluator(Evaluator):
+    """A turn-based game's evaluation episodes: the evaluated policy at seat ``j % seats`` of
+    episode ``j`` against the random legal policy (or ``opponent``), its return the seat's."""
+
+    def __init__(self, env_cfg: Any, copies: int, device: Any = "cpu"):
+        super().__init__(env_cfg, copies, device)
+        self.seats = len(self.agents)
+
+    def _opponent(self, seed: int) -> Policy:
+        return random_policy([self.action_spaces[a] for a in self.agents], seed)
+
+    def seat_games(self, policy: Policy, opponent: Policy, seat: int, games: int, seed: int
+                   ) -> np.ndarray:
+        """``games`` episodes (episode ``i`` reset with ``seed + i``) of ``policy`` at
+        ``seat``: the seat's return in each."""
+        if games <= 0:
+            return np.zeros(0)
+        result = evaluate(seated(policy, opponent, seat), self.copies, games, seed, self.check)
+        return np.asarray(result.agent_returns)[:, seat]
+
+    def __call__(self, policy: Policy, episodes: int, seed: int, first: int = 0,
+                 opponent: Policy | None = None) -> EvalResult:
+        """Episodes ``first .. first + episodes - 1``: episode ``j`` at seat ``j % seats``,
+        listed seat by seat; an episode's agent returns are zero but at its seat."""
+        seats = np.arange(first, first + episodes) % self.seats
+        returns = np.zeros((episodes, self.seats))
+        lengths = np.zeros(episodes, dtype=np.int64)
+        terminated = np.zeros(episodes, dtype=bool)
+        opp = opponent if opponent is not None else self._opponent(seed + first)
+        row = 0
+        for seat in range(self.seats):
+            games = int(np.sum(seats == seat))
+            if not games:
+                continue
+            result = evaluate(seated(policy, opp, seat), self.copies, games,
+                              seed + first + seat * episodes, self.check)
+            returns[row:row + games, seat] = np.asarray(result.agent_returns)[:, seat]
+            lengths[row:row + games] = result.length
+            terminated[row:row + games] = result.terminated
+            row += games
+        return EvalResult.of(returns, lengths, terminated)
+
+
+def outcome_rates(returns: np.ndarray) -> dict[str, float]:
+    """Win, draw and loss rates and the mean return of one seat's games (a positive return
+    is a win, a negative one a loss)."""
+    r = np.asarray(returns, dtype=float)
+    return {"games": int(r.size), "won": float(np.mean(r > 0)), "drawn": float(np.mean(r == 0)),
+            "lost": float(np.mean(r < 0)), "return_mean": float(r.mean())}
+
+
+def matches(evaluator: GameEvaluator, policy: Policy, opponent: Policy | None, games: int,
+            seed: int) -> dict[str, dict[str, Any]]:
+    """``games`` games of ``policy`` at each seat against ``opponent`` (default: the random
+    legal policy): per seat (keyed by the agent's name) its order, win / draw / loss rates and
+    mean return."""
+    out = {}
+    for seat, agent in enumerate(evaluator.agents):
+        opp = opponent if opponent is not None else evaluator._opponent(seed + 1000 * seat)
+        r = evaluator.seat_games(policy, opp, seat, games, seed)
+        out[agent] = {"seat": seat + 1, "as": ordinal(seat), **outcome_rates(r)}
+    return out
+
+
+def matches_line(records: dict[str, dict[str, Any]], against: str) -> str:
+    """``against random: as first won 97.0% (drawn 2.0%, lost 1.0%); as second ...``"""
+    parts = [f"as {r['as']} won {100 * r['won']:.1f}% (drawn {100 * r['drawn']:.1f}%, lost "
+             f"{100 * r['lost']:.1f}%)" for r in records.values()]
+    return f"against {against}: " + "; ".join(parts)
+
+
+def make_evaluator(env_cfg: Any, copies: int, device: Any = "cpu") -> Evaluator:
+    """The evaluator of an env config: a game's (:class:`GameEvaluator`) for a turn-based
+    env, else the plain one."""
+    if env_cfg.family == "aec":
+        return GameEvaluator(env_cfg, copies, device)
+    return Evaluator(env_cfg, copies, device)
+
+
+def is_game(env_cfg: Any) -> bool:
+    return bool(env_cfg.family == "aec")
+
