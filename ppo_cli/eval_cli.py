@@ -4,6 +4,7 @@ random policy on the same episodes; optionally record a video.
     ppo-eval RUN_DIR [checkpoint=best|last|FILE] [episodes=100] [deterministic=true] [seed=0]
              [video=true] [video.episodes=2] [video.fps=30] [env.KEY=VALUE ...]
     ppo-eval policy=random env=simple_spread [episodes=100] [out=DIR]
+    ppo-eval RUN_DIR opponent=reference   (a turn-based game: also against a snapshot)
 
 Reads the run through :mod:`ppo_cli.runs`; writes ``evals/<name>.json`` (and ``videos/``) in
 the run dir, never over an earlier evaluation's files.
@@ -25,6 +26,7 @@ from ppo_cli.errors import ConfigError
 
 USAGE = ("usage: ppo-eval RUN_DIR [checkpoint=best|last|FILE] [episodes=100] "
          "[deterministic=true] [seed=0] [video=true] [video.episodes=2] [video.fps=30] "
+         "[opponent=reference|FILE] "
          "[env.KEY=VALUE ...] | ppo-eval policy=random env=PRESET [...] [out=DIR]")
 
 
@@ -48,6 +50,10 @@ class EvalArgs:
     out: str | None = None
     # an env preset (configs/env) to evaluate on instead of the run's env
     env: str | None = None
+    # a turn-based game: also play this many games at each seat against a snapshot
+    # (reference: the run's checkpoints/reference.pt; or best, last, a checkpoint file), its
+    # moves sampled; against the random legal policy they are always played
+    opponent: str | None = None
     env_overrides: list[str] = field(default_factory=list)
 
 
@@ -181,11 +187,16 @@ def evaluate_into(args: EvalArgs, cfg: Any, data: dict[str, Any] | None,
     """The evaluation, its video and its JSON report in ``dest``; a stop on a signal
     (``stops``) raises before the report is written, so nothing partial is left."""
     from ppo_cli import runs
-    from ppo_cli.evaluate import Evaluator, random_policy
+    from ppo_cli.evaluate import random_policy
+    from ppo_cli.games import GameEvaluator, make_evaluator, matches
     from ppo_cli.groups import make_groups
 
     env_cfg = cfg.env
-    ev = Evaluator(env_cfg, min(10, args.episodes))
+    if args.opponent is not None and env_cfg.family != "aec":
+        raise ConfigError(f"opponent={args.opponent}: for turn-based games (env.family=aec) "
+                          f"only, not env.family={env_cfg.family}")
+    ev = make_evaluator(env_cfg, min(10, args.episodes))
+    games: dict[str, Any] | None = None
     ev.check = stops.check
     try:
         agents, spaces = list(ev.agents), [ev.action_spaces[a] for a in ev.agents]
@@ -200,6 +211,16 @@ def evaluate_into(args: EvalArgs, cfg: Any, data: dict[str, Any] | None,
             groups, policy = trained.groups, trained.policy(args.deterministic)
         result = ev(policy, args.episodes, args.seed)
         baseline = ev(random_policy(spaces, args.seed), args.episodes, args.seed)
+        if isinstance(ev, GameEvaluator):
+            games = {"vs_random": matches(ev, policy, None, args.episodes, args.seed)}
+            if args.opponent is not None:
+                where = Path(args.run_dir).expanduser() if args.run_dir else Path(".")
+                opp_path = runs.checkpoint_path(where, args.opponent)
+                opp_data = runs.load_checkpoint(opp_path)
+                opponent = runs.load_agents(opp_data, env_cfg).policy(False)
+                games["vs_snapshot"] = {
+                    **matches(ev, policy, opponent, args.episodes, args.seed),
+                    "checkpoint": str(opp_path), "step": opp_data["global_step"]}
     finally:
         ev.close()
 
@@ -221,6 +242,8 @@ def evaluate_into(args: EvalArgs, cfg: Any, data: dict[str, Any] | None,
         "deterministic": args.deterministic,
         "result": result.summary(groups),
         "random_policy": baseline.summary(groups),
+        # a turn-based game: win / draw / loss rates at each seat (ppo_cli.games.matches)
+        "games": games,
         "video": None,
     }
     if args.video:
@@ -299,6 +322,16 @@ def print_report(report: dict[str, Any]) -> None:
             for g, figures in part["groups"].items():
                 rows[f"{label} {g} (sum)"] = figures["episode_return_sum"]
     print("\n".join(table(rows)))
+    if report.get("games"):
+        from ppo_cli.games import matches_line
+
+        for key, against in (("vs_random", "the random legal policy"),
+                             ("vs_snapshot", "the snapshot")):
+            records = {k: v for k, v in (report["games"].get(key) or {}).items()
+                       if isinstance(v, dict)}
+            if records:
+                print(f"{report['episodes']} games at each seat "
+                      f"{matches_line(records, against)}")
     if report["video"]:
         print(f"video: {report['video']}")
     print(f"results: {report['json']}")

@@ -113,9 +113,11 @@ class SelfPlay:
             policy = (self.random if who == RANDOM else
                       joint_policy(self.snapshots[int(who)][1], self.num_agents, False))
             moves = policy(obs[rows], None if mask is None else mask[rows])
-            for r, e in enumerate(rows):
-                s = int(self.seat[e])
-                actions[s][e] = torch.as_tensor(moves[s][r])
+            seats = self.seat[rows]
+            for s in np.unique(seats):
+                mine = seats == s
+                actions[s][torch.as_tensor(rows[mine])] = torch.as_tensor(
+                    np.asarray(moves[s])[mine]).to(actions[s].dtype)
         for learner in self.run.learners:
             for j, i in enumerate(learner.group.indices):
                 out = faced & (self.seat == i)

@@ -84,6 +84,9 @@ class TurnBasedEnv:
 
     def __init__(self, env_id: str, kwargs: dict[str, Any]):
         self.env = make_aec(env_id, kwargs)
+        # the game's own state, read without the wrappers' attribute forwarding (moves and
+        # observations still go through the wrappers)
+        self._raw = self.env.unwrapped
         self._env_id = env_id
         self.agents = list(self.env.possible_agents)
         if not self.agents:
@@ -106,8 +109,7 @@ class TurnBasedEnv:
             self.env.reset(seed=0)
         except Exception as e:
             raise construction_error(env_id, kwargs, e) from None
-        first = self.env.agent_selection
-        infos = self.env.infos.get(first, {})
+        infos = self._raw.infos.get(self._raw.agent_selection, {})
         self.has_action_mask = any(self._mask_in_obs.values()) or (
             isinstance(infos, dict) and "action_mask" in infos)
         self._n_actions = 1
@@ -121,23 +123,23 @@ class TurnBasedEnv:
     def _skip_dead(self) -> None:
         """PettingZoo's dead steps: an agent that is done is stepped with None until an agent
         that can act has the turn, or none is left."""
-        env = self.env
-        while env.agents and (env.terminations.get(env.agent_selection, False)
-                              or env.truncations.get(env.agent_selection, False)):
+        env, raw = self.env, self._raw
+        while raw.agents and (raw.terminations.get(raw.agent_selection, False)
+                              or raw.truncations.get(raw.agent_selection, False)):
             env.step(None)
 
     def _arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Every agent's current observation, the concatenation as the state, and ``alive``:
         the agent whose turn it is."""
-        env = self.env
+        env, raw = self.env, self._raw
         obs = np.zeros((self.num_agents, self.obs_dim), dtype=np.float32)
         alive = np.zeros(self.num_agents, dtype=bool)
         mask = np.ones((self.num_agents, self._n_actions), dtype=bool)
         self._legal = None
-        acting = env.agent_selection if env.agents else None
-        for a in env.agents:
+        acting = raw.agent_selection if raw.agents else None
+        for a in raw.agents:
             i = self._index[a]
-            o, m = split_obs(env.observe(a), env.infos.get(a), self._mask_in_obs[a])
+            o, m = split_obs(env.observe(a), raw.infos.get(a), self._mask_in_obs[a])
             obs[i, :self.obs_dims[i]] = flatten_obs(self._inner[a], o)
             if a == acting:
                 alive[i] = True
@@ -156,8 +158,8 @@ class TurnBasedEnv:
 
     def step(self, actions: Sequence[np.ndarray]) -> Step:
         """The acting agent's move (``actions[i]`` of the other agents are not used)."""
-        env = self.env
-        agent = env.agent_selection
+        env, raw = self.env, self._raw
+        agent = raw.agent_selection
         i = self._index[agent]
         move = to_env_action(self.action_spaces[agent], actions[i])
         if self._legal is not None and not (0 <= int(move) < self._legal.size
@@ -166,16 +168,17 @@ class TurnBasedEnv:
             raise IllegalAction(f"agent {agent!r} chose move {move}, not a legal move here "
                                 f"(legal: {legal}); it was not sent to the env")
         env.step(move)
-        reward = np.array([env.rewards.get(a, 0.0) for a in self.agents], dtype=np.float32)
-        terminated = np.array([env.terminations.get(a, False) for a in self.agents])
-        truncated = np.array([env.truncations.get(a, False) for a in self.agents]) & ~terminated
+        rewards, terms, truncs = raw.rewards, raw.terminations, raw.truncations
+        reward = np.array([rewards.get(a, 0.0) for a in self.agents], dtype=np.float32)
+        terminated = np.array([terms.get(a, False) for a in self.agents])
+        truncated = np.array([truncs.get(a, False) for a in self.agents]) & ~terminated
         ended = terminated | truncated
         final = None
         if truncated.any():  # bootstrap from what the truncated agents see now
             final = self._arrays()
         self._skip_dead()
         obs, state, alive = self._arrays()
-        step = Step(obs, state, alive, reward, terminated, truncated, done=not env.agents)
+        step = Step(obs, state, alive, reward, terminated, truncated, done=not raw.agents)
         if final is not None:
             step.final_obs, step.final_state = final[0], final[1]
             step.final_obs[~ended] = obs[~ended]

@@ -1,0 +1,268 @@
+"""Turn-based games (env.family=aec): the adapter against a hand-played game of tictactoe,
+the turn-based advantages on it, the game evaluation's seats, self-play's opponent pool, and
+bad input."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from ppo_cli.advantages import compute_gae_turns
+from ppo_cli.config import TrainConfig
+from ppo_cli.envs import make_env
+from ppo_cli.envs.aec_env import IllegalAction, TurnBasedEnv
+from ppo_cli.errors import ConfigError
+from ppo_cli.evaluate import evaluate, random_policy
+from ppo_cli.games import GameEvaluator, matches, outcome_rates, seated
+from tests.conftest import compose_cfg, run_cli
+
+TICTACTOE = "pettingzoo.classic.tictactoe_v3"
+
+
+def one_hot(n: int, i: int) -> list[np.ndarray]:
+    """Actions for both seats: ``i`` for each (only the mover's is used)."""
+    return [np.array(i), np.array(i)]
+
+
+def test_a_hand_played_game_of_tictactoe() -> None:
+    """player_1 takes squares 0, 1, 2 (a line), player_2 takes 3 and 4: one move per step,
+    the mover alone alive, the taken squares illegal, the loser's -1 on the winner's move."""
+    env = TurnBasedEnv(TICTACTOE, {})
+    obs, state, alive = env.reset(seed=0)
+    assert env.agents == ["player_1", "player_2"] and env.has_action_mask
+    assert obs.shape == (2, 18) and state.shape == (36,)
+    assert alive.tolist() == [True, False]
+    assert env.action_mask is not None and env.action_mask[0].all()
+    rewards, alives, ends = [], [alive.tolist()], []
+    for k, move in enumerate([0, 3, 1, 4, 2]):
+        step = env.step(one_hot(9, move))
+        rewards.append(step.reward.tolist())
+        ends.append(step.done)
+        alives.append(step.alive.tolist())
+        if not step.done:
+            mover = alives[-1].index(True)
+            taken = [0, 3, 1, 4, 2][:k + 1]
+            assert not env.action_mask[mover, taken].any()
+            assert env.action_mask[mover].sum() == 9 - len(taken)
+            # the mover's own observation shows the board from its side: its pieces first
+            np.testing.assert_array_equal(step.obs[mover].reshape(3, 3, 2).sum(), k + 1)
+    assert alives[:5] == [[True, False], [False, True]] * 2 + [[True, False]]
+    assert rewards == [[0, 0]] * 4 + [[1.0, -1.0]]
+    assert ends == [False] * 4 + [True]
+    assert step.terminated.tolist() == [True, True]
+    # the turn-based advantages of this game (values 0, gamma = lambda = 1): each player's
+    # every move gets its outcome, the loser's -1 arriving on the winner's move
+    acting = torch.tensor(alives[:5])
+    r = torch.tensor(rewards)
+    term = torch.tensor([[e, e] for e in ends])
+    adv, _ = compute_gae_turns(r, torch.zeros(5, 2), torch.zeros(5, 2), acting, term, term,
+                               1.0, 1.0)
+    assert adv[:, 0].tolist() == [1.0, 0.0, 1.0, 0.0, 1.0]
+    assert adv[:, 1].tolist() == [0.0, -1.0, 0.0, -1.0, 0.0]
+    env.close()
+
+
+def test_an_illegal_move_never_reaches_the_env() -> None:
+    env = TurnBasedEnv(TICTACTOE, {})
+    env.reset(seed=0)
+    env.step(one_hot(9, 4))
+    board = env.env.unwrapped.board.squares.copy()
+    with pytest.raises(IllegalAction, match=r"player_2.*move 4.*legal: \[0, 1, 2, 3, 5"):
+        env.step(one_hot(9, 4))
+    assert env.env.unwrapped.board.squares == board  # the env never saw it
+    step = env.step(one_hot(9, 0))  # the game goes on with a legal move
+    assert not step.done and step.alive.tolist() == [True, False]
+
+
+def first_legal(obs: np.ndarray, masks: np.ndarray | None) -> list[np.ndarray]:
+    """Each seat's lowest legal square."""
+    assert masks is not None
+    move = masks.argmax(-1)  # [P, A]
+    return [move[:, 0], move[:, 1]]
+
+
+def last_legal(obs: np.ndarray, masks: np.ndarray | None) -> list[np.ndarray]:
+    """Each seat's highest legal square."""
+    assert masks is not None
+    move = masks.shape[-1] - 1 - masks[..., ::-1].argmax(-1)
+    return [move[:, 0], move[:, 1]]
+
+
+def test_each_seat_is_played_by_the_evaluated_policy_against_the_opponent() -> None:
+    """Two different fixed policies: the game evaluation's outcome at each seat is the game
+    played with the evaluated policy at that seat and the opponent at the other."""
+    cfg = compose_cfg(["env=tictactoe"])
+    ev = GameEvaluator(cfg.env, 2)
+    try:
+        out = matches(ev, first_legal, last_legal, 4, 0)
+        for seat, agent in enumerate(ev.agents):
+            def both(obs: np.ndarray, masks: np.ndarray | None, seat: int = seat
+                     ) -> list[np.ndarray]:
+                mine, theirs = first_legal(obs, masks), last_legal(obs, masks)
+                return [mine[i] if i == seat else theirs[i] for i in range(2)]
+
+            direct = np.asarray(evaluate(both, ev.copies, 4, 0).agent_returns)[:, seat]
+            assert out[agent]["return_mean"] == direct.mean()
+        # lowest-first as first: 0, 1, 2 while the other fills 8, 7 (a line at move 5)
+        assert out["player_1"]["won"] == 1.0
+        # as second against highest-first: 8, 7, 6 (a line) before the lowest squares do
+        assert out["player_2"]["lost"] == 1.0
+        assert ev(first_legal, 4, 0, opponent=last_legal).length == [5, 5, 5, 5]
+        # the board each seat's game ends on (1: the first player's marks, 2: the second's):
+        # the evaluated policy takes the highest squares, at its seat only
+        boards = []
+        for seat in (0, 1):
+            ev.seat_games(last_legal, first_legal, seat, 1, 0)
+            boards.append(list(ev.copies[0].env.unwrapped.board.squares))
+        assert boards == [[2, 2, 0, 0, 0, 0, 1, 1, 1], [1, 1, 1, 0, 0, 0, 0, 2, 2]]
+    finally:
+        ev.close()
+
+
+def test_the_evaluated_policy_plays_its_seat_and_the_opponent_the_other() -> None:
+    """The same deterministic line both ways: the policy that always takes the lowest legal
+    square wins as first (0, 2, 4, 6 against 1, 3, 5: the diagonal 2-4-6 at the 7th move) and
+    so loses as second."""
+    cfg = compose_cfg(["env=tictactoe"])
+    ev = GameEvaluator(cfg.env, 4)
+    try:
+        out = matches(ev, first_legal, first_legal, 10, 0)
+        assert out["player_1"]["as"] == "first" and out["player_1"]["won"] == 1.0
+        assert out["player_2"]["as"] == "second" and out["player_2"]["lost"] == 1.0
+        # the headline evaluation: episode j at seat j % 2, its return the seat's
+        result = ev(first_legal, 6, 0, opponent=first_legal)
+        assert result.return_sum == [1.0] * 3 + [-1.0] * 3
+        assert result.length == [7] * 6
+        # against the random legal policy: seat 1 wins more than seat 2 with the same policy
+        rand = random_policy([ev.action_spaces[a] for a in ev.agents], 0)
+        direct = evaluate(seated(rand, rand, 0), ev.copies, 200, 0)
+        both = np.asarray(direct.agent_returns)
+        assert both.sum(1).tolist() == [0.0] * 200  # zero-sum
+        first = outcome_rates(both[:, 0])
+        # random play: the first player wins about 58%, the second about 29%
+        assert 0.45 < first["won"] < 0.7 and 0.18 < first["lost"] < 0.4
+    finally:
+        ev.close()
+
+
+def test_outcome_rates_count_wins_draws_and_losses() -> None:
+    r = outcome_rates(np.array([1.0, 0.0, -1.0, 1.0]))
+    assert r == {"games": 4, "won": 0.5, "drawn": 0.25, "lost": 0.25, "return_mean": 0.25}
+
+
+def tiny_game(**over) -> TrainConfig:
+    cfg = compose_cfg(["env=tictactoe", "progress=false", "total_timesteps=4096",
+                       "eval.every=0", "eval.final_episodes=10", *[
+                           f"{k}={v}" for k, v in over.items()]])
+    return cfg
+
+
+def test_selfplay_seats_a_snapshot_and_leaves_its_moves_out_of_training(
+        tmp_path: Path) -> None:
+    from ppo_cli.rollout import Rollout
+    from ppo_cli.selfplay import NONE, RANDOM
+    from ppo_cli.session import Run
+
+    cfg = tiny_game(**{"selfplay.opponent_prob": 0.5, "selfplay.random_prob": 0.5,
+                       "selfplay.snapshot_every": 1, "env.num_envs": 8,
+                       "algo.num_steps": 16})
+    with Run(cfg, tmp_path / "run") as run:
+        sp = run.selfplay
+        sp.iteration_end(1)  # one snapshot in the pool
+        assert sp.pool == [0] and 1 in [it for it, _ in sp.snapshots.values()]
+        rollout = Rollout(run)
+        rollout.reset()
+        assert set(sp.opponent.tolist()) <= {NONE, RANDOM, 0}
+        sp.opponent[:] = [0, 0, RANDOM, RANDOM, NONE, NONE, 0, RANDOM]
+        sp.seat[:] = [0, 1, 0, 1, 0, 1, 1, 0]
+        before = rollout.alive.copy()
+        learner = run.learners[0]
+        learner.act(0)
+        actions = [torch.zeros(8, dtype=torch.long), torch.zeros(8, dtype=torch.long)]
+        sp.play(0, actions, rollout.obs, run.envs.action_mask)
+        alive = learner.alive[0].numpy()
+        for e in range(8):
+            mover = int(before[e].argmax())
+            if sp.opponent[e] == NONE:
+                assert alive[e].tolist() == before[e].tolist()
+            else:  # the opponent's seat is not trained on, whoever moves there
+                assert alive[e, sp.seat[e]] == 0
+                assert alive[e, 1 - sp.seat[e]] == before[e, 1 - sp.seat[e]]
+            if sp.opponent[e] != NONE and mover == sp.seat[e]:
+                legal = run.envs.action_mask[e, mover]
+                assert legal[int(actions[mover][e])]  # the opponent's move, a legal one
+        # the pool and the draws go into checkpoints and come back
+        state = copy.deepcopy(sp.state_dict())
+        sp.draw(range(8))
+        sp.load_state_dict(state)
+        assert sp.opponent.tolist() == [0, 0, RANDOM, RANDOM, NONE, NONE, 0, RANDOM]
+        a = run.learners[0].policy.agent.state_dict()
+        b = sp.snapshots[0][1][0].agent.state_dict()
+        assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_a_short_tictactoe_run_reports_games_and_keeps_a_reference(tmp_path: Path) -> None:
+    out = run_cli(["env=tictactoe", "total_timesteps=4096", "progress=false",
+                   "eval.final_episodes=20", "eval.every=0", "selfplay.snapshot_every=1",
+                   f"hydra.run.dir={tmp_path / 'run'}"], tmp_path)
+    assert out.returncode == 0, out.stderr
+    last = out.stdout.strip().splitlines()[-1]
+    assert "against random: as first won" in last and "; as second won" in last
+    assert "against the snapshot" in last
+    import json
+
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    games = summary["games"]
+    assert set(games["vs_random"]) == {"player_1", "player_2"}
+    for seat in games["vs_random"].values():
+        assert seat["games"] == 20
+        assert seat["won"] + seat["drawn"] + seat["lost"] == pytest.approx(1.0)
+    assert games["vs_snapshot"]["step"] == 2048  # half of the 2 iterations
+    assert (tmp_path / "run" / "checkpoints" / "reference.pt").is_file()
+
+
+@pytest.mark.parametrize(("overrides", "message"), [
+    (["env=aec", "env.id=mpe2.simple_v3"],
+     "its agents move simultaneously (metadata is_parallelizable); env.family=aec is for "
+     "turn-based games: use env=pettingzoo"),
+    (["env=pettingzoo", f"env.id={TICTACTOE}"],
+     "a turn-based AEC env (agents move one at a time; metadata is_parallelizable is not "
+     "set): use env=aec (env.family=aec)"),
+    (["env=tictactoe", "model=gru"], "model.recurrent=gru: not with env.family=aec"),
+    (["env=tictactoe", "env.state=env"], "env.state='env': a turn-based PettingZoo env has no "
+     "state() here"),
+    (["env=tictactoe", "selfplay.opponent_prob=0.7", "selfplay.random_prob=0.5"],
+     "selfplay.opponent_prob=0.7 + selfplay.random_prob=0.5: the chances of an opponent add "
+     "up to more than 1"),
+    (["env=tictactoe", "selfplay.reference_at=2"], "selfplay.reference_at=2.0: must be in "
+     "[0, 1]"),
+    (["env=aec"], "env.id: required with env=aec; give a PettingZoo turn-based env module"),
+])
+def test_bad_game_input_is_one_line_before_training(tmp_path: Path, overrides: list[str],
+                                                    message: str) -> None:
+    out = run_cli([*overrides, "total_timesteps=4096", "progress=false",
+                   f"hydra.run.dir={tmp_path / 'run'}"], tmp_path)
+    assert out.returncode == 2, out.stdout + out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], out.stderr
+    assert not (tmp_path / "run").exists()
+
+
+def test_make_env_builds_the_turn_based_family() -> None:
+    env = make_env(compose_cfg(["env=connect_four"]).env)
+    try:
+        obs, _, alive = env.reset(seed=0)
+        assert isinstance(env, TurnBasedEnv) and obs.shape == (2, 84)
+        assert alive.tolist() == [True, False]
+    finally:
+        env.close()
+
+
+def test_a_game_env_id_that_is_not_a_module_is_one_line() -> None:
+    cfg = compose_cfg(["env=aec", "env.id=pettingzoo.classic.no_such_game_v1"]).env
+    with pytest.raises(ConfigError, match="env.id='pettingzoo.classic.no_such_game_v1'"):
+        make_env(cfg)
