@@ -20,9 +20,10 @@ from ppo_cli.errors import ConfigError
 def make_env(cfg: EnvConfig) -> AgentEnv:
     """One env copy of the configured family."""
     if cfg.family == "gymnasium":
-        from ppo_cli.envs.gymnasium_env import GymnasiumEnv
+        from ppo_cli.envs.gymnasium_env import make_gymnasium_env
 
-        return GymnasiumEnv(cfg.id, dict(cfg.kwargs), cfg.max_episode_steps, cfg.wrappers)
+        return make_gymnasium_env(cfg.id, dict(cfg.kwargs), cfg.max_episode_steps,
+                                  cfg.wrappers)
     if cfg.family == "pettingzoo":
         from ppo_cli.envs.pettingzoo_env import PettingZooEnv
 

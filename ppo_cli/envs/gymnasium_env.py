@@ -55,6 +55,30 @@ def make_gymnasium(env_id: str, kwargs: dict[str, Any], max_episode_steps: int |
         raise construction_error(env_id, kwargs, e) from None
 
 
+def wrapped(env_id: str, kwargs: dict[str, Any], max_episode_steps: int | None,
+            wrappers: Sequence[Any] = ()) -> gym.Env:
+    """The env with ``env.wrappers`` applied in order."""
+    env = make_gymnasium(env_id, kwargs, max_episode_steps)
+    if wrappers:
+        from ppo_cli.envs.wrappers import apply_wrappers
+
+        env = apply_wrappers(env, wrappers)
+    return env
+
+
+def make_gymnasium_env(env_id: str, kwargs: dict[str, Any], max_episode_steps: int | None,
+                       wrappers: Sequence[Any] = ()) -> Any:
+    """One env copy of the gymnasium family: a single-agent env (:class:`GymnasiumEnv`), or
+    a multi-agent one with Tuple spaces, one element per agent
+    (:class:`~ppo_cli.envs.gymma_env.GymnasiumMultiAgentEnv`)."""
+    from ppo_cli.envs.gymma_env import GymnasiumMultiAgentEnv, is_multi_agent
+
+    env = wrapped(env_id, kwargs, max_episode_steps, wrappers)
+    if is_multi_agent(env):
+        return GymnasiumMultiAgentEnv(env, env_id, kwargs)
+    return GymnasiumEnv(env_id, kwargs, max_episode_steps, wrappers, env=env)
+
+
 class GymnasiumEnv:
     """One gymnasium env copy; ``A = 1`` and the global state is the observation."""
 
@@ -62,12 +86,9 @@ class GymnasiumEnv:
     has_env_state = False
 
     def __init__(self, env_id: str, kwargs: dict[str, Any], max_episode_steps: int | None = None,
-                 wrappers: Sequence[Any] = ()):
-        self.env = make_gymnasium(env_id, kwargs, max_episode_steps)
-        if wrappers:
-            from ppo_cli.envs.wrappers import apply_wrappers
-
-            self.env = apply_wrappers(self.env, wrappers)
+                 wrappers: Sequence[Any] = (), env: gym.Env | None = None):
+        self.env = env if env is not None else wrapped(env_id, kwargs, max_episode_steps,
+                                                       wrappers)
         where = f"env.id={env_id!r}"
         self._obs_space, self._mask_in_obs = mask_spec(self.env.observation_space)
         self.obs_dim = check_obs_space(self._obs_space, where)
