@@ -123,6 +123,7 @@ def test_each_seat_is_played_by_the_evaluated_policy_against_the_opponent() -> N
         ev.close()
 
 
+@pytest.mark.slow
 def test_the_evaluated_policy_plays_its_seat_and_the_opponent_the_other() -> None:
     """The same deterministic line both ways: the policy that always takes the lowest legal
     square wins as first (0, 2, 4, 6 against 1, 3, 5: the diagonal 2-4-6 at the 7th move) and
@@ -161,6 +162,7 @@ def tiny_game(**over) -> TrainConfig:
     return cfg
 
 
+@pytest.mark.slow
 def test_selfplay_seats_a_snapshot_and_leaves_its_moves_out_of_training(
         tmp_path: Path) -> None:
     from ppo_cli.rollout import Rollout
@@ -205,6 +207,7 @@ def test_selfplay_seats_a_snapshot_and_leaves_its_moves_out_of_training(
         assert all(torch.equal(a[k], b[k]) for k in a)
 
 
+@pytest.mark.slow
 def test_a_short_tictactoe_run_reports_games_and_keeps_a_reference(tmp_path: Path) -> None:
     out = run_cli(["env=tictactoe", "total_timesteps=4096", "progress=false",
                    "eval.final_episodes=20", "eval.every=0", "selfplay.snapshot_every=1",
@@ -226,12 +229,12 @@ def test_a_short_tictactoe_run_reports_games_and_keeps_a_reference(tmp_path: Pat
 
 
 @pytest.mark.parametrize(("overrides", "message"), [
-    (["env=aec", "env.id=mpe2.simple_v3"],
-     "its agents move simultaneously (metadata is_parallelizable); env.family=aec is for "
-     "turn-based games: use env=pettingzoo"),
-    (["env=pettingzoo", f"env.id={TICTACTOE}"],
-     "a turn-based AEC env (agents move one at a time; metadata is_parallelizable is not "
-     "set): use env=aec (env.family=aec)"),
+    pytest.param(["env=aec", "env.id=mpe2.simple_v3"],
+                 "its agents move simultaneously (metadata is_parallelizable); env.family=aec "
+                 "is for turn-based games: use env=pettingzoo", marks=pytest.mark.slow),
+    pytest.param(["env=pettingzoo", f"env.id={TICTACTOE}"],
+                 "a turn-based AEC env (agents move one at a time; metadata is_parallelizable "
+                 "is not set): use env=aec (env.family=aec)", marks=pytest.mark.slow),
     (["env=tictactoe", "model=gru"], "model.recurrent=gru: not with env.family=aec"),
     (["env=tictactoe", "env.state=env"], "env.state='env': a turn-based PettingZoo env has no "
      "state() here"),

@@ -17,6 +17,7 @@ from ppo_cli.groups import make_groups
 from tests.conftest import compose_cfg, run_cli
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("preset", "raw_id", "limit"), [
     ("lbf", "Foraging-8x8-2p-2f-coop-v3", 50),
     ("rware", "rware-tiny-2ag-v2", 500),
@@ -118,6 +119,7 @@ def test_a_tuple_action_space_without_a_tuple_observation_is_one_line() -> None:
         GymnasiumMultiAgentEnv(Uneven(obs_tuple=False), "tests:Uneven", {})
 
 
+@pytest.mark.slow
 def test_an_lbf_run_with_the_team_reward_from_the_command_line(tmp_path: Path) -> None:
     out = run_cli(["env=lbf", "algo=mappo", "algo.reward=sum", "total_timesteps=2000",
                    "env.num_envs=4", "algo.num_steps=50", "eval.final_episodes=4",

@@ -4,6 +4,7 @@ compared with plain GAE on the transitions a game's player sees."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -71,6 +72,7 @@ def games(draw: st.DrawFn):
     return rewards, values, next_values, acting, terminated, episode_end, gamma, lam
 
 
+@pytest.mark.slow
 @settings(max_examples=examples(300), deadline=None)
 @given(games())
 def test_turn_gae_equals_gae_over_each_players_own_turns(game) -> None:
