@@ -60,7 +60,7 @@ RECORD_KEYS = EVAL_KEYS | {"step"}  # a periodic evaluation: the same record, at
 SUMMARY_KEYS = {"status", "env", "env_preset", "algo", "seed", "agents", "parameter_sharing",
                 "groups",
                 "total_timesteps", "wall_time_s", "sps", "eval_time_s", "final_eval",
-                "final_eval_greedy", "final_eval_sampled", "best_final_eval",
+                "final_eval_greedy", "final_eval_sampled", "best_final_eval", "games",
                 "random_policy", "best_eval", "target_return", "reached", "reached_time_s",
                 "evals", "init_from", "checkpoints"}
 

@@ -18,7 +18,7 @@ from ppo_cli.envs.aec_env import IllegalAction, TurnBasedEnv
 from ppo_cli.errors import ConfigError
 from ppo_cli.evaluate import evaluate, random_policy
 from ppo_cli.games import GameEvaluator, matches, outcome_rates, seated
-from tests.conftest import compose_cfg, run_cli
+from tests.conftest import compose_cfg, run_cli, run_tool
 
 TICTACTOE = "pettingzoo.classic.tictactoe_v3"
 
@@ -226,6 +226,24 @@ def test_a_short_tictactoe_run_reports_games_and_keeps_a_reference(tmp_path: Pat
         assert seat["won"] + seat["drawn"] + seat["lost"] == pytest.approx(1.0)
     assert games["vs_snapshot"]["step"] == 2048  # half of the 2 iterations
     assert (tmp_path / "run" / "checkpoints" / "reference.pt").is_file()
+    # ppo-eval plays the same games, and against the reference snapshot
+    ev = run_tool("ppo-eval", [str(tmp_path / "run"), "episodes=6", "opponent=reference"],
+                  tmp_path)
+    assert ev.returncode == 0, ev.stderr
+    assert "6 games at each seat against the random legal policy: as first won" in ev.stdout
+    assert "6 games at each seat against the snapshot: as first won" in ev.stdout
+    report = json.loads(Path(ev.stdout.strip().splitlines()[-1].split(": ", 1)[1]).read_text())
+    assert report["games"]["vs_snapshot"]["step"] == 2048
+    assert report["games"]["vs_random"]["player_2"]["games"] == 6
+
+
+def test_ppo_eval_refuses_an_opponent_outside_games(tmp_path: Path) -> None:
+    out = run_tool("ppo-eval", ["policy=random", "env=cartpole", "episodes=2",
+                                "opponent=reference", f"out={tmp_path / 'o'}"], tmp_path)
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == [
+        "ppo-eval: error: opponent=reference: for turn-based games (env.family=aec) only, "
+        "not env.family=gymnasium"]
 
 
 @pytest.mark.parametrize(("overrides", "message"), [
