@@ -479,6 +479,11 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     if cfg.env.family == "aec":
         _check_turns(cfg)
     sp = cfg.selfplay
+    if cfg.env.family != "aec" and sp != SelfPlayConfig():
+        changed = [f"selfplay.{f.name}={getattr(sp, f.name)!r}" for f in fields(sp)
+                   if getattr(sp, f.name) != getattr(SelfPlayConfig(), f.name)]
+        raise ConfigError(f"{changed[0]}: self-play is for turn-based games (env.family=aec), "
+                          f"not env.family={cfg.env.family}")
     for key in ("opponent_prob", "random_prob", "reference_at"):
         if not 0.0 <= getattr(sp, key) <= 1.0:
             raise ConfigError(f"selfplay.{key}={getattr(sp, key)!r}: must be in [0, 1]")

@@ -262,6 +262,8 @@ def test_ppo_eval_refuses_an_opponent_outside_games(tmp_path: Path) -> None:
     (["env=tictactoe", "selfplay.reference_at=2"], "selfplay.reference_at=2.0: must be in "
      "[0, 1]"),
     (["env=aec"], "env.id: required with env=aec; give a PettingZoo turn-based env module"),
+    (["env=simple_spread", "selfplay.opponent_prob=0.3"], "selfplay.opponent_prob=0.3: "
+     "self-play is for turn-based games (env.family=aec), not env.family=pettingzoo"),
 ])
 def test_bad_game_input_is_one_line_before_training(tmp_path: Path, overrides: list[str],
                                                     message: str) -> None:
