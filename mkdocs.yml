@@ -47,6 +47,9 @@ nav:
           - Recurrent PPO (GRU), CartPole without velocities: seeds/cartpole_novel_gru.md
           - MLP PPO, CartPole without velocities: seeds/cartpole_novel_mlp.md
           - PPO with a CNN, MiniGrid DoorKey: seeds/minigrid_doorkey.md
+          - PPO self-play, tictactoe: seeds/tictactoe.md
+          - PPO self-play, connect four: seeds/connect_four.md
+          - PPO self-play, Leduc hold'em: seeds/leduc_holdem.md
           - IPPO, Simple Spread: seeds/spread_ippo.md
           - IPPO, Simple Spread, MAPPO's values: seeds/spread_ippo_mappo_values.md
           - IPPO, Simple Spread, observation normalization: seeds/spread_ippo_norm_obs.md

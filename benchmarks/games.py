@@ -8,7 +8,8 @@ after another, in ``<out>/<PRESET>/s<S>``; the final evaluation plays GAMES game
 seat, greedy, against the random legal policy and against the run's reference snapshot
 (summary.json's ``games``). Then it measures the raw env's env steps/s with random legal
 moves (one copy, PettingZoo's own loop) and writes ``<docs>/<PRESET>.md``: per seed the win,
-draw and loss rates as first and as second player, the training env steps/s and wall time,
+draw and loss rates and the mean return as first and as second player, the training env
+steps/s and wall time,
 and the ratio of training to raw env steps/s.
 """
 
@@ -68,7 +69,7 @@ def table(preset: str, runs: dict[int, dict[str, Any]], raw: float, games: int,
     head = ["seed"]
     for s in seats:
         order = first["games"]["vs_random"][s]["as"]
-        head += [f"as {order}: won", "drawn", "lost"]
+        head += [f"as {order}: won", "drawn", "lost", "mean return"]
     head += ["vs snapshot as first: won / lost", "as second: won / lost", "env steps/s",
              "wall (s)"]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -76,7 +77,7 @@ def table(preset: str, runs: dict[int, dict[str, Any]], raw: float, games: int,
         row = [str(seed)]
         for seat in seats:
             r = s["games"]["vs_random"][seat]
-            row += [pct(r["won"]), pct(r["drawn"]), pct(r["lost"])]
+            row += [pct(r["won"]), pct(r["drawn"]), pct(r["lost"]), f"{r['return_mean']:.3f}"]
         snap = s["games"].get("vs_snapshot") or {}
         for seat in seats[:2]:
             r = snap.get(seat)

@@ -118,3 +118,20 @@ def test_mappo_without_a_tuned_preset_beats_random_greedy_and_sampled(tmp_path: 
     assert best["episodes"] == 100 and best["mode"] == "greedy"
     assert best["step"] == summary["best_eval"]["step"]
     assert best["return_mean"] > -58.0, best
+
+
+def test_tictactoe_self_play_beats_the_random_policy(tmp_path: Path) -> None:
+    """env=tictactoe's preset at 20k moves: the greedy policy against the random legal policy
+    at each seat, above random play's own figures."""
+    cfg = compose_cfg(["env=tictactoe", "total_timesteps=20480", "progress=false",
+                       "eval.every=0", "eval.final_episodes=200"])
+    summary = train(cfg, tmp_path / "run")
+    final, rand = summary["final_eval"], summary["random_policy"]
+    first = summary["games"]["vs_random"]["player_1"]
+    # measured on these 200 games per seat (seeds 1 / 2 / 3): random against random -0.05 /
+    # 0.10 / 0.03 (its mean return over the seats; as first it wins about 58%); trained
+    # 0.48 / 0.56 / 0.45, as first won 79.5% / 87.5% / 87.5%. Bars: 0.3 (0.2 above random's
+    # best, 0.15 below the worst trained) and 70% as first
+    assert rand["return_mean"] < 0.2
+    assert final["return_mean"] > 0.3, (final, rand)
+    assert first["won"] > 0.7, first
