@@ -47,6 +47,7 @@ nav:
           - Recurrent PPO (GRU), CartPole without velocities: seeds/cartpole_novel_gru.md
           - MLP PPO, CartPole without velocities: seeds/cartpole_novel_mlp.md
           - PPO with a CNN, MiniGrid DoorKey: seeds/minigrid_doorkey.md
+          - MAPPO, Level-Based Foraging: seeds/lbf_mappo.md
           - PPO self-play, tictactoe: seeds/tictactoe.md
           - PPO self-play, connect four: seeds/connect_four.md
           - PPO self-play, Leduc hold'em: seeds/leduc_holdem.md

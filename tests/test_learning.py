@@ -135,3 +135,18 @@ def test_tictactoe_self_play_beats_the_random_policy(tmp_path: Path) -> None:
     assert rand["return_mean"] < 0.2
     assert final["return_mean"] > 0.3, (final, rand)
     assert first["won"] > 0.7, first
+
+
+def test_mappo_on_lbf_collects_more_food_than_random(tmp_path: Path) -> None:
+    """Level-Based Foraging through the Tuple-space adapter (lbforaging's 8x8, two agents,
+    one food), MAPPO with the LBF preset's values for 40k env steps, sampled evaluation."""
+    cfg = compose_cfg(["env=lbf", "env.id=lbforaging:Foraging-8x8-2p-1f-v3", "algo=mappo",
+                       "total_timesteps=40000", "progress=false", "eval.every=0"])
+    summary = train(cfg, tmp_path / "run")
+    sampled, rand = summary["final_eval_sampled"], summary["random_policy"]
+    # measured on these 100 episodes (seeds 1 / 2 / 3): random 0.14 / 0.18 / 0.24, agents that
+    # never move 0; trained, sampled 0.40 / 0.57 / 0.44 (greedy 0.05 / 0.09 / 0.05: two
+    # argmax agents wait beside the food). Bars: 0.32 and random + 0.15
+    assert rand["return_mean"] < 0.3
+    assert sampled["return_mean"] > 0.32, (sampled, rand)
+    assert sampled["return_mean"] > rand["return_mean"] + 0.15, (sampled, rand)
