@@ -30,9 +30,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from seeds import parse_seeds, run_seed  # noqa: E402
 
 
-def raw_env_sps(env_id: str, steps: int = 30_000, seed: int = 0) -> float:
+def raw_env_sps(env_id: str, steps: int = 20_000, seed: int = 0, repeats: int = 3) -> float:
     """Moves per second of the raw AEC env (its own agent_iter loop) with uniformly random
-    legal moves."""
+    legal moves: the best of ``repeats`` timings."""
+    return max(_raw_env_sps(env_id, steps, seed + k) for k in range(repeats))
+
+
+def _raw_env_sps(env_id: str, steps: int, seed: int) -> float:
     env = importlib.import_module(env_id).env()
     rng = np.random.default_rng(seed)
     done, episode, start = 0, 0, time.perf_counter()
@@ -85,7 +89,8 @@ def table(preset: str, runs: dict[int, dict[str, Any]], raw: float, games: int,
         row += [f"{s['sps']:.0f}", f"{s['wall_time_s']:.0f}"]
         lines.append("| " + " | ".join(row) + " |")
     sps = float(np.mean([s["sps"] for s in runs.values()]))
-    lines += ["", f"The raw env with random legal moves (PettingZoo's agent_iter loop, one copy): "
+    lines += ["", "The raw env with random legal moves (PettingZoo's agent_iter loop, one copy, "
+              f"the best of 3 timings): "
               f"{raw:,.0f} moves/s; training: {sps:,.0f} env steps/s, {sps / raw:.2f} of it.",
               "The snapshot is the run's reference (the policy at half of training, its moves "
               "sampled)."]
