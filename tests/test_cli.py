@@ -120,7 +120,8 @@ def test_run_writes_events_checkpoints_and_summary(tmp_path: Path) -> None:
     assert names == {"last.pt", "best.pt", "iter_000002.pt", "iter_000004.pt"}
     last = torch.load(run / "checkpoints" / "last.pt", weights_only=False)
     assert set(last) == {"format", "config", "groups", "reward_scaler", "iteration",
-                         "global_step", "rng", "progress", "agents", "envs"}
+                         "global_step", "rng", "progress", "agents", "envs", "selfplay"}
+    assert last["selfplay"] is None  # a turn-based game's opponent pool only
     assert last["global_step"] == 1024 and last["iteration"] == 4
     assert last["agents"] == ["agent_0"] and last["reward_scaler"] is None
     # the checkpoint's config is the run's config: the command line and the tuned values
@@ -206,7 +207,7 @@ BAD = [
     (["env=gym", "env.id=ppo_cli.config:NotAClass"], "env.id='ppo_cli.config:NotAClass'"),
     (["env=nosuchpreset"], "env='nosuchpreset'"),
     (["algo=nosuchalgo"], "algo='nosuchalgo'"),
-    (["env=null"], "env=null: a preset is required (available: cartpole,"),
+    (["env=null"], "env=null: a preset is required (available: aec, cartpole,"),
     (["experiment=null"], "experiment=null: none is the default; leave experiment out"),
     (["transfer.obs_map=5"], "transfer.obs_map=5: expected a mapping"),
     (["init_from="], "init_from='': give a run dir or a checkpoint file"),

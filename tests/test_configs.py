@@ -14,19 +14,27 @@ import pytest
 
 from ppo_cli.cli import presets
 from ppo_cli.config import TrainConfig
+from ppo_cli.errors import ConfigError
 from tests.conftest import REPO, compose_cfg
 
 ENVS = presets("env")
 ALGOS = presets("algo")
 # presets that need a value from the command line
 REQUIRED = {"gym": ["env.id=Acrobot-v1"], "pettingzoo": ["env.id=mpe2.simple_v3"],
-            "vmas": ["env.id=navigation"]}
+            "vmas": ["env.id=navigation"], "aec": ["env.id=pettingzoo.classic.tictactoe_v3"]}
+# turn-based games (env.family=aec) take no recurrent policy: algo=rmappo is refused there
+GAMES = {e for e in ENVS
+         if "\nfamily: aec\n" in (REPO / "configs" / "env" / f"{e}.yaml").read_text()}
 
 
 @pytest.mark.parametrize("algo", ALGOS)
 @pytest.mark.parametrize("env", ENVS)
 @pytest.mark.slow
 def test_preset_composes_and_validates(env: str, algo: str) -> None:
+    if env in GAMES and algo == "rmappo":
+        with pytest.raises(ConfigError, match="model.recurrent=gru: not with env.family=aec"):
+            compose_cfg([f"env={env}", f"algo={algo}", *REQUIRED.get(env, [])])
+        return
     cfg = compose_cfg([f"env={env}", f"algo={algo}", *REQUIRED.get(env, [])])
     assert cfg.env.name == env
     assert cfg.algo.name == algo
