@@ -13,19 +13,16 @@ reaches the env. Agents that are done take PettingZoo's dead step (``step(None)`
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from ppo_cli.envs.loading import construction_error, import_attr, sibling_modules
+from ppo_cli.envs.loading import construction_error, env_factory
 from ppo_cli.envs.spaces import (
-    check_action_space,
+    agent_spaces,
     check_mask_space,
-    check_obs_space,
     flatten_obs,
-    mask_spec,
     split_obs,
     to_env_action,
 )
@@ -46,21 +43,8 @@ def make_aec(env_id: str, kwargs: dict[str, Any]) -> Any:
         raise ConfigError(
             f"env.family='aec': {e}; install the extra: pip install 'ppo_cli[classic]'"
         ) from None
-    if ":" in env_id:
-        factory = import_attr(env_id, "env.id")
-    else:
-        try:
-            module = importlib.import_module(env_id)
-        except ImportError as e:
-            other = sibling_modules(env_id)
-            if other:
-                raise ConfigError(f"env.id={env_id!r}: {other}") from None
-            hint = ("; install the extra: pip install 'ppo_cli[classic]'"
-                    if env_id.startswith("pettingzoo.classic") else "")
-            raise ConfigError(f"env.id={env_id!r}: cannot import module ({e}){hint}") from None
-        factory = getattr(module, "env", None)
-        if factory is None:
-            raise ConfigError(f"env.id={env_id!r}: not a PettingZoo AEC env module (no env())")
+    factory = env_factory(env_id, ("env",), {"pettingzoo.classic": "classic"},
+                          "not a PettingZoo AEC env module (no env())")
     try:
         env = factory(**kwargs)
     except Exception as e:
@@ -87,22 +71,13 @@ class TurnBasedEnv:
         # the game's own state, read without the wrappers' attribute forwarding (moves and
         # observations still go through the wrappers)
         self._raw = self.env.unwrapped
-        self._env_id = env_id
-        self.agents = list(self.env.possible_agents)
-        if not self.agents:
-            raise ConfigError(f"env.id={env_id!r} with env.kwargs={kwargs!r}: no agents")
+        spaces = agent_spaces(self.env, env_id, kwargs)
+        self.agents, self._index = spaces.agents, spaces.index
         self.num_agents = len(self.agents)
-        self._index = {a: i for i, a in enumerate(self.agents)}
-        self.observation_spaces = {a: self.env.observation_space(a) for a in self.agents}
-        self.action_spaces = {a: self.env.action_space(a) for a in self.agents}
-        self._inner: dict[str, Any] = {}
-        self._mask_in_obs: dict[str, bool] = {}
-        self.obs_dims = []
-        for a in self.agents:
-            where = f"env.id={env_id!r} agent {a!r}"
-            self._inner[a], self._mask_in_obs[a] = mask_spec(self.observation_spaces[a])
-            self.obs_dims.append(check_obs_space(self._inner[a], where))
-            check_action_space(self.action_spaces[a], where)
+        self.observation_spaces, self.action_spaces = (spaces.observation_spaces,
+                                                       spaces.action_spaces)
+        self._inner, self._mask_in_obs = spaces.inner, spaces.mask_in_obs
+        self.obs_dims = spaces.obs_dims
         self.obs_dim = max(self.obs_dims)
         self.state_dim = sum(self.obs_dims)
         try:
@@ -113,10 +88,10 @@ class TurnBasedEnv:
         self.has_action_mask = any(self._mask_in_obs.values()) or (
             isinstance(infos, dict) and "action_mask" in infos)
         self._n_actions = 1
-        if self.has_action_mask:
-            for a in self.agents:
-                check_mask_space(self.action_spaces[a], f"env.id={env_id!r} agent {a!r}")
-            self._n_actions = max(int(sp.n) for sp in self.action_spaces.values())
+        if self.has_action_mask:  # as wide as the largest action count
+            self._n_actions = max(check_mask_space(self.action_spaces[a],
+                                                   f"env.id={env_id!r} agent {a!r}")
+                                  for a in self.agents)
         self.action_mask: np.ndarray | None = None
         self._legal: np.ndarray | None = None  # the acting agent's legal moves
 

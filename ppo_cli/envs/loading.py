@@ -84,3 +84,25 @@ def sibling_ids(env_id: str) -> str | None:
         return None
     return (f"{package_version('gymnasium')} has {', '.join(s.id for s in found)}, "
             f"not v{version}")
+
+
+def env_factory(env_id: str, names: tuple[str, ...], extras: dict[str, str], missing: str
+                ) -> Any:
+    """The env constructor that ``env.id`` names: a ``pkg.module:factory`` path, or a module's
+    first attribute of ``names``; an id under a prefix of ``extras`` names that extra where
+    the module does not import, and ``missing`` is the error where it has none of ``names``."""
+    if ":" in env_id:
+        return import_attr(env_id, "env.id")
+    try:
+        module = importlib.import_module(env_id)
+    except ImportError as e:
+        other = sibling_modules(env_id)
+        if other:
+            raise ConfigError(f"env.id={env_id!r}: {other}") from None
+        extra = next((x for prefix, x in extras.items() if env_id.startswith(prefix)), None)
+        hint = f"; install the extra: pip install 'ppo_cli[{extra}]'" if extra else ""
+        raise ConfigError(f"env.id={env_id!r}: cannot import module ({e}){hint}") from None
+    factory = next((getattr(module, n) for n in names if getattr(module, n, None)), None)
+    if factory is None:
+        raise ConfigError(f"env.id={env_id!r}: {missing}")
+    return factory

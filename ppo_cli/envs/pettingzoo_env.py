@@ -7,21 +7,18 @@ Agents are ``env.possible_agents`` in a fixed order. An agent that is not in ``e
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-from ppo_cli.envs.loading import construction_error, import_attr, sibling_modules
+from ppo_cli.envs.loading import construction_error, env_factory
 from ppo_cli.envs.mpe2_fast import FastMpe2Env, raw_env_class
 from ppo_cli.envs.spaces import (
-    check_action_space,
+    agent_spaces,
     check_mask_space,
-    check_obs_space,
     flatten_obs,
-    mask_spec,
     split_obs,
     to_env_action,
 )
@@ -47,23 +44,8 @@ def make_parallel(env_id: str, kwargs: dict[str, Any]) -> Any:
             return FastMpe2Env(raw(**kwargs))
         except Exception as e:
             raise construction_error(env_id, kwargs, e) from None
-    if ":" in env_id:
-        factory = import_attr(env_id, "env.id")
-    else:
-        try:
-            module = importlib.import_module(env_id)
-        except ImportError as e:
-            other = sibling_modules(env_id)
-            if other:
-                raise ConfigError(f"env.id={env_id!r}: {other}") from None
-            hint = ("; install the extra: pip install 'ppo_cli[sisl]'"
-                    if env_id.startswith("pettingzoo.sisl") else "")
-            raise ConfigError(f"env.id={env_id!r}: cannot import module ({e}){hint}") from None
-        factory = getattr(module, "parallel_env", None) or getattr(module, "env", None)
-        if factory is None:
-            raise ConfigError(
-                f"env.id={env_id!r}: not a PettingZoo env module (no parallel_env() or env())"
-            )
+    factory = env_factory(env_id, ("parallel_env", "env"), {"pettingzoo.sisl": "sisl"},
+                          "not a PettingZoo env module (no parallel_env() or env())")
     try:
         env = factory(**kwargs)
     except Exception as e:
@@ -88,20 +70,12 @@ class PettingZooEnv:
 
     def __init__(self, env_id: str, kwargs: dict[str, Any], state: str = "auto"):
         self.env = make_parallel(env_id, kwargs)
-        self.agents = list(self.env.possible_agents)
-        if not self.agents:
-            raise ConfigError(f"env.id={env_id!r} with env.kwargs={kwargs!r}: no agents")
-        self._index = {a: i for i, a in enumerate(self.agents)}
-        self.observation_spaces = {a: self.env.observation_space(a) for a in self.agents}
-        self.action_spaces = {a: self.env.action_space(a) for a in self.agents}
-        self._inner_spaces: dict[str, Any] = {}
-        self._mask_in_obs: dict[str, bool] = {}
-        self.obs_dims = []
-        for a in self.agents:
-            where = f"env.id={env_id!r} agent {a!r}"
-            self._inner_spaces[a], self._mask_in_obs[a] = mask_spec(self.observation_spaces[a])
-            self.obs_dims.append(check_obs_space(self._inner_spaces[a], where))
-            check_action_space(self.action_spaces[a], where)
+        spaces = agent_spaces(self.env, env_id, kwargs)
+        self.agents, self._index = spaces.agents, spaces.index
+        self.observation_spaces, self.action_spaces = (spaces.observation_spaces,
+                                                       spaces.action_spaces)
+        self._inner_spaces, self._mask_in_obs = spaces.inner, spaces.mask_in_obs
+        self.obs_dims = spaces.obs_dims
         self.obs_dim = max(self.obs_dims)
         self.num_agents = len(self.agents)
         self._infos: dict[str, Any] = {}

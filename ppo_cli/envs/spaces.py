@@ -5,6 +5,7 @@ an env's own values and the trainer's arrays (flattened observations, 0-based ac
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -107,3 +108,35 @@ def check_mask_space(action_space: gym.Space[Any], where: str) -> int:
         raise ConfigError(f"{where}: action masks are supported for Discrete actions only, "
                           f"not {action_space}")
     return int(action_space.n)
+
+
+@dataclass
+class AgentSpaces:
+    """A PettingZoo env's agents (``possible_agents``, in order) and their spaces, checked:
+    the observation proper of each (without an ``action_mask`` entry), whether its
+    observations carry the mask, and its flattened width."""
+
+    agents: list[str]
+    index: dict[str, int]
+    observation_spaces: dict[str, gym.Space[Any]]
+    action_spaces: dict[str, gym.Space[Any]]
+    inner: dict[str, gym.Space[Any]]
+    mask_in_obs: dict[str, bool]
+    obs_dims: list[int]
+
+
+def agent_spaces(env: Any, env_id: str, kwargs: dict[str, Any]) -> AgentSpaces:
+    """The agents and spaces of a parallel or AEC env (ConfigError for no agents or a space
+    the trainer does not take, naming the agent)."""
+    agents = list(env.possible_agents)
+    if not agents:
+        raise ConfigError(f"env.id={env_id!r} with env.kwargs={kwargs!r}: no agents")
+    out = AgentSpaces(agents, {a: i for i, a in enumerate(agents)},
+                      {a: env.observation_space(a) for a in agents},
+                      {a: env.action_space(a) for a in agents}, {}, {}, [])
+    for a in agents:
+        where = f"env.id={env_id!r} agent {a!r}"
+        out.inner[a], out.mask_in_obs[a] = mask_spec(out.observation_spaces[a])
+        out.obs_dims.append(check_obs_space(out.inner[a], where))
+        check_action_space(out.action_spaces[a], where)
+    return out
