@@ -379,14 +379,10 @@ def final_line(summary: dict[str, Any], run_dir: Path) -> str:
 
     best_part = (f"; best policy (env step {best['step']}) {fig(best)} ({best['mode']})"
                  if best else "")
-    games = summary.get("games")
-    if games:  # a turn-based game: the seats' outcomes against random and a snapshot
-        from ppo_cli.games import matches_line
+    if summary.get("games"):  # a turn-based game: the seats' outcomes
+        from ppo_cli.games import games_lines
 
-        best_part += "".join(
-            f"; {matches_line(records, against)}" for key, against in
-            (("vs_random", "random"), ("vs_snapshot", "the snapshot")) if (records := {
-                k: v for k, v in (games.get(key) or {}).items() if k != "step"}))
+        best_part += "".join(f"; {line}" for line in games_lines(summary["games"], "random"))
     return (f"final evaluation over {final['episodes']} episodes: return {fig(final)} "
             f"({final['mode']}; {fig(alt)} {other}){best_part}; random policy {fig(rand)}; "
             f"run dir: {run_dir}")

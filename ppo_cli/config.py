@@ -410,6 +410,30 @@ def _check_wrappers(env: EnvConfig) -> None:
     wrapper_specs(env.wrappers)
 
 
+def is_turn_based(env: EnvConfig) -> bool:
+    """A turn-based game (``env.family=aec``): one agent moves at a time."""
+    return env.family == "aec"
+
+
+def _check_selfplay(cfg: TrainConfig) -> None:
+    """The selfplay section: for turn-based games only, chances in [0, 1]."""
+    sp, default = cfg.selfplay, SelfPlayConfig()
+    changed = [f"selfplay.{f.name}={getattr(sp, f.name)!r}" for f in fields(sp)
+               if getattr(sp, f.name) != getattr(default, f.name)]
+    if not is_turn_based(cfg.env) and changed:
+        raise ConfigError(f"{changed[0]}: self-play is for turn-based games (env.family=aec), "
+                          f"not env.family={cfg.env.family}")
+    for key in ("opponent_prob", "random_prob", "reference_at"):
+        if not 0.0 <= getattr(sp, key) <= 1.0:
+            raise ConfigError(f"selfplay.{key}={getattr(sp, key)!r}: must be in [0, 1]")
+    if sp.opponent_prob + sp.random_prob > 1.0:
+        raise ConfigError(f"selfplay.opponent_prob={sp.opponent_prob} + selfplay.random_prob="
+                          f"{sp.random_prob}: the chances of an opponent add up to more than 1")
+    for key in ("snapshot_every", "pool_size"):
+        if getattr(sp, key) < 0:
+            raise ConfigError(f"selfplay.{key}={getattr(sp, key)!r}: must be non-negative")
+
+
 def _check_turns(cfg: TrainConfig) -> None:
     """What a turn-based game (env.family=aec) cannot serve."""
     if cfg.model.recurrent is not None:
@@ -476,23 +500,9 @@ def validate(cfg: TrainConfig) -> TrainConfig:
             f"total_timesteps={cfg.total_timesteps}: smaller than one batch "
             f"(env.num_envs * algo.num_steps = {cfg.batch_size})"
         )
-    if cfg.env.family == "aec":
+    if is_turn_based(cfg.env):
         _check_turns(cfg)
-    sp = cfg.selfplay
-    if cfg.env.family != "aec" and sp != SelfPlayConfig():
-        changed = [f"selfplay.{f.name}={getattr(sp, f.name)!r}" for f in fields(sp)
-                   if getattr(sp, f.name) != getattr(SelfPlayConfig(), f.name)]
-        raise ConfigError(f"{changed[0]}: self-play is for turn-based games (env.family=aec), "
-                          f"not env.family={cfg.env.family}")
-    for key in ("opponent_prob", "random_prob", "reference_at"):
-        if not 0.0 <= getattr(sp, key) <= 1.0:
-            raise ConfigError(f"selfplay.{key}={getattr(sp, key)!r}: must be in [0, 1]")
-    if sp.opponent_prob + sp.random_prob > 1.0:
-        raise ConfigError(f"selfplay.opponent_prob={sp.opponent_prob} + selfplay.random_prob="
-                          f"{sp.random_prob}: the chances of an opponent add up to more than 1")
-    for key in ("snapshot_every", "pool_size"):
-        if getattr(sp, key) < 0:
-            raise ConfigError(f"selfplay.{key}={getattr(sp, key)!r}: must be non-negative")
+    _check_selfplay(cfg)
     if cfg.model.recurrent is not None:
         _check_recurrent(cfg)
     if cfg.env.wrappers:

@@ -187,12 +187,13 @@ def evaluate_into(args: EvalArgs, cfg: Any, data: dict[str, Any] | None,
     """The evaluation, its video and its JSON report in ``dest``; a stop on a signal
     (``stops``) raises before the report is written, so nothing partial is left."""
     from ppo_cli import runs
+    from ppo_cli.config import is_turn_based
     from ppo_cli.evaluate import random_policy
     from ppo_cli.games import GameEvaluator, make_evaluator, matches
     from ppo_cli.groups import make_groups
 
     env_cfg = cfg.env
-    if args.opponent is not None and env_cfg.family != "aec":
+    if args.opponent is not None and not is_turn_based(env_cfg):
         raise ConfigError(f"opponent={args.opponent}: for turn-based games (env.family=aec) "
                           f"only, not env.family={env_cfg.family}")
     ev = make_evaluator(env_cfg, min(10, args.episodes))
@@ -323,15 +324,10 @@ def print_report(report: dict[str, Any]) -> None:
                 rows[f"{label} {g} (sum)"] = figures["episode_return_sum"]
     print("\n".join(table(rows)))
     if report.get("games"):
-        from ppo_cli.games import matches_line
+        from ppo_cli.games import games_lines
 
-        for key, against in (("vs_random", "the random legal policy"),
-                             ("vs_snapshot", "the snapshot")):
-            records = {k: v for k, v in (report["games"].get(key) or {}).items()
-                       if isinstance(v, dict)}
-            if records:
-                print(f"{report['episodes']} games at each seat "
-                      f"{matches_line(records, against)}")
+        for line in games_lines(report["games"], "the random legal policy"):
+            print(f"{report['episodes']} games at each seat {line}")
     if report["video"]:
         print(f"video: {report['video']}")
     print(f"results: {report['json']}")

@@ -11,8 +11,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from ppo_cli import checkpoint
+from ppo_cli.config import is_turn_based
 from ppo_cli.evaluate import random_policy
-from ppo_cli.games import GameEvaluator, is_game, matches
+from ppo_cli.games import GameEvaluator, matches
 from ppo_cli.policy import joint_policy
 from ppo_cli.session import Run
 
@@ -46,7 +47,7 @@ def final_evaluations(run: Run) -> Finals:
             mixed = joint_policy([learner.policy], run.envs.num_agents, ev.deterministic,
                                  others)
             vs_random[g.name] = run.evaluate(ev.final_episodes, mixed).group_returns(g)
-    games = game_matches(run) if is_game(run.cfg.env) else None
+    games = game_matches(run) if is_turn_based(run.cfg.env) else None
     return Finals(modes, mode, vs_random, best_policy_evaluation(run, mode), games)
 
 

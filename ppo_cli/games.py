@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from ppo_cli.config import is_turn_based
 from ppo_cli.evaluate import EvalResult, Evaluator, Policy, evaluate, random_policy
 
 
@@ -107,11 +108,18 @@ def matches_line(records: dict[str, dict[str, Any]], against: str) -> str:
 def make_evaluator(env_cfg: Any, copies: int, device: Any = "cpu") -> Evaluator:
     """The evaluator of an env config: a game's (:class:`GameEvaluator`) for a turn-based
     env, else the plain one."""
-    if env_cfg.family == "aec":
+    if is_turn_based(env_cfg):
         return GameEvaluator(env_cfg, copies, device)
     return Evaluator(env_cfg, copies, device)
 
 
-def is_game(env_cfg: Any) -> bool:
-    return bool(env_cfg.family == "aec")
+def games_lines(games: dict[str, Any], random_label: str) -> list[str]:
+    """:func:`matches_line` for each opponent a ``games`` record holds (``vs_random``, then
+    ``vs_snapshot``); ``random_label`` names the random legal policy."""
+    out = []
+    for key, against in (("vs_random", random_label), ("vs_snapshot", "the snapshot")):
+        records = {k: v for k, v in (games.get(key) or {}).items() if isinstance(v, dict)}
+        if records:
+            out.append(matches_line(records, against))
+    return out
 

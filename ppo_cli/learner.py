@@ -14,7 +14,7 @@ import gymnasium as gym
 import torch
 
 from ppo_cli.advantages import compute_gae, compute_gae_turns
-from ppo_cli.config import TrainConfig
+from ppo_cli.config import TrainConfig, is_turn_based
 from ppo_cli.envs.spaces import action_shape
 from ppo_cli.groups import Group
 from ppo_cli.normalization import RunningMeanStd
@@ -92,7 +92,7 @@ class GroupLearner:
         self.group, self.algo, self.device = group, a, device
         # a turn-based game (env.family=aec): ``alive`` is the agent whose move it is, and
         # advantages run over each agent's own moves (compute_gae_turns)
-        self.turns = cfg.env.family == "aec"
+        self.turns = is_turn_based(cfg.env)
         # the acting part (networks, observation statistics), shared with evaluation
         self.policy = GroupPolicy(group, obs_dim, state_dim, action_space, cfg, device,
                                   obs_space)

@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from ppo_cli import checkpoint
-from ppo_cli.config import TrainConfig
+from ppo_cli.config import TrainConfig, is_turn_based
 from ppo_cli.envs import make_vector_env
 from ppo_cli.errors import ConfigError, EnvError, RemoteError
 from ppo_cli.evaluate import EvalResult, Policy
@@ -152,7 +152,7 @@ class Run:
         self.generator = torch.Generator().manual_seed(cfg.seed)
         # a turn-based game's opponent pool (ppo_cli.selfplay)
         self.selfplay: Any = None
-        if cfg.env.family == "aec":
+        if is_turn_based(cfg.env):
             from ppo_cli.selfplay import SelfPlay
 
             self.selfplay = SelfPlay(self)

@@ -12,7 +12,7 @@ from hypothesis.extra.numpy import arrays
 
 from ppo_cli.advantages import compute_gae, compute_gae_turns
 from tests.conftest import examples
-from tests.test_properties import floats, gae_reference
+from tests.test_properties import gae_reference, rollouts
 
 
 def turns_reference(rewards, values, next_values, acting, terminated, episode_end, gamma, lam):
@@ -57,18 +57,9 @@ def turns_reference(rewards, values, next_values, acting, terminated, episode_en
 
 @st.composite
 def games(draw: st.DrawFn):
-    T = draw(st.integers(1, 14))
-    trailing = tuple(draw(st.lists(st.integers(1, 3), max_size=2)))
-    shape = (T, *trailing)
-    rewards = draw(arrays(np.float32, shape, elements=floats))
-    values = draw(arrays(np.float32, shape, elements=floats))
-    next_values = draw(arrays(np.float32, shape, elements=floats))
-    acting = draw(arrays(np.bool_, shape))
-    terminated = draw(arrays(np.bool_, shape))
-    truncated = draw(arrays(np.bool_, shape))
-    episode_end = terminated | truncated
-    gamma = draw(st.floats(0.0, 1.0))
-    lam = draw(st.floats(0.0, 1.0))
+    """A rollout of plain GAE's reference test, and which agents act at each step."""
+    rewards, values, next_values, terminated, episode_end, gamma, lam = draw(rollouts())
+    acting = draw(arrays(np.bool_, rewards.shape))
     return rewards, values, next_values, acting, terminated, episode_end, gamma, lam
 
 
