@@ -42,7 +42,8 @@ class GameEvaluator(Evaluator):
         super().__init__(env_cfg, copies, device)
         self.seats = len(self.agents)
 
-    def _opponent(self, seed: int) -> Policy:
+    def random_opponent(self, seed: int) -> Policy:
+        """The uniformly random legal policy at every seat, seeded."""
         return random_policy([self.action_spaces[a] for a in self.agents], seed)
 
     def seat_games(self, policy: Policy, opponent: Policy, seat: int, games: int, seed: int
@@ -62,7 +63,7 @@ class GameEvaluator(Evaluator):
         returns = np.zeros((episodes, self.seats))
         lengths = np.zeros(episodes, dtype=np.int64)
         terminated = np.zeros(episodes, dtype=bool)
-        opp = opponent if opponent is not None else self._opponent(seed + first)
+        opp = opponent if opponent is not None else self.random_opponent(seed + first)
         row = 0
         for seat in range(self.seats):
             games = int(np.sum(seats == seat))
@@ -92,7 +93,7 @@ def matches(evaluator: GameEvaluator, policy: Policy, opponent: Policy | None, g
     mean return."""
     out = {}
     for seat, agent in enumerate(evaluator.agents):
-        opp = opponent if opponent is not None else evaluator._opponent(seed + 1000 * seat)
+        opp = opponent if opponent is not None else evaluator.random_opponent(seed + 1000 * seat)
         r = evaluator.seat_games(policy, opp, seat, games, seed)
         out[agent] = {"seat": seat + 1, "as": ordinal(seat), **outcome_rates(r)}
     return out
