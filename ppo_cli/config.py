@@ -49,9 +49,10 @@ class EnvConfig:
     # global state for a centralised critic: "auto" (env.state() where the env has one, else
     # the concatenation of all agents' observations), "env" (env.state(), required) or "concat"
     state: str = "auto"
-    # Gymnasium wrappers around each env copy, applied in order: a class path
-    # ("gymnasium.wrappers.TimeAwareObservation", "pkg.module:Class") or {_target_: <class path>,
-    # <kwarg>: <value>, ...}; env.family=gymnasium, not with env.vectorization=native
+    # wrappers around each env copy, applied in order: a path ("pkg.module.Name",
+    # "pkg.module:Name") or {_target_: <path>, <kwarg>: <value>, ...}; Gymnasium wrapper classes
+    # for env.family=gymnasium (not with env.vectorization=native), SuperSuit's wrappers (any
+    # callable that takes and returns a PettingZoo env) for env.family=pettingzoo
     wrappers: list[Any] = field(default_factory=list)
     # named slices of an agent's observation, {name: "start:stop"}, for transfer maps
     # (transfer.obs_map); the MPE presets name their features
@@ -401,9 +402,9 @@ def _floats(obj: Any, prefix: str = "") -> list[tuple[str, float]]:
 def _check_wrappers(env: EnvConfig) -> None:
     from ppo_cli.envs.wrappers import wrapper_specs
 
-    if env.family != "gymnasium":
-        raise ConfigError(f"env.wrappers: Gymnasium wrappers wrap env.family=gymnasium envs, "
-                          f"not {env.family}")
+    if env.family not in ("gymnasium", "pettingzoo"):
+        raise ConfigError(f"env.wrappers: wrappers wrap env.family=gymnasium (Gymnasium "
+                          f"wrappers) or pettingzoo (SuperSuit's) envs, not {env.family}")
     if env.vectorization == "native":
         raise ConfigError("env.wrappers: not with env.vectorization=native (the env's own "
                           "vector implementation); use sync or subprocess")

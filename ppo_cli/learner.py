@@ -15,7 +15,7 @@ import torch
 
 from ppo_cli.advantages import compute_gae, compute_gae_turns
 from ppo_cli.config import TrainConfig, is_turn_based
-from ppo_cli.envs.spaces import action_shape
+from ppo_cli.envs.spaces import action_shape, state_space
 from ppo_cli.groups import Group
 from ppo_cli.normalization import RunningMeanStd
 from ppo_cli.policy import Array, GroupPolicy, as_tensor
@@ -86,7 +86,8 @@ class GroupLearner:
 
     def __init__(self, group: Group, obs_dim: int, state_dim: int,
                  action_space: gym.Space[Any], has_action_mask: bool, cfg: TrainConfig,
-                 device: torch.device, obs_space: gym.Space[Any] | None = None):
+                 device: torch.device, obs_space: gym.Space[Any] | None = None,
+                 state_space: gym.Space[Any] | None = None):
         a = cfg.algo
         T, E, A = a.num_steps, cfg.env.num_envs, len(group.indices)
         self.group, self.algo, self.device = group, a, device
@@ -95,7 +96,7 @@ class GroupLearner:
         self.turns = is_turn_based(cfg.env)
         # the acting part (networks, observation statistics), shared with evaluation
         self.policy = GroupPolicy(group, obs_dim, state_dim, action_space, cfg, device,
-                                  obs_space)
+                                  obs_space, state_space)
         self.agent, self.obs_norm = self.policy.agent, self.policy.obs_norm
         self.rows, self.sel, self.obs_dim = self.policy.rows, self.policy.sel, obs_dim
         # fused Adam: one kernel for all parameters (CPU and CUDA, torch >= 2.4)
@@ -386,6 +387,7 @@ def make_learners(envs: Any, groups: list[Group], cfg: TrainConfig, device: torc
                   ) -> list[GroupLearner]:
     """One learner per group, for ``envs`` (an env or vector env: its agents' spaces and
     observation sizes)."""
+    state = state_space(envs)
     return [GroupLearner(g, envs.obs_dims[g.indices[0]], envs.state_dim,
                          envs.action_spaces[g.agents[0]], envs.has_action_mask, cfg, device,
-                         envs.observation_spaces[g.agents[0]]) for g in groups]
+                         envs.observation_spaces[g.agents[0]], state) for g in groups]

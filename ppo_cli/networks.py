@@ -104,20 +104,41 @@ def obs_segments(space: gym.Space[Any]) -> Segments:
 
 class ObsEncoder(nn.Module):
     """A CNN on each image part of a flattened observation; the other parts (a Dict's vector
-    entries) pass as they are; the features of all parts concatenated."""
+    entries) pass as they are; the features of all parts concatenated. With ``shared``, image
+    parts of one layout share one CNN, run once on all of them (a centralised critic's state
+    of every agent's image: the same encoder for each agent's view)."""
 
-    def __init__(self, segments: Segments):
+    def __init__(self, segments: Segments, shared: bool = False):
         super().__init__()
         self.sizes = [size for size, _ in segments]
-        self.parts = nn.ModuleList(
-            [nn.Identity() if layout is None else ImageEncoder(*layout)
-             for _, layout in segments])
-        self.out_dim = sum(size if layout is None else part.out_dim  # type: ignore[misc]
-                           for (size, layout), part in zip(segments, self.parts, strict=True))
+        # for each segment: the index of its CNN in parts, or -1 (passed as it is)
+        self.which: list[int] = []
+        if shared:
+            layouts = list(dict.fromkeys(lay for _, lay in segments if lay is not None))
+            self.parts = nn.ModuleList([ImageEncoder(*layout) for layout in layouts])
+            self.which = [-1 if lay is None else layouts.index(lay) for _, lay in segments]
+        else:  # one module per segment (an Identity where it is not an image)
+            self.parts = nn.ModuleList([nn.Identity() if lay is None else ImageEncoder(*lay)
+                                        for _, lay in segments])
+            self.which = [-1 if lay is None else i for i, (_, lay) in enumerate(segments)]
+        self.out_dim = sum(size if w < 0 else self.parts[w].out_dim  # type: ignore[misc]
+                           for size, w in zip(self.sizes, self.which, strict=True))
+        # the segments each part encodes
+        self.groups = [[i for i, w in enumerate(self.which) if w == k]
+                       for k in range(len(self.parts))]
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        pieces = x.split(self.sizes, dim=-1)
-        out = [part(piece) for part, piece in zip(self.parts, pieces, strict=True)]
+        pieces = list(x.split(self.sizes, dim=-1))
+        out: list[torch.Tensor] = list(pieces)
+        for part, idx in zip(self.parts, self.groups, strict=True):
+            if not idx:  # an Identity: its piece passes as it is
+                continue
+            if len(idx) == 1:
+                out[idx[0]] = part(pieces[idx[0]])
+            else:  # one CNN call on all the parts it encodes
+                features = part(torch.stack([pieces[i] for i in idx], dim=-2))
+                for j, i in enumerate(idx):
+                    out[i] = features[..., j, :]
         return out[0] if len(out) == 1 else torch.cat(out, dim=-1)
 
 
@@ -138,16 +159,18 @@ class EncodedBody(nn.Module):
         return self.mlp(features)
 
 
-def encoder_for(model: ModelConfig, obs_space: gym.Space[Any] | None) -> Segments | None:
+def encoder_for(model: ModelConfig, obs_space: gym.Space[Any] | None, required: bool = True
+                ) -> Segments | None:
     """The observation's parts when a CNN encodes some of them under ``model.encoder`` (None:
-    the MLP alone). A PettingZoo ``{observation, action_mask}`` Dict is its observation."""
+    the MLP alone; ``required``: a ConfigError where ``model.encoder=cnn`` finds no image). A
+    PettingZoo ``{observation, action_mask}`` Dict is its observation."""
     if obs_space is None:
         return None
     from ppo_cli.envs.spaces import mask_spec
 
     segments = obs_segments(mask_spec(obs_space)[0])
     has_image = any(layout is not None for _, layout in segments)
-    if model.encoder == "cnn" and not has_image:
+    if model.encoder == "cnn" and not has_image and required:
         raise ConfigError(f"model.encoder=cnn: the observation {obs_space} has no image (a 3-D "
                           "Box)")
     return segments if has_image and model.encoder != "mlp" else None
@@ -333,6 +356,7 @@ class ActorCritic(nn.Module):
         critic: str = "local",
         agent_id: bool = False,
         obs_space: gym.Space[Any] | None = None,
+        state_space: gym.Space[Any] | None = None,
     ):
         super().__init__()
         if critic not in ("local", "global"):
@@ -343,18 +367,24 @@ class ActorCritic(nn.Module):
         extra = num_agents if agent_id else 0
         # a recurrent layer between each body and its output layer (model.recurrent)
         rnn = model.recurrent_hidden if model.recurrent is not None else None
-        # a CNN on image observations (model.encoder), in front of each MLP
+        # a CNN on image observations (model.encoder), in front of each MLP; a global
+        # critic's on the image parts of the state (state_space: every agent's observation,
+        # concatenated, or the env's state()), one CNN per image layout
         self.image = encoder_for(model, obs_space)
-        if self.image is not None and self.global_critic:
-            raise ConfigError("algo.critic=global with image observations: a centralised "
-                              "critic over images is not supported yet; use algo.critic=local")
-        self.actor_body = self._body(obs_dim, extra, model.actor_hidden, model.activation)
+        critic_image = self.image
+        if self.global_critic:
+            critic_image = encoder_for(model, state_space, required=False)
+            if self.image is not None and state_space is None:
+                raise ValueError("a global critic over image observations needs state_space")
+        self.actor_body = self._body(obs_dim, extra, model.actor_hidden, model.activation,
+                                     self.image)
         self.head = make_head(action_space, rnn or model.actor_hidden[-1])
         critic_in = state_dim if self.global_critic else obs_dim
         # the critic: body, then its value layer (critic[0] and critic[1]; with a recurrent
         # layer, critic_memory runs between the two)
         self.critic = nn.Sequential(
-            self._body(critic_in, extra, model.critic_hidden, model.activation),
+            self._body(critic_in, extra, model.critic_hidden, model.activation, critic_image,
+                       shared=self.global_critic),
             layer_init(nn.Linear(rnn or model.critic_hidden[-1], 1), gain=1.0),
         )
         # built last, so that an MLP's initial weights from a seed stay what they were
@@ -366,10 +396,12 @@ class ActorCritic(nn.Module):
                                         model.recurrent_hidden)
         self.register_buffer("eye", torch.eye(num_agents), persistent=False)
 
-    def _body(self, obs_dim: int, extra: int, hidden: list[int], activation: str) -> nn.Module:
-        if self.image is None:
+    @staticmethod
+    def _body(obs_dim: int, extra: int, hidden: list[int], activation: str,
+              image: Segments | None, shared: bool = False) -> nn.Module:
+        if image is None:
             return mlp(obs_dim + extra, hidden, activation)
-        return EncodedBody(ObsEncoder(self.image), obs_dim, extra, hidden, activation)
+        return EncodedBody(ObsEncoder(image, shared), obs_dim, extra, hidden, activation)
 
     @property
     def recurrent(self) -> bool:

@@ -40,7 +40,8 @@ class GroupPolicy:
 
     def __init__(self, group: Group, obs_dim: int, state_dim: int,
                  action_space: gym.Space[Any], cfg: TrainConfig, device: torch.device,
-                 obs_space: gym.Space[Any] | None = None):
+                 obs_space: gym.Space[Any] | None = None,
+                 state_space: gym.Space[Any] | None = None):
         a = cfg.algo
         self.group, self.device, self.obs_dim = group, device, obs_dim
         self.rows = np.asarray(group.indices)
@@ -51,7 +52,7 @@ class GroupPolicy:
             else torch.as_tensor(self.rows, device=device))
         self.agent = ActorCritic(obs_dim, state_dim, len(self.rows), action_space, cfg.model,
                                  critic=a.critic, agent_id=a.agent_id,
-                                 obs_space=obs_space).to(device)
+                                 obs_space=obs_space, state_space=state_space).to(device)
         if a.norm_obs and self.agent.image is not None:
             raise ConfigError("algo.norm_obs=true with a CNN on image observations: pixels "
                               "are scaled (uint8 by 1/255), not normalized; set "

@@ -210,6 +210,7 @@ def load_agents(data: dict[str, Any], env_cfg: EnvConfig | None = None) -> Train
     import torch
 
     from ppo_cli.envs import make_env
+    from ppo_cli.envs.spaces import state_space
     from ppo_cli.groups import make_groups
     from ppo_cli.policy import GroupPolicy, joint_policy
 
@@ -235,7 +236,7 @@ def load_agents(data: dict[str, Any], env_cfg: EnvConfig | None = None) -> Train
                                   f"{', '.join(data['groups'])})")
             policy = GroupPolicy(g, env.obs_dims[g.indices[0]], env.state_dim,
                                  env.action_spaces[g.agents[0]], cfg, torch.device("cpu"),
-                                 env.observation_spaces[g.agents[0]])
+                                 env.observation_spaces[g.agents[0]], state_space(env))
             policy.load(data["groups"][g.name])
             policy.train(False)
             policies.append(policy)

@@ -268,8 +268,9 @@ def test_worker_protocol_in_process() -> None:
         assert parent.poll(30), "the worker did not answer"
         return parent.recv()
 
-    agents, obs_dim, obs_dims, state_dim, obs_spaces, act_spaces, masked = answer()
-    assert (agents, obs_dim, obs_dims, state_dim, masked) == (["agent_0"], 4, [4], 4, False)
+    agents, obs_dim, obs_dims, state_dim, state, obs_spaces, act_spaces, masked = answer()
+    assert (agents, obs_dim, obs_dims, state_dim, state, masked) == (
+        ["agent_0"], 4, [4], 4, None, False)
     assert act_spaces == {"agent_0": spaces.Discrete(2)}
     assert obs_spaces["agent_0"].shape == (4,)
     ref = SyncVectorEnv([_make_cartpole(), _make_cartpole()])

@@ -64,12 +64,42 @@ def test_the_encoder_is_chosen_for_images_and_refused_where_it_cannot_serve() ->
                     obs_space=box(4, dtype=np.float32))
     with pytest.raises(ConfigError, match="too small for a convolution"):
         ActorCritic(4, 4, 1, space, ModelConfig(encoder="cnn"), obs_space=box(2, 2, 1))
-    with pytest.raises(ConfigError, match="algo.critic=global with image observations"):
-        ActorCritic(147, 294, 2, space, ModelConfig(), critic="global", obs_space=box(7, 7, 3))
     # agent ids go past the CNN into the MLP
     ids = ActorCritic(147, 147, 2, space, ModelConfig(), agent_id=True, obs_space=box(7, 7, 3))
     obs = torch.rand(4, 2, 147) * 255
     assert ids.dist(ids.actor_input(obs)).probs.shape == (4, 2, 2)
+
+
+def test_a_centralised_critic_encodes_each_agents_image_with_one_cnn_and_concatenates() -> None:
+    """MAPPO over image observations: the state of every agent's image, concatenated, goes
+    through one CNN per image layout (shared by the agents' views, one call for all of them),
+    and the features in agent order into the critic's MLP; an image state (env.state()) gets
+    its own CNN; a vector state an MLP."""
+    torch.manual_seed(0)
+    space = gym.spaces.Discrete(2)
+    view = box(7, 7, 3)
+    concat = gym.spaces.Tuple([view, view])
+    net = ActorCritic(147, 294, 2, space, ModelConfig(), critic="global", obs_space=view,
+                      state_space=concat)
+    encoder = net.critic[0].encoder
+    assert len(encoder.parts) == 1 and isinstance(encoder.parts[0], ImageEncoder)
+    state = torch.randint(0, 256, (5, 294)).float()
+    cnn, mlp = encoder.parts[0], net.critic[0].mlp
+    want = net.critic[1](mlp(torch.cat([cnn(state[:, :147]), cnn(state[:, 147:])], -1)))
+    torch.testing.assert_close(net.value(state), want.squeeze(-1))
+    swapped = torch.cat([state[:, 147:], state[:, :147]], -1)  # order matters: not pooled
+    assert not torch.allclose(net.value(swapped), net.value(state))
+    # the actor's CNN is its own
+    assert net.actor_body.encoder.parts[0] is not cnn
+    # an env state that is an image: its own CNN (the Nature CNN at 40x40)
+    screen = ActorCritic(147, 40 * 40 * 3, 2, space, ModelConfig(), critic="global",
+                         obs_space=view, state_space=box(40, 40, 3))
+    assert screen.critic[0].encoder.out_dim == 64
+    # a vector state: the MLP, also under model.encoder=cnn
+    vector = ActorCritic(147, 10, 2, space, ModelConfig(encoder="cnn"), critic="global",
+                         obs_space=view, state_space=box(10, dtype=np.float32))
+    assert isinstance(vector.critic[0], torch.nn.Sequential)
+    assert vector.value(torch.rand(3, 10)).shape == (3,)
 
 
 @pytest.mark.slow

@@ -179,7 +179,9 @@ def test_subprocess_action_masks_match_sync() -> None:
 
 def test_aec_env_goes_through_aec_to_parallel() -> None:
     """An AEC env that declares is_parallelizable runs through PettingZoo's aec_to_parallel
-    and gives the same episodes as mpe2's simple (which the adapter steps through its raw env,
+    conversion (the adapter's, without the dropped last() observations:
+    test_the_aec_conversion_equals_pettingzoos_step_for_step) and gives the same episodes as
+    mpe2's simple (which the adapter steps through its raw env,
     equal to its parallel_env: test_the_mpe2_fast_path_equals_parallel_env_step_for_step)."""
     aec = make_env(EnvConfig(family="pettingzoo", id="tests.envs_for_tests:aec_simple",
                              kwargs={"max_cycles": 25}))

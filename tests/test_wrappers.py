@@ -53,9 +53,10 @@ def test_a_bad_wrapper_is_one_line_naming_it(spec: object, message: str) -> None
 
 
 def test_wrappers_outside_gymnasium_or_with_native_vectorization_are_refused() -> None:
-    with pytest.raises(ConfigError, match="env.wrappers: Gymnasium wrappers wrap "
-                                          "env.family=gymnasium envs, not pettingzoo"):
-        tiny_cartpole(**{"env.family": "pettingzoo", "env.id": "mpe2.simple_v3",
+    with pytest.raises(ConfigError, match=r"env.wrappers: wrappers wrap env.family=gymnasium "
+                                          r"\(Gymnasium wrappers\) or pettingzoo \(SuperSuit's\) "
+                                          "envs, not vmas"):
+        tiny_cartpole(**{"env.family": "vmas", "env.id": "navigation",
                          "env.wrappers": [KEEP]})
     with pytest.raises(ConfigError, match="not with env.vectorization=native"):
         tiny_cartpole(**{"env.vectorization": "native", "env.wrappers": [KEEP]})

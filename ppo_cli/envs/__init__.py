@@ -27,7 +27,7 @@ def make_env(cfg: EnvConfig) -> AgentEnv:
     if cfg.family == "pettingzoo":
         from ppo_cli.envs.pettingzoo_env import PettingZooEnv
 
-        return PettingZooEnv(cfg.id, dict(cfg.kwargs), cfg.state)
+        return PettingZooEnv(cfg.id, dict(cfg.kwargs), cfg.state, cfg.wrappers)
     if cfg.family == "aec":
         from ppo_cli.envs.aec_env import TurnBasedEnv
 

@@ -7,6 +7,7 @@ Agents are ``env.possible_agents`` in a fixed order. An agent that is not in ``e
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from typing import Any
 
@@ -26,19 +27,25 @@ from ppo_cli.envs.types import Step
 from ppo_cli.errors import ConfigError
 
 
-def make_parallel(env_id: str, kwargs: dict[str, Any]) -> Any:
-    """Build a ParallelEnv from a module path (``mpe2.simple_spread_v4``) or a factory path;
-    an mpe2 scenario steps through :class:`~ppo_cli.envs.mpe2_fast.FastMpe2Env`, which equals
-    its ``parallel_env()`` step for step."""
+def make_parallel(env_id: str, kwargs: dict[str, Any], wrappers: Sequence[Any] = (),
+                  fast: bool = True) -> Any:
+    """Build a ParallelEnv from a module path (``mpe2.simple_spread_v4``) or a factory path,
+    inside ``env.wrappers`` (SuperSuit's); an mpe2 scenario without wrappers steps through
+    :class:`~ppo_cli.envs.mpe2_fast.FastMpe2Env`, and an AEC env through
+    :func:`aec_as_parallel`, each equal to its ``parallel_env()`` step for step."""
     try:
         from pettingzoo import AECEnv, ParallelEnv
-        from pettingzoo.utils.conversions import aec_to_parallel
     except ImportError as e:
         raise ConfigError(
             f"env.family='pettingzoo': {e}; install the extra: pip install 'ppo_cli[pettingzoo]'"
         ) from None
 
-    raw = raw_env_class(env_id)
+    if wrappers:
+        from ppo_cli.envs.wrappers import apply_pettingzoo_wrappers
+
+        # SuperSuit wraps PettingZoo's own env classes: not FastMpe2Env
+        return apply_pettingzoo_wrappers(make_parallel(env_id, kwargs, fast=False), wrappers)
+    raw = raw_env_class(env_id) if fast else None
     if raw is not None:  # an mpe2 scenario: its raw env, all agents stepped at once
         try:
             return FastMpe2Env(raw(**kwargs))
@@ -58,18 +65,78 @@ def make_parallel(env_id: str, kwargs: dict[str, Any]) -> Any:
                 f"env.id={env_id!r}: a turn-based AEC env (agents move one at a time; "
                 "metadata is_parallelizable is not set): use env=aec (env.family=aec)"
             )
-        env = aec_to_parallel(env)
+    env = aec_as_parallel(env)  # an AEC env, or a parallel_env() that converts one
     if not (isinstance(env, ParallelEnv) or hasattr(env, "possible_agents")):
         raise ConfigError(f"env.id={env_id!r}: built {type(env).__name__}, not a PettingZoo env")
     return env
+
+
+def aec_as_parallel(env: Any) -> Any:
+    """An AEC env as a ParallelEnv (PettingZoo's ``aec_to_parallel``), without reading each
+    agent's observation once more per step than it returns: PettingZoo's conversion calls
+    ``last()`` before each agent's move and drops its observation, which is half of the env
+    time of an env whose ``observe()`` crops a rendered screen (pistonball). A ParallelEnv
+    that PettingZoo converted from an AEC env is converted again from that env; any other is
+    returned as it is."""
+    from pettingzoo import AECEnv
+    from pettingzoo.utils.conversions import aec_to_parallel, aec_to_parallel_wrapper
+
+    if type(env) is aec_to_parallel_wrapper:
+        env = env.aec_env
+    elif not isinstance(env, AECEnv):
+        return env
+    parallel = aec_to_parallel(env)
+    if type(parallel) is not aec_to_parallel_wrapper:  # a parallel env converted to AEC
+        return parallel
+    return _aec_as_parallel_class()(env)
+
+
+def __getattr__(name: str) -> Any:
+    # the class is built on first use (PettingZoo is an extra); pickle finds it by this name
+    if name == "AecAsParallel":
+        return _aec_as_parallel_class()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+@functools.cache
+def _aec_as_parallel_class() -> type:
+    from pettingzoo.utils.conversions import aec_to_parallel_wrapper
+
+    class AecAsParallel(aec_to_parallel_wrapper):
+        """PettingZoo's conversion, stepping each agent without its ``last()``."""
+
+        def step(self, actions: dict[str, Any]) -> Any:
+            aec = self.aec_env
+            rewards: dict[str, float] = {}
+            for agent in aec.agents:
+                if agent != aec.agent_selection:
+                    raise AssertionError(
+                        f"expected agent {agent} got agent {aec.agent_selection}: the "
+                        "parallel conversion expects agents to step in a cycle and to end "
+                        "only at the end of one")
+                aec.step(actions[agent])
+                for a in aec.agents:
+                    rewards[a] = rewards.get(a, 0) + aec.rewards[a]
+            terminations, truncations = dict(aec.terminations), dict(aec.truncations)
+            infos = dict(aec.infos)
+            observations = {a: aec.observe(a) for a in aec.agents}
+            while aec.agents and (aec.terminations[aec.agent_selection]
+                                  or aec.truncations[aec.agent_selection]):
+                aec.step(None)
+            self.agents = aec.agents
+            return observations, rewards, terminations, truncations, infos
+
+    AecAsParallel.__module__, AecAsParallel.__qualname__ = __name__, "AecAsParallel"
+    return AecAsParallel
 
 
 class PettingZooEnv:
     """One PettingZoo env copy. Agents may have different spaces: observation rows are padded
     to the widest agent's, and the trainer gives each group of agents its own networks."""
 
-    def __init__(self, env_id: str, kwargs: dict[str, Any], state: str = "auto"):
-        self.env = make_parallel(env_id, kwargs)
+    def __init__(self, env_id: str, kwargs: dict[str, Any], state: str = "auto",
+                 wrappers: Sequence[Any] = ()):
+        self.env = make_parallel(env_id, kwargs, wrappers)
         spaces = agent_spaces(self.env, env_id, kwargs)
         self.agents, self._index = spaces.agents, spaces.index
         self.observation_spaces, self.action_spaces = (spaces.observation_spaces,
@@ -93,8 +160,15 @@ class PettingZooEnv:
             )
         self._use_env_state = self.has_env_state and state != "concat"
         self._env_id, self._state_key = env_id, state
+        # the state's space where it is env.state() (an image is encoded by a CNN)
+        self.state_space: gym.spaces.Box | None = None
         if self._use_env_state:
-            self.state_dim = int(np.asarray(self.env.state()).size)
+            probe = np.asarray(self.env.state())
+            self.state_dim = int(probe.size)
+            self.state_space = gym.spaces.Box(
+                0 if probe.dtype == np.uint8 else -np.inf,
+                255 if probe.dtype == np.uint8 else np.inf, probe.shape,
+                np.uint8 if probe.dtype == np.uint8 else np.float32)
         else:
             self.state_dim = sum(self.obs_dims)
         self._live: list[str] = []

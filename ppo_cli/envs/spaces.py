@@ -140,3 +140,13 @@ def agent_spaces(env: Any, env_id: str, kwargs: dict[str, Any]) -> AgentSpaces:
         out.obs_dims.append(check_obs_space(out.inner[a], where))
         check_action_space(out.action_spaces[a], where)
     return out
+
+
+def state_space(envs: Any) -> gym.Space[Any]:
+    """The global state's space, for the critic's encoder: the env's own (``state_space``,
+    where the adapter reads ``env.state()``), else every agent's observation concatenated in
+    agent order (a Tuple: its flattened layout is the state's)."""
+    own = getattr(envs, "state_space", None)
+    if own is not None:
+        return own
+    return gym.spaces.Tuple([mask_spec(envs.observation_spaces[a])[0] for a in envs.agents])

@@ -48,6 +48,7 @@ class SyncVectorEnv:
         self.obs_dim = first.obs_dim
         self.obs_dims = first.obs_dims
         self.state_dim = first.state_dim
+        self.state_space = getattr(first, "state_space", None)  # see spaces.state_space
         self.observation_spaces = first.observation_spaces
         self.action_spaces = first.action_spaces
         self.has_action_mask = first.has_action_mask
@@ -183,7 +184,7 @@ def _worker(conn: Connection, make: Callable[[], AgentEnv], n: int) -> None:
         for signum in SIGNALS:  # a signal to the process group: the parent stops, closes us
             signal.signal(signum, signal.SIG_IGN)
     venv = SyncVectorEnv([make() for _ in range(n)])
-    conn.send((venv.agents, venv.obs_dim, venv.obs_dims, venv.state_dim,
+    conn.send((venv.agents, venv.obs_dim, venv.obs_dims, venv.state_dim, venv.state_space,
                venv.observation_spaces, venv.action_spaces, venv.has_action_mask))
     try:
         while True:
@@ -229,8 +230,8 @@ class SubprocVectorEnv:
             self._conns.append(parent)
             self._procs.append(proc)
         info = [c.recv() for c in self._conns]
-        (self.agents, self.obs_dim, self.obs_dims, self.state_dim, self.observation_spaces,
-         self.action_spaces, self.has_action_mask) = info[0]
+        (self.agents, self.obs_dim, self.obs_dims, self.state_dim, self.state_space,
+         self.observation_spaces, self.action_spaces, self.has_action_mask) = info[0]
         self.action_mask: np.ndarray | None = None
         self.num_envs = num_envs
         self.num_agents = len(self.agents)

@@ -1,9 +1,12 @@
-"""Gymnasium wrappers from config (``env.wrappers``), and the wrappers the presets use.
+"""Env wrappers from config (``env.wrappers``), and the wrappers the presets use.
 
-Each entry of ``env.wrappers`` is a wrapper class path (``gymnasium.wrappers.TimeAwareObservation``
-or ``pkg.module:Class``) or a mapping ``{_target_: <class path>, <kwarg>: <value>, ...}`` as
-Hydra's ``instantiate`` writes it; they wrap each env copy in order, inside out (the first
-entry is applied first, after the env's TimeLimit).
+Each entry of ``env.wrappers`` is a wrapper path (``gymnasium.wrappers.TimeAwareObservation``
+or ``pkg.module:Class``) or a mapping ``{_target_: <path>, <kwarg>: <value>, ...}`` as Hydra's
+``instantiate`` writes it; they wrap each env copy in order, inside out (the first entry is
+applied first). A Gymnasium env takes ``gymnasium.Wrapper`` classes (after its TimeLimit); a
+PettingZoo env takes any callable that returns a PettingZoo env from one, as SuperSuit's
+wrappers are (``supersuit.color_reduction_v0``, ``supersuit.resize_v1``,
+``supersuit.frame_stack_v1``), applied to the parallel env.
 """
 
 from __future__ import annotations
@@ -35,9 +38,9 @@ def wrapper_specs(specs: Sequence[Any]) -> list[tuple[str, str, dict[str, Any]]]
     return out
 
 
-def wrapper_class(path: str, key: str) -> type[gym.Wrapper[Any, Any, Any, Any]]:
-    """The class at ``pkg.module.Class`` or ``pkg.module:Class``; one line naming ``key``
-    unless it is a Gymnasium wrapper."""
+def resolve(path: str, key: str) -> Any:
+    """What ``pkg.module.name`` or ``pkg.module:name`` names; one line naming ``key`` where
+    it does not exist."""
     if ":" in path:
         cls = import_attr(path, key)
     else:
@@ -46,12 +49,23 @@ def wrapper_class(path: str, key: str) -> type[gym.Wrapper[Any, Any, Any, Any]]:
             raise ConfigError(f"{key}={path!r}: give the wrapper's module too "
                               "(gymnasium.wrappers.TimeAwareObservation)")
         try:
-            cls = getattr(importlib.import_module(module), name)
+            found = importlib.import_module(module)
         except ImportError as e:
             raise ConfigError(f"{key}={path!r}: cannot import module {module!r} ({e})") from None
-        except AttributeError:
+        try:
+            cls = getattr(found, name)
+        except (AttributeError, ImportError) as e:  # SuperSuit: ImportError for an old _vN
+            why = "" if isinstance(e, AttributeError) or "cannot import name" in str(e) else (
+                f" ({e})")
             raise ConfigError(f"{key}={path!r}: module {module!r} has no attribute "
-                              f"{name!r}") from None
+                              f"{name!r}{why}") from None
+    return cls
+
+
+def wrapper_class(path: str, key: str) -> type[gym.Wrapper[Any, Any, Any, Any]]:
+    """The class at ``pkg.module.Class`` or ``pkg.module:Class``; one line naming ``key``
+    unless it is a Gymnasium wrapper."""
+    cls = resolve(path, key)
     if not (isinstance(cls, type) and issubclass(cls, gym.Wrapper)):
         raise ConfigError(f"{key}={path!r}: {cls!r} is not a gymnasium.Wrapper")
     return cls
@@ -68,6 +82,32 @@ def apply_wrappers(env: gym.Env[Any, Any], specs: Sequence[Any]) -> gym.Env[Any,
             what = f"{type(e).__name__}: {e}".splitlines()[0]
             raise ConfigError(f"{key}={path!r} with {kwargs!r}: the wrapper failed to "
                               f"build ({what})") from None
+    return env
+
+
+def apply_pettingzoo_wrappers(env: Any, specs: Sequence[Any]) -> Any:
+    """A PettingZoo parallel env inside each wrapper of ``specs`` in order (SuperSuit's, or
+    any callable ``wrapper(env, **kwargs)`` that returns a PettingZoo env); one line naming
+    the entry where it is not callable, fails, or returns something else. SuperSuit's
+    observation wrappers wrap the AEC env inside and convert back with PettingZoo's
+    ``aec_to_parallel``: each result goes through :func:`aec_as_parallel` again."""
+    from ppo_cli.envs.pettingzoo_env import aec_as_parallel
+
+    for key, path, kwargs in wrapper_specs(specs):
+        fn = resolve(path, key)
+        if not callable(fn):
+            raise ConfigError(f"{key}={path!r}: {fn!r} is not callable (a PettingZoo wrapper "
+                              "such as supersuit.color_reduction_v0)")
+        try:
+            out = fn(env, **kwargs)
+        except Exception as e:
+            what = f"{type(e).__name__}: {e}".splitlines()[0]
+            raise ConfigError(f"{key}={path!r} with {kwargs!r}: the wrapper failed to "
+                              f"build ({what})") from None
+        if not all(hasattr(out, name) for name in ("possible_agents", "reset", "step")):
+            raise ConfigError(f"{key}={path!r}: returned {type(out).__name__}, not a "
+                              "PettingZoo env")
+        env = aec_as_parallel(out)
     return env
 
 
