@@ -376,6 +376,7 @@ class ActorCritic(nn.Module):
             critic_image = encoder_for(model, state_space, required=False)
             if self.image is not None and state_space is None:
                 raise ValueError("a global critic over image observations needs state_space")
+        self.critic_image = critic_image
         self.actor_body = self._body(obs_dim, extra, model.actor_hidden, model.activation,
                                      self.image)
         self.head = make_head(action_space, rnn or model.actor_hidden[-1])

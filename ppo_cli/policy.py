@@ -53,8 +53,9 @@ class GroupPolicy:
         self.agent = ActorCritic(obs_dim, state_dim, len(self.rows), action_space, cfg.model,
                                  critic=a.critic, agent_id=a.agent_id,
                                  obs_space=obs_space, state_space=state_space).to(device)
-        if a.norm_obs and self.agent.image is not None:
-            raise ConfigError("algo.norm_obs=true with a CNN on image observations: pixels "
+        if a.norm_obs and (self.agent.image is not None or self.agent.critic_image is not None):
+            raise ConfigError("algo.norm_obs=true with a CNN on image observations (or on an "
+                              "image state): pixels "
                               "are scaled (uint8 by 1/255), not normalized; set "
                               "algo.norm_obs=false or model.encoder=mlp")
         self.obs_norm = ObsNormalizer(obs_dim, state_dim, a.clip_obs) if a.norm_obs else None

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 import pytest
 import supersuit
+import torch
 from pettingzoo.butterfly import pistonball_v6
 from pettingzoo.sisl import multiwalker_v10
 
@@ -81,6 +82,34 @@ def test_supersuit_wrappers_apply_in_order_as_supersuit_does() -> None:
     obs, state, alive = env.reset(seed=0)
     assert obs.shape == (4, 16 * 16 * 2) and state.shape == (4 * 16 * 16 * 2,) and alive.all()
     assert obs.max() > 0  # pistonball draws its frames (render_mode is set)
+
+
+def test_an_image_state_gives_the_critic_a_cnn_of_its_own() -> None:
+    """env.state=env on pistonball: the state is the env's screen, an image space that the
+    critic's encoder reads (the Nature CNN for the screen); concat: every piston's frames, one
+    shared CNN for them."""
+    import gymnasium as gym
+
+    from ppo_cli.config import ModelConfig
+    from ppo_cli.envs.spaces import state_space
+    from ppo_cli.networks import ActorCritic
+
+    screen = make_env(EnvConfig(family="pettingzoo", id=PISTONBALL, kwargs=SMALL,
+                                wrappers=FRAMES, state="env"))
+    space = state_space(screen)
+    assert isinstance(space, gym.spaces.Box) and space.dtype == np.uint8
+    assert space.shape == np.asarray(screen.env.state()).shape and len(space.shape) == 3
+    concat = make_env(EnvConfig(family="pettingzoo", id=PISTONBALL, kwargs=SMALL,
+                                wrappers=FRAMES, state="concat"))
+    assert state_space(concat) == gym.spaces.Tuple([concat.observation_spaces[a]
+                                                    for a in concat.agents])
+    for env in (screen, concat):
+        net = ActorCritic(env.obs_dim, env.state_dim, 4, gym.spaces.Discrete(3), ModelConfig(),
+                          critic="global", obs_space=env.observation_spaces["piston_0"],
+                          state_space=state_space(env))
+        assert len(net.critic[0].encoder.parts) == 1
+        _, state, _ = env.reset(seed=0)
+        assert net.value(torch.as_tensor(state)[None]).shape == (1,)
 
 
 @pytest.mark.parametrize("spec,message", [

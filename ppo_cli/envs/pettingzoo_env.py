@@ -8,8 +8,9 @@ Agents are ``env.possible_agents`` in a fixed order. An agent that is not in ``e
 from __future__ import annotations
 
 import functools
+from collections import defaultdict
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
@@ -75,27 +76,38 @@ def aec_as_parallel(env: Any) -> Any:
     """An AEC env as a ParallelEnv (PettingZoo's ``aec_to_parallel``), without reading each
     agent's observation once more per step than it returns: PettingZoo's conversion calls
     ``last()`` before each agent's move and drops its observation, which is half of the env
-    time of an env whose ``observe()`` crops a rendered screen (pistonball). A ParallelEnv
-    that PettingZoo converted from an AEC env is converted again from that env; any other is
-    returned as it is."""
+    time of an env whose ``observe()`` crops a rendered screen (pistonball). That is the same
+    where ``observe()`` has no side effects; an env behind PettingZoo's
+    ``TerminateIllegalWrapper`` (which keeps the observation ``last()`` read) keeps
+    PettingZoo's conversion. A ParallelEnv that PettingZoo converted from an AEC env is
+    converted again from that env; any other is returned as it is."""
     from pettingzoo import AECEnv
     from pettingzoo.utils.conversions import aec_to_parallel, aec_to_parallel_wrapper
+    from pettingzoo.utils.wrappers import TerminateIllegalWrapper
 
     if type(env) is aec_to_parallel_wrapper:
-        env = env.aec_env
-    elif not isinstance(env, AECEnv):
+        inner = env.aec_env
+    elif isinstance(env, AECEnv):
+        inner = env
+    else:
         return env
-    parallel = aec_to_parallel(env)
+    layer = inner
+    while layer is not None:  # the wrappers down to the raw env
+        if isinstance(layer, TerminateIllegalWrapper):
+            return env if env is not inner else aec_to_parallel(inner)
+        layer = getattr(layer, "env", None) if isinstance(layer, AECEnv) else None
+    parallel = aec_to_parallel(inner)
     if type(parallel) is not aec_to_parallel_wrapper:  # a parallel env converted to AEC
         return parallel
-    return _aec_as_parallel_class()(env)
+    return _aec_as_parallel_class()(inner)
 
 
-def __getattr__(name: str) -> Any:
-    # the class is built on first use (PettingZoo is an extra); pickle finds it by this name
-    if name == "AecAsParallel":
-        return _aec_as_parallel_class()
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+if not TYPE_CHECKING:
+    def __getattr__(name: str) -> Any:
+        # the class is built on first use (PettingZoo is an extra); pickle finds it by name
+        if name == "AecAsParallel":
+            return _aec_as_parallel_class()
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @functools.cache
@@ -107,7 +119,7 @@ def _aec_as_parallel_class() -> type:
 
         def step(self, actions: dict[str, Any]) -> Any:
             aec = self.aec_env
-            rewards: dict[str, float] = {}
+            rewards: defaultdict[str, float] = defaultdict(int)
             for agent in aec.agents:
                 if agent != aec.agent_selection:
                     raise AssertionError(
@@ -116,7 +128,7 @@ def _aec_as_parallel_class() -> type:
                         "only at the end of one")
                 aec.step(actions[agent])
                 for a in aec.agents:
-                    rewards[a] = rewards.get(a, 0) + aec.rewards[a]
+                    rewards[a] += aec.rewards[a]
             terminations, truncations = dict(aec.terminations), dict(aec.truncations)
             infos = dict(aec.infos)
             observations = {a: aec.observe(a) for a in aec.agents}

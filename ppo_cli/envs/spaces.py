@@ -145,8 +145,11 @@ def agent_spaces(env: Any, env_id: str, kwargs: dict[str, Any]) -> AgentSpaces:
 def state_space(envs: Any) -> gym.Space[Any]:
     """The global state's space, for the critic's encoder: the env's own (``state_space``,
     where the adapter reads ``env.state()``), else every agent's observation concatenated in
-    agent order (a Tuple: its flattened layout is the state's)."""
+    agent order (a Tuple: its flattened layout is the state's). Where that layout's width is not
+    the state's, a flat Box of the state's width (no image parts: the critic's MLP)."""
     own = getattr(envs, "state_space", None)
-    if own is not None:
-        return own
-    return gym.spaces.Tuple([mask_spec(envs.observation_spaces[a])[0] for a in envs.agents])
+    space = own if own is not None else gym.spaces.Tuple(
+        [mask_spec(envs.observation_spaces[a])[0] for a in envs.agents])
+    if gym.spaces.flatdim(space) != envs.state_dim:
+        return gym.spaces.Box(-np.inf, np.inf, (envs.state_dim,), np.float32)
+    return space

@@ -100,6 +100,8 @@ def apply_pettingzoo_wrappers(env: Any, specs: Sequence[Any]) -> Any:
                               "such as supersuit.color_reduction_v0)")
         try:
             out = fn(env, **kwargs)
+            if all(hasattr(out, name) for name in ("possible_agents", "reset", "step")):
+                out = aec_as_parallel(out)
         except Exception as e:
             what = f"{type(e).__name__}: {e}".splitlines()[0]
             raise ConfigError(f"{key}={path!r} with {kwargs!r}: the wrapper failed to "
@@ -107,7 +109,7 @@ def apply_pettingzoo_wrappers(env: Any, specs: Sequence[Any]) -> Any:
         if not all(hasattr(out, name) for name in ("possible_agents", "reset", "step")):
             raise ConfigError(f"{key}={path!r}: returned {type(out).__name__}, not a "
                               "PettingZoo env")
-        env = aec_as_parallel(out)
+        env = out
     return env
 
 
