@@ -47,6 +47,9 @@ nav:
           - Recurrent PPO (GRU), CartPole without velocities: seeds/cartpole_novel_gru.md
           - MLP PPO, CartPole without velocities: seeds/cartpole_novel_mlp.md
           - PPO with a CNN, MiniGrid DoorKey: seeds/minigrid_doorkey.md
+          - PPO with a CNN, MinAtar Breakout: seeds/minatar_breakout.md
+          - PPO with an MLP, MinAtar Breakout: seeds/minatar_breakout_mlp.md
+          - MAPPO with CNNs, pistonball: seeds/pistonball.md
           - MAPPO, Level-Based Foraging: seeds/lbf_mappo.md
           - PPO self-play, tictactoe: seeds/tictactoe.md
           - PPO self-play, connect four: seeds/connect_four.md
