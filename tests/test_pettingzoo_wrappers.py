@@ -139,5 +139,9 @@ def test_mappo_on_pistonball_frames_with_a_centralised_image_critic(tmp_path: Pa
                  "eval.every=0", "eval.num_envs=2", f"hydra.run.dir={run}"], cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     summary = json.loads((run / "summary.json").read_text())
-    assert summary["env_steps"] == 60 and np.isfinite(summary["final"]["greedy"]["return_mean"])
-    assert (run / "checkpoints" / "last.pt").exists()
+    assert summary["total_timesteps"] == 60 and np.isfinite(summary["final_eval"]["return_mean"])
+    data = torch.load(run / "checkpoints" / "last.pt", map_location="cpu", weights_only=False)
+    keys = " ".join(k for group in data["groups"].values() for k in group["model"])
+    # one CNN in the actor, one shared by the critic over every piston's frames
+    assert "actor_body.encoder.parts.0.convs" in keys and "critic.0.encoder.parts.0.convs" in keys
+    assert "critic.0.encoder.parts.1" not in keys
