@@ -2,7 +2,9 @@
 # MAPPO on pistonball: 4 env copies in 2 worker processes x one 125-step episode per iteration,
 # 5 minibatches of whole steps (the critic's CNN runs once per step on the 20 views, not once
 # per agent), 4 epochs, lr 1e-3, no entropy bonus; evaluations short (an episode is 125
-# env steps of 20 rendered views each).
+# env steps of 20 rendered views each). Not tuned to a result: seed 0 at 30,000 env steps
+# (25 env steps/s here) ended no better than random, its critic's explained variance near 0
+# (docs/benchmarks.md); lr 3e-4 with an entropy bonus of 0.01 moved the policy less.
 env:
   num_envs: 4
   vectorization: subprocess
