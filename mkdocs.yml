@@ -50,6 +50,8 @@ nav:
           - PPO with a CNN, MinAtar Breakout: seeds/minatar_breakout.md
           - PPO with an MLP, MinAtar Breakout: seeds/minatar_breakout_mlp.md
           - MAPPO with CNNs, pistonball: seeds/pistonball.md
+          - MAPPO with CNNs, pistonball with 4 pistons: seeds/pistonball_4.md
+          - MAPPO with CNNs, pistonball with 10 pistons: seeds/pistonball_10.md
           - MAPPO, Level-Based Foraging: seeds/lbf_mappo.md
           - PPO self-play, tictactoe: seeds/tictactoe.md
           - PPO self-play, connect four: seeds/connect_four.md
