@@ -12,24 +12,44 @@ import importlib
 import importlib.metadata
 import pkgutil
 import re
+from types import ModuleType
 from typing import Any
 
 from ppo_cli.errors import ConfigError
 
 
+def load_module(name: str, key: str, value: str, hint: str = "") -> ModuleType:
+    """Import module ``name`` for the config entry ``key=value``; where it does not import, a
+    ConfigError naming them: the installed package's other versions of a ``name_vN``, or the
+    import error (with ``hint`` after it)."""
+    try:
+        return importlib.import_module(name)
+    except ImportError as e:
+        other = sibling_modules(name)
+        if other:
+            raise ConfigError(f"{key}={value!r}: {other}") from None
+        which = "" if value == name else f" {name!r}"
+        raise ConfigError(f"{key}={value!r}: cannot import module{which} ({e}){hint}") from None
+
+
+def module_attr(module_name: str, attr: str, key: str, value: str) -> Any:
+    """``module_name.attr`` for the config entry ``key=value``; a ConfigError naming them where
+    the module does not import or has no such attribute (SuperSuit raises an ImportError for
+    an old ``name_vN``: its message is kept)."""
+    module = load_module(module_name, key, value)
+    try:
+        return getattr(module, attr)
+    except (AttributeError, ImportError) as e:
+        why = "" if isinstance(e, AttributeError) or "cannot import name" in str(e) else (
+            f" ({e})")
+        raise ConfigError(f"{key}={value!r}: module {module_name!r} has no attribute "
+                          f"{attr!r}{why}") from None
+
+
 def import_attr(path: str, key: str) -> Any:
     """Resolve ``"pkg.module:name"``; raise ConfigError naming ``key`` when it does not exist."""
     module_name, _, attr = path.partition(":")
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as e:
-        other = sibling_modules(module_name)
-        if other:
-            raise ConfigError(f"{key}={path!r}: {other}") from None
-        raise ConfigError(f"{key}={path!r}: cannot import module {module_name!r} ({e})") from None
-    if not hasattr(module, attr):
-        raise ConfigError(f"{key}={path!r}: module {module_name!r} has no attribute {attr!r}")
-    return getattr(module, attr)
+    return module_attr(module_name, attr, key, path)
 
 
 def construction_error(env_id: str, kwargs: dict[str, Any], e: Exception) -> ConfigError:
@@ -93,15 +113,9 @@ def env_factory(env_id: str, names: tuple[str, ...], extras: dict[str, str], mis
     the module does not import, and ``missing`` is the error where it has none of ``names``."""
     if ":" in env_id:
         return import_attr(env_id, "env.id")
-    try:
-        module = importlib.import_module(env_id)
-    except ImportError as e:
-        other = sibling_modules(env_id)
-        if other:
-            raise ConfigError(f"env.id={env_id!r}: {other}") from None
-        extra = next((x for prefix, x in extras.items() if env_id.startswith(prefix)), None)
-        hint = f"; install the extra: pip install 'ppo_cli[{extra}]'" if extra else ""
-        raise ConfigError(f"env.id={env_id!r}: cannot import module ({e}){hint}") from None
+    extra = next((x for prefix, x in extras.items() if env_id.startswith(prefix)), None)
+    hint = f"; install the extra: pip install 'ppo_cli[{extra}]'" if extra else ""
+    module = load_module(env_id, "env.id", env_id, hint)
     factory = next((getattr(module, n) for n in names if getattr(module, n, None)), None)
     if factory is None:
         raise ConfigError(f"env.id={env_id!r}: {missing}")

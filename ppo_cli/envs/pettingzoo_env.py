@@ -25,6 +25,7 @@ from ppo_cli.envs.spaces import (
     to_env_action,
 )
 from ppo_cli.envs.types import Step
+from ppo_cli.envs.wrappers import resolve, wrapper_specs
 from ppo_cli.errors import ConfigError
 
 
@@ -42,8 +43,6 @@ def make_parallel(env_id: str, kwargs: dict[str, Any], wrappers: Sequence[Any] =
         ) from None
 
     if wrappers:
-        from ppo_cli.envs.wrappers import apply_pettingzoo_wrappers
-
         # SuperSuit wraps PettingZoo's own env classes: not FastMpe2Env
         return apply_pettingzoo_wrappers(make_parallel(env_id, kwargs, fast=False), wrappers)
     raw = raw_env_class(env_id) if fast else None
@@ -69,6 +68,35 @@ def make_parallel(env_id: str, kwargs: dict[str, Any], wrappers: Sequence[Any] =
     env = aec_as_parallel(env)  # an AEC env, or a parallel_env() that converts one
     if not (isinstance(env, ParallelEnv) or hasattr(env, "possible_agents")):
         raise ConfigError(f"env.id={env_id!r}: built {type(env).__name__}, not a PettingZoo env")
+    return env
+
+
+def is_pettingzoo_env(env: Any) -> bool:
+    return all(hasattr(env, name) for name in ("possible_agents", "reset", "step"))
+
+
+def apply_pettingzoo_wrappers(env: Any, specs: Sequence[Any]) -> Any:
+    """A PettingZoo parallel env inside each wrapper of ``specs`` in order (SuperSuit's, or
+    any callable ``wrapper(env, **kwargs)`` that returns a PettingZoo env); one line naming
+    the entry where it is not callable, fails, or returns something else. SuperSuit's
+    observation wrappers wrap the AEC env inside and convert back with PettingZoo's
+    ``aec_to_parallel``: each result goes through :func:`aec_as_parallel` again."""
+    for key, path, kwargs in wrapper_specs(specs):
+        fn = resolve(path, key)
+        if not callable(fn):
+            raise ConfigError(f"{key}={path!r}: {fn!r} is not callable (a PettingZoo wrapper "
+                              "such as supersuit.color_reduction_v0)")
+        try:
+            out = fn(env, **kwargs)
+            parallel = aec_as_parallel(out) if is_pettingzoo_env(out) else None
+        except Exception as e:
+            what = f"{type(e).__name__}: {e}".splitlines()[0]
+            raise ConfigError(f"{key}={path!r} with {kwargs!r}: the wrapper failed to "
+                              f"build ({what})") from None
+        if parallel is None:
+            raise ConfigError(f"{key}={path!r}: returned {type(out).__name__}, not a "
+                              "PettingZoo env")
+        env = parallel
     return env
 
 
@@ -177,10 +205,9 @@ class PettingZooEnv:
         if self._use_env_state:
             probe = np.asarray(self.env.state())
             self.state_dim = int(probe.size)
-            self.state_space = gym.spaces.Box(
-                0 if probe.dtype == np.uint8 else -np.inf,
-                255 if probe.dtype == np.uint8 else np.inf, probe.shape,
-                np.uint8 if probe.dtype == np.uint8 else np.float32)
+            self.state_space = (gym.spaces.Box(0, 255, probe.shape, np.uint8)
+                                if probe.dtype == np.uint8 else
+                                gym.spaces.Box(-np.inf, np.inf, probe.shape, np.float32))
         else:
             self.state_dim = sum(self.obs_dims)
         self._live: list[str] = []

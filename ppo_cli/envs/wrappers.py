@@ -6,19 +6,19 @@ or ``pkg.module:Class``) or a mapping ``{_target_: <path>, <kwarg>: <value>, ...
 applied first). A Gymnasium env takes ``gymnasium.Wrapper`` classes (after its TimeLimit); a
 PettingZoo env takes any callable that returns a PettingZoo env from one, as SuperSuit's
 wrappers are (``supersuit.color_reduction_v0``, ``supersuit.resize_v1``,
-``supersuit.frame_stack_v1``), applied to the parallel env.
+``supersuit.frame_stack_v1``), applied to the parallel env
+(:func:`ppo_cli.envs.pettingzoo_env.apply_pettingzoo_wrappers`).
 """
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-from ppo_cli.envs.loading import import_attr
+from ppo_cli.envs.loading import import_attr, module_attr
 from ppo_cli.errors import ConfigError
 
 
@@ -42,24 +42,12 @@ def resolve(path: str, key: str) -> Any:
     """What ``pkg.module.name`` or ``pkg.module:name`` names; one line naming ``key`` where
     it does not exist."""
     if ":" in path:
-        cls = import_attr(path, key)
-    else:
-        module, _, name = path.rpartition(".")
-        if not module:
-            raise ConfigError(f"{key}={path!r}: give the wrapper's module too "
-                              "(gymnasium.wrappers.TimeAwareObservation)")
-        try:
-            found = importlib.import_module(module)
-        except ImportError as e:
-            raise ConfigError(f"{key}={path!r}: cannot import module {module!r} ({e})") from None
-        try:
-            cls = getattr(found, name)
-        except (AttributeError, ImportError) as e:  # SuperSuit: ImportError for an old _vN
-            why = "" if isinstance(e, AttributeError) or "cannot import name" in str(e) else (
-                f" ({e})")
-            raise ConfigError(f"{key}={path!r}: module {module!r} has no attribute "
-                              f"{name!r}{why}") from None
-    return cls
+        return import_attr(path, key)
+    module, _, name = path.rpartition(".")
+    if not module:
+        raise ConfigError(f"{key}={path!r}: give the wrapper's module too "
+                          "(gymnasium.wrappers.TimeAwareObservation)")
+    return module_attr(module, name, key, path)
 
 
 def wrapper_class(path: str, key: str) -> type[gym.Wrapper[Any, Any, Any, Any]]:
@@ -82,34 +70,6 @@ def apply_wrappers(env: gym.Env[Any, Any], specs: Sequence[Any]) -> gym.Env[Any,
             what = f"{type(e).__name__}: {e}".splitlines()[0]
             raise ConfigError(f"{key}={path!r} with {kwargs!r}: the wrapper failed to "
                               f"build ({what})") from None
-    return env
-
-
-def apply_pettingzoo_wrappers(env: Any, specs: Sequence[Any]) -> Any:
-    """A PettingZoo parallel env inside each wrapper of ``specs`` in order (SuperSuit's, or
-    any callable ``wrapper(env, **kwargs)`` that returns a PettingZoo env); one line naming
-    the entry where it is not callable, fails, or returns something else. SuperSuit's
-    observation wrappers wrap the AEC env inside and convert back with PettingZoo's
-    ``aec_to_parallel``: each result goes through :func:`aec_as_parallel` again."""
-    from ppo_cli.envs.pettingzoo_env import aec_as_parallel
-
-    for key, path, kwargs in wrapper_specs(specs):
-        fn = resolve(path, key)
-        if not callable(fn):
-            raise ConfigError(f"{key}={path!r}: {fn!r} is not callable (a PettingZoo wrapper "
-                              "such as supersuit.color_reduction_v0)")
-        try:
-            out = fn(env, **kwargs)
-            if all(hasattr(out, name) for name in ("possible_agents", "reset", "step")):
-                out = aec_as_parallel(out)
-        except Exception as e:
-            what = f"{type(e).__name__}: {e}".splitlines()[0]
-            raise ConfigError(f"{key}={path!r} with {kwargs!r}: the wrapper failed to "
-                              f"build ({what})") from None
-        if not all(hasattr(out, name) for name in ("possible_agents", "reset", "step")):
-            raise ConfigError(f"{key}={path!r}: returned {type(out).__name__}, not a "
-                              "PettingZoo env")
-        env = out
     return env
 
 
