@@ -160,6 +160,19 @@ class ModelConfig:
     recurrent: str | None = None
     # the recurrent layer's hidden size (the official MAPPO code: 64)
     recurrent_hidden: int = 64
+    # continuous (Box) actions: the Gaussian's initial log standard deviation (0: std 1;
+    # rl-baselines3-zoo's log_std_init); with model.sde, that of each entry of the noise
+    # matrix
+    log_std_init: float = 0.0
+    # continuous actions: generalized state-dependent exploration (gSDE, Raffin et al. 2022;
+    # Stable-Baselines3's use_sde): the exploration noise is the actor's last hidden features
+    # times a random matrix, drawn again every model.sde_sample_freq steps, so that it is
+    # smooth in time and state; the action's std then depends on the state. false = a
+    # Gaussian with a state-independent std
+    sde: bool = False
+    # with model.sde: draw a new noise matrix every this many rollout steps; -1 = once per
+    # rollout (Stable-Baselines3's default)
+    sde_sample_freq: int = -1
 
 
 @dataclass
@@ -508,6 +521,9 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         _check_recurrent(cfg)
     if cfg.env.wrappers:
         _check_wrappers(cfg.env)
+    if cfg.model.sde_sample_freq == 0 or cfg.model.sde_sample_freq < -1:
+        raise ConfigError(f"model.sde_sample_freq={cfg.model.sde_sample_freq!r}: must be -1 "
+                          "(once per rollout) or a positive number of steps")
     if a.clip_vloss and a.clip_coef is None:
         raise ConfigError("algo.clip_vloss=true: needs algo.clip_coef to be set")
     for key in ("eval.every", "checkpoint.every", "checkpoint.every_minutes"):

@@ -12,11 +12,13 @@ from typing import Any
 
 import gymnasium as gym
 import torch
+from torch.distributions import Distribution
 
 from ppo_cli.advantages import compute_gae, compute_gae_turns
 from ppo_cli.config import TrainConfig, is_turn_based
 from ppo_cli.envs.spaces import action_shape, state_space
 from ppo_cli.groups import Group
+from ppo_cli.networks import MultiCategorical, SDEHead, StateDependentNormal
 from ppo_cli.normalization import RunningMeanStd
 from ppo_cli.policy import Array, GroupPolicy, as_tensor
 from ppo_cli.update import Batch, Sequences, explained_variance, ppo_update
@@ -143,6 +145,10 @@ class GroupLearner:
             self.actor_state = memory.initial(E, A, device=device)
             self.critic_state = memory.initial(E, A, device=device)
             self.next_start = torch.ones((E, A), dtype=torch.bool, device=device)
+        # gSDE (model.sde): one noise matrix per (env copy, agent) row, drawn at the first step
+        # of each rollout and every model.sde_sample_freq steps
+        self.sde_every = cfg.model.sde_sample_freq if isinstance(self.agent.head, SDEHead) else 0
+        self.exploration: torch.Tensor | None = None
 
     # -- env arrays -> this group's network inputs -------------------------------------------
 
@@ -233,7 +239,7 @@ class GroupLearner:
         if self.recurrent:
             return self._act_recurrent(t)
         dist = self.agent.dist(self.agent.actor_input(self.next_obs), self.next_mask)
-        action = dist.sample()
+        action = self._sample(dist, t)
         self.actions[t] = action
         self.logprobs[t] = dist.log_prob(action)
         return action
@@ -247,12 +253,22 @@ class GroupLearner:
         mask = None if self.next_mask is None else self.next_mask[None]
         dist, self.actor_state = self.agent.dist_sequence(
             self.agent.actor_input(self.next_obs)[None], self.actor_state, start[None], mask)
-        action = dist.sample()
+        action = self._sample(dist, t)
         self.actions[t] = action[0]
         self.logprobs[t] = dist.log_prob(action)[0]
         self.values[t], self.critic_state = self._recurrent_value(
             self.next_obs, self.next_state, start)
         return action[0]
+
+    def _sample(self, dist: Distribution | MultiCategorical, t: int) -> torch.Tensor:
+        """The rollout's action of step ``t``: a sample of ``dist``; under gSDE, the mean plus
+        the features times the rows' noise matrices, drawn anew where it is due."""
+        if not self.sde_every:
+            return dist.sample()
+        assert isinstance(dist, StateDependentNormal) and isinstance(self.agent.head, SDEHead)
+        if t == 0 or self.exploration is None or (self.sde_every > 0 and t % self.sde_every == 0):
+            self.exploration = self.agent.head.noise(tuple(self.next_alive.shape))
+        return dist.explore(self.exploration)
 
     @torch.no_grad()
     def bootstrap(self, t: int, final_obs: Array, final_state: Array) -> None:

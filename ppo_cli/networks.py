@@ -269,21 +269,67 @@ class CategoricalHead(nn.Module):
 
 
 class GaussianHead(nn.Module):
-    """A diagonal Gaussian over a 1-D Box: state-dependent mean, state-independent log-std.
+    """A diagonal Gaussian over a 1-D Box: state-dependent mean, state-independent log-std
+    (``log_std_init`` at the start).
 
     Log-probabilities and entropies are summed over the action dimensions. The sample itself
     is what the log-probability refers to; the env adapters clip it to the bounds.
     """
 
-    def __init__(self, in_dim: int, act_dim: int):
+    def __init__(self, in_dim: int, act_dim: int, log_std_init: float = 0.0):
         super().__init__()
         self.mean = layer_init(nn.Linear(in_dim, act_dim), gain=0.01)
-        self.log_std = nn.Parameter(torch.zeros(act_dim))
+        self.log_std = nn.Parameter(torch.full((act_dim,), float(log_std_init)))
 
     def forward(self, features: torch.Tensor, mask: torch.Tensor | None = None) -> Distribution:
         mean = self.mean(features)
         std = self.log_std.expand_as(mean).exp()
         return Independent(Normal(mean, std, validate_args=False), 1, validate_args=False)
+
+    @staticmethod
+    def mode(dist: Distribution) -> torch.Tensor:
+        return dist.mean
+
+
+class StateDependentNormal(Independent):
+    """gSDE's action distribution: a diagonal Gaussian whose variance in dimension j is
+    ``sum_i latent_i^2 sigma_ij^2``, the variance of ``latent @ noise`` for a noise matrix of
+    independent ``N(0, sigma_ij^2)`` entries. :meth:`explore` is that sample for a given
+    matrix; ``sample()`` draws fresh independent noise from the same Gaussian."""
+
+    def __init__(self, mean: torch.Tensor, std: torch.Tensor, latent: torch.Tensor):
+        super().__init__(Normal(mean, std, validate_args=False), 1, validate_args=False)
+        self.latent = latent
+
+    def explore(self, noise: torch.Tensor) -> torch.Tensor:
+        """The mean plus ``latent @ noise`` (``noise [*rows, F, act]``, broadcast over any
+        leading dims of the distribution's rows)."""
+        return self.mean + (self.latent.unsqueeze(-2) @ noise).squeeze(-2)
+
+
+class SDEHead(nn.Module):
+    """Generalized state-dependent exploration (Raffin et al. 2022; Stable-Baselines3's
+    ``use_sde`` with ``full_std``): the mean as in :class:`GaussianHead`; a log-std per
+    (feature, action dimension), the std of the noise matrix's entries; the features that
+    the noise multiplies are the actor's last hidden layer, detached, so that exploration
+    does not train the body (SB3's ``learn_features=False``)."""
+
+    def __init__(self, in_dim: int, act_dim: int, log_std_init: float = 0.0):
+        super().__init__()
+        self.mean = layer_init(nn.Linear(in_dim, act_dim), gain=0.01)
+        self.log_std = nn.Parameter(torch.full((in_dim, act_dim), float(log_std_init)))
+
+    def forward(self, features: torch.Tensor,
+                mask: torch.Tensor | None = None) -> StateDependentNormal:
+        latent = features.detach()
+        variance = (latent * latent) @ self.log_std.exp().square()
+        return StateDependentNormal(self.mean(features), (variance + 1e-6).sqrt(), latent)
+
+    def noise(self, rows: tuple[int, ...]) -> torch.Tensor:
+        """A fresh noise matrix per row: ``[*rows, F, act]`` of ``N(0, sigma^2)`` entries
+        (torch's global generator, as the rollout's other samples)."""
+        std = self.log_std.detach().exp()
+        return torch.randn(*rows, *std.shape, device=std.device) * std
 
     @staticmethod
     def mode(dist: Distribution) -> torch.Tensor:
@@ -325,15 +371,25 @@ class MultiCategoricalHead(nn.Module):
         return torch.stack([d.probs.argmax(-1) for d in dist.dists], dim=-1)
 
 
-Head = CategoricalHead | GaussianHead | MultiCategoricalHead
+Head = CategoricalHead | GaussianHead | SDEHead | MultiCategoricalHead
 
 
-def make_head(action_space: gym.Space[Any], in_dim: int) -> Head:
-    """The action head for a space (the env adapters reject spaces without one)."""
+def make_head(action_space: gym.Space[Any], in_dim: int,
+              model: ModelConfig | None = None) -> Head:
+    """The action head for a space (the env adapters reject spaces without one);
+    ``model.sde`` and ``model.log_std_init`` choose and start a continuous one."""
+    model = model or ModelConfig()
+    box = isinstance(action_space, gym.spaces.Box) and len(action_space.shape) == 1
+    if model.sde and not box:
+        raise ConfigError(f"model.sde=true: needs a continuous (1-D Box) action space, not "
+                          f"{action_space}; set model.sde=false")
     if isinstance(action_space, gym.spaces.Discrete):
         return CategoricalHead(in_dim, int(action_space.n))
     if isinstance(action_space, gym.spaces.Box) and len(action_space.shape) == 1:
-        return GaussianHead(in_dim, int(action_space.shape[0]))
+        act_dim = int(action_space.shape[0])
+        if model.sde:
+            return SDEHead(in_dim, act_dim, model.log_std_init)
+        return GaussianHead(in_dim, act_dim, model.log_std_init)
     if isinstance(action_space, gym.spaces.MultiDiscrete) and len(action_space.shape) == 1:
         return MultiCategoricalHead(in_dim, [int(n) for n in action_space.nvec])
     raise ValueError(f"no action head for {action_space}")
@@ -379,7 +435,7 @@ class ActorCritic(nn.Module):
         self.critic_image = critic_image
         self.actor_body = self._body(obs_dim, extra, model.actor_hidden, model.activation,
                                      self.image)
-        self.head = make_head(action_space, rnn or model.actor_hidden[-1])
+        self.head = make_head(action_space, rnn or model.actor_hidden[-1], model)
         critic_in = state_dim if self.global_critic else obs_dim
         # the critic: body, then its value layer (critic[0] and critic[1]; with a recurrent
         # layer, critic_memory runs between the two)

@@ -140,6 +140,27 @@ def test_renamed_env_versions_name_what_is_installed() -> None:
     assert "cannot import module" in str(e.value)
 
 
+def needs_box2d(**kwargs: object) -> None:
+    """A registered env whose module's engine is missing, as Gymnasium reports it."""
+    import gymnasium as gym
+
+    raise gym.error.DependencyNotInstalled('Box2D is not installed, you can install it by run '
+                                           '`pip install swig` followed by `pip install '
+                                           '"gymnasium[box2d]"`')
+
+
+def test_a_missing_box2d_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    import gymnasium as gym
+
+    monkeypatch.setitem(gym.registry, "NeedsBox2D-v0", gym.envs.registration.EnvSpec(
+        "NeedsBox2D-v0", entry_point=needs_box2d))
+    with pytest.raises(ConfigError) as e:
+        make_env(EnvConfig(id="NeedsBox2D-v0"))
+    assert str(e.value).startswith("env.id='NeedsBox2D-v0': a package it needs is not "
+                                   "installed (Box2D is not installed")
+    assert str(e.value).endswith("; install the extra: pip install 'ppo_cli[box2d]'")
+
+
 TINY = ["env.num_envs=4", "algo.num_steps=64", "eval.every=2", "eval.episodes=2",
         "eval.final_episodes=3", "progress=false"]
 

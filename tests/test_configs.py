@@ -54,6 +54,38 @@ def test_tuned_files_name_existing_presets() -> None:
         assert algo in ALGOS and env in ENVS, name
 
 
+def leaves(node: object, prefix: str = "") -> list[tuple[str, object]]:
+    """``(dotted key, value)`` of every leaf of a nested dict."""
+    if not isinstance(node, dict):
+        return [(prefix, node)]
+    return [kv for k, v in node.items() for kv in leaves(v, f"{prefix}{k}.")]
+
+
+TUNED = [name for name in presets("tuned") if not name.startswith("_")]
+
+
+@pytest.mark.parametrize("name", TUNED)
+@pytest.mark.slow
+def test_a_tuned_pair_composes_to_what_its_file_says(name: str) -> None:
+    """Each key that configs/tuned/<algo>_<env>.yaml sets is the composed run's value (a key
+    that the schema renamed, or that a later default overrides, fails here)."""
+    from omegaconf import OmegaConf
+
+    def get_key(node: object, key: str) -> object:
+        for part in key.split("."):
+            node = node[part] if isinstance(node, dict) else getattr(node, part)
+        return node
+
+    algo, _, env = name.partition("_")
+    raw = OmegaConf.to_container(OmegaConf.load(REPO / "configs" / "tuned" / f"{name}.yaml"))
+    assert isinstance(raw, dict)
+    raw.pop("defaults", None)
+    cfg = compose_cfg([f"env={env}", f"algo={algo}", *REQUIRED.get(env, [])])
+    for key, value in leaves(raw):
+        key = key.rstrip(".")
+        assert get_key(cfg, key) == value, f"{name}: {key}"
+
+
 @pytest.mark.slow
 def test_tuned_values_apply_to_their_pair_only() -> None:
     """configs/tuned/<algo>_<env>.yaml applies when that pair is chosen, and only then."""

@@ -25,14 +25,15 @@ def test_default_cartpole_v1_reaches_475(tmp_path: Path) -> None:
     assert summary["random_policy"]["return_mean"] < 50
 
 
-def do_nothing_return(cfg: TrainConfig) -> EvalResult:
-    """Every agent takes action 0 (MPE's no-op: no move, the first message) on the final
-    evaluation's seeded episodes."""
+def do_nothing_return(cfg: TrainConfig, action: object = 0) -> EvalResult:
+    """Every agent takes ``action`` at every step (0: MPE's no-op, no move and the first
+    message) on the final evaluation's seeded episodes."""
     envs = [make_env(cfg.env) for _ in range(cfg.eval.num_envs)]
     n = len(envs[0].agents)
+    one = np.asarray(action)
 
     def act(obs: np.ndarray, masks: np.ndarray | None) -> list[np.ndarray]:
-        return [np.zeros(len(obs), dtype=np.int64) for _ in range(n)]
+        return [np.broadcast_to(one, (len(obs), *one.shape)).copy() for _ in range(n)]
 
     return evaluate(act, envs, cfg.eval.final_episodes, cfg.eval.seed)
 
@@ -54,14 +55,51 @@ def test_mappo_simple_spread_improves_over_random(tmp_path: Path) -> None:
     assert final["return_mean"] > max(rand["return_mean"], idle) + 4.5, (final, rand, idle)
 
 
-def test_pendulum_improves_over_random(tmp_path: Path) -> None:
-    cfg = compose_cfg(["env=pendulum", "algo=ppo", "total_timesteps=40960", "progress=false",
+def test_acrobot_preset_swings_up(tmp_path: Path) -> None:
+    """The discrete classic-control family: env=acrobot's tuned PPO, a short budget."""
+    cfg = compose_cfg(["env=acrobot", "algo=ppo", "total_timesteps=49152", "progress=false",
                        "eval.every=0", "eval.final_episodes=20"])
     summary = train(cfg, tmp_path / "run")
     final, rand = summary["final_eval"], summary["random_policy"]
-    # random is about -1200; the default preset is near -250 after 40k steps
-    assert final["return_mean"] > rand["return_mean"] + 500, (final, rand)
-    assert final["return_mean"] > -700
+    idle = do_nothing_return(cfg, 1).mean  # action 1: no torque
+    # measured on these 20 episodes: random -500.0, no torque -500.0 (the tip never reaches
+    # the bar in 500 steps); trained at this budget -92.3 / -170.4 / -96.8 greedy (seeds
+    # 1 / 2 / 3; sampled -112.8 / -133.6 / -122.4). Bar -250: 250 above both baselines,
+    # 80 below the worst trained run
+    assert idle == -500.0 and rand["return_mean"] < -490
+    assert final["return_mean"] > -250, (final, rand)
+
+
+def test_pendulum_improves_over_random(tmp_path: Path) -> None:
+    """The continuous classic-control family: env=pendulum's tuned PPO with gSDE."""
+    cfg = compose_cfg(["env=pendulum", "algo=ppo", "total_timesteps=20480", "progress=false",
+                       "eval.every=0", "eval.final_episodes=20"])
+    assert cfg.model.sde
+    summary = train(cfg, tmp_path / "run")
+    final, rand = summary["final_eval"], summary["random_policy"]
+    idle = do_nothing_return(cfg, np.zeros(1, np.float32)).mean  # no torque
+    # measured on these 20 episodes: no torque -1196.9, random -1203.4 / -1172.4 / -1236.5
+    # (seeds 1 / 2 / 3); trained at this budget -210.2 / -183.6 / -320.8 greedy. Bar -600:
+    # about 600 above both baselines, 280 below the worst trained run
+    assert idle == pytest.approx(-1196.9, abs=0.1)
+    assert final["return_mean"] > -600, (final, rand)
+    assert final["return_mean"] > max(rand["return_mean"], idle) + 500
+
+
+def test_lunarlander_preset_lands_better_than_random_and_falling(tmp_path: Path) -> None:
+    """The Box2D family: env=lunarlander's tuned PPO, eight of its 16 x 1024-step rollouts.
+    At this budget the greedy policy is not yet a lander (on some seeds it hovers with the
+    main engine on until the episode's end, near -900), so the sampled policy is checked."""
+    cfg = compose_cfg(["env=lunarlander", "algo=ppo", "total_timesteps=131072",
+                       "progress=false", "eval.every=0", "eval.final_episodes=20"])
+    summary = train(cfg, tmp_path / "run")
+    sampled, rand = summary["final_eval_sampled"], summary["random_policy"]
+    idle = do_nothing_return(cfg, 0).mean  # no engine: a free fall
+    # measured on these 20 episodes: no engine -137.4, random -197.6 / -192.0 (seeds 1 / 3);
+    # trained at this budget -27.6 / -26.1 sampled (greedy -140.3 / -220.0). Bar -80: 57
+    # above falling, 52 below the worse trained run
+    assert idle == pytest.approx(-137.4, abs=0.1) and rand["return_mean"] < idle
+    assert sampled["return_mean"] > -80, (sampled, rand)
 
 
 def test_mappo_speaker_listener_groups_improve_over_random(tmp_path: Path) -> None:

@@ -44,6 +44,11 @@ def make_gymnasium(env_id: str, kwargs: dict[str, Any], max_episode_steps: int |
         for w in caught:
             warnings.showwarning(w.message, w.category, w.filename, w.lineno)
         return env
+    except gym.error.DependencyNotInstalled as e:
+        box2d = "box2d" in str(e).lower()
+        hint = "; install the extra: pip install 'ppo_cli[box2d]'" if box2d else ""
+        raise ConfigError(f"env.id={env_id!r}: a package it needs is not installed ({e}){hint}"
+                          ) from None
     except gym.error.Error as e:
         other = sibling_ids(env_id)
         if other:

@@ -1,0 +1,19 @@
+# @package _global_
+# PPO on MountainCar-v0, from rl-baselines3-zoo's hyperparams/ppo.yml: 16 envs x 16 steps,
+# gamma 0.99, lambda 0.98, 4 epochs of 64-row minibatches, no entropy bonus, observation
+# normalization and reward scaling (the zoo's normalize: true).
+env:
+  num_envs: 16
+algo:
+  lr: 3e-4
+  anneal_lr: false
+  num_steps: 16
+  num_minibatches: 4
+  update_epochs: 4
+  gamma: 0.99
+  gae_lambda: 0.98
+  norm_obs: true
+  norm_reward: true
+total_timesteps: 1000000
+eval:
+  target_return: -110.4

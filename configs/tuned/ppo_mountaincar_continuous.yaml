@@ -1,0 +1,28 @@
+# @package _global_
+# PPO on MountainCarContinuous-v0, from rl-baselines3-zoo's hyperparams/ppo.yml: one env,
+# 8-step rollouts, 10 epochs, gamma 0.9999, lambda 0.9, lr 7.77e-5, clip 0.1, entropy bonus
+# 0.00429, value coefficient 0.19, gradient norm 5, observation normalization and reward
+# scaling; gSDE exploration with log_std_init -3.29.
+env:
+  num_envs: 1
+algo:
+  lr: 7.77e-5
+  anneal_lr: false
+  num_steps: 8
+  num_minibatches: 1
+  update_epochs: 10
+  gamma: 0.9999
+  gae_lambda: 0.9
+  clip_coef: 0.1
+  ent_coef: 0.00429
+  vf_coef: 0.19
+  max_grad_norm: 5.0
+  norm_obs: true
+  norm_reward: true
+model:
+  sde: true
+  log_std_init: -3.29
+total_timesteps: 50000
+eval:
+  every: 500
+  target_return: 88
