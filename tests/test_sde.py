@@ -3,6 +3,8 @@ noise matrix for model.sde_sample_freq steps, and bad settings are one line."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -111,3 +113,26 @@ def test_sde_on_discrete_actions_is_one_line() -> None:
     cfg.model.sde = True
     with pytest.raises(ConfigError, match=r"model.sde=true: needs a continuous .* Discrete\(3\)"):
         make_head(spaces.Discrete(3), 8, cfg.model)
+
+
+@pytest.mark.parametrize("recurrent", [None, "gru"])
+@pytest.mark.slow
+def test_a_run_with_sde_trains_saves_and_evaluates(tmp_path: Path, recurrent: str | None) -> None:
+    """Pendulum with gSDE through train(), also with a recurrent actor: the checkpoint holds
+    the noise's log-std matrix, and the run ends with its evaluations."""
+    from ppo_cli import runs
+    from ppo_cli.train import train
+    from tests.conftest import tiny_cartpole
+
+    cfg = tiny_cartpole(**{"env.id": "Pendulum-v1", "env.name": "pendulum",
+                           "model.sde": True, "model.sde_sample_freq": 4,
+                           "model.recurrent": recurrent, "model.log_std_init": -1.0,
+                           "total_timesteps": 512, "algo.num_steps": 32})
+    summary = train(cfg, tmp_path / "run")
+    assert np.isfinite(summary["final_eval_sampled"]["return_mean"])
+    data = runs.load_checkpoint(runs.checkpoint_path(tmp_path / "run", "last"))
+    (model,) = [g["model"] for g in data["groups"].values()]
+    hidden = cfg.model.recurrent_hidden if recurrent else cfg.model.actor_hidden[-1]
+    assert model["head.log_std"].shape == (hidden, 1)
+    # the std learned from its start
+    assert not torch.allclose(model["head.log_std"], torch.full((hidden, 1), -1.0))
