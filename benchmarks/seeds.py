@@ -7,7 +7,8 @@ Runs ``ppo-train seed=S OVERRIDE...`` for each seed, one after another (a run us
 worth of this machine's time; two at once would distort the wall times), in
 ``<out>/<NAME>/s<S>``, and writes ``<docs>/<NAME>.md``: per seed the last policy's final
 evaluation (headline, greedy and sampled), the best policy's (best.pt re-evaluated over the
-same episodes), the random policy's, the env step of best.pt and the run's wall time; then
+same episodes), the random policy's, the env step of best.pt, the run's wall time and its
+training env steps per second (summary.json's sps); then
 the mean, std, min and max over seeds of each column, and, with ``--target``, how many seeds
 reached it. ``--reuse`` keeps runs that already finished (their summary.json) and runs only
 the missing seeds, so a table can be rebuilt or extended.
@@ -71,7 +72,7 @@ def table(name: str, overrides: list[str], summaries: list[dict[str, Any]],
              f"{s0['final_eval']['episodes']} episodes; *last* is the last policy "
              f"({mode}, the headline), *best* best.pt's policy ({mode}) on the same episodes.",
              "", "| seed | last | last greedy | last sampled | best | random | best.pt step | "
-                 "wall time (s) |", "|---|---|---|---|---|---|---|---|"]
+                 "wall time (s) | env steps/s |", "|---|---|---|---|---|---|---|---|---|"]
     rows = [row_of(s) for s in summaries]
 
     def fmt(x: float | None) -> str:
@@ -80,7 +81,7 @@ def table(name: str, overrides: list[str], summaries: list[dict[str, Any]],
     for s, r in zip(summaries, rows, strict=True):
         step = (s.get("best_final_eval") or {}).get("step", "-")
         lines.append(f"| {s['seed']} | " + " | ".join(fmt(r[c]) for c in COLUMNS)
-                     + f" | {step} | {s['wall_time_s']:.0f} |")
+                     + f" | {step} | {s['wall_time_s']:.0f} | {s['sps']:,.0f} |")
     for label, fn in (("mean", statistics.mean), ("std", statistics.pstdev), ("min", min),
                       ("max", max)):
         cells = []
@@ -88,7 +89,8 @@ def table(name: str, overrides: list[str], summaries: list[dict[str, Any]],
             xs = [r[c] for r in rows if r[c] is not None]
             cells.append(fmt(fn(xs)) if xs else "-")
         wall = fn([s["wall_time_s"] for s in summaries])
-        lines.append(f"| **{label}** | " + " | ".join(cells) + f" | | {wall:.0f} |")
+        sps = fn([s["sps"] for s in summaries])
+        lines.append(f"| **{label}** | " + " | ".join(cells) + f" | | {wall:.0f} | {sps:,.0f} |")
     if target is not None:
         lines.append("")
         for c in ("last", "best"):
