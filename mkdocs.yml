@@ -43,6 +43,9 @@ nav:
           - CartPole, one gradient norm: seeds/cartpole_joint_clip.md
           - MAPPO, Simple Spread: seeds/spread_mappo.md
           - rMAPPO, Simple Spread: seeds/spread_rmappo.md
+          - PPO, Acrobot: seeds/acrobot.md
+          - PPO with gSDE, Pendulum: seeds/pendulum.md
+          - PPO, LunarLander: seeds/lunarlander.md
           - Recurrent PPO, CartPole without velocities: seeds/cartpole_novel.md
           - Recurrent PPO (GRU), CartPole without velocities: seeds/cartpole_novel_gru.md
           - MLP PPO, CartPole without velocities: seeds/cartpole_novel_mlp.md

@@ -16,4 +16,7 @@ algo:
   norm_reward: true
 total_timesteps: 1000000
 eval:
+  # every 100 iterations of 256 env steps (every 10 would spend about half the run's env
+  # steps on evaluation episodes)
+  every: 100
   target_return: -110.4
