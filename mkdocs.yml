@@ -46,6 +46,8 @@ nav:
           - PPO, Acrobot: seeds/acrobot.md
           - PPO with gSDE, Pendulum: seeds/pendulum.md
           - PPO, LunarLander: seeds/lunarlander.md
+          - PPO, MountainCar: seeds/mountaincar.md
+          - PPO with gSDE, MountainCarContinuous: seeds/mountaincar_continuous.md
           - Recurrent PPO, CartPole without velocities: seeds/cartpole_novel.md
           - Recurrent PPO (GRU), CartPole without velocities: seeds/cartpole_novel_gru.md
           - MLP PPO, CartPole without velocities: seeds/cartpole_novel_mlp.md
