@@ -379,17 +379,14 @@ def make_head(action_space: gym.Space[Any], in_dim: int,
     """The action head for a space (the env adapters reject spaces without one);
     ``model.sde`` and ``model.log_std_init`` choose and start a continuous one."""
     model = model or ModelConfig()
-    box = isinstance(action_space, gym.spaces.Box) and len(action_space.shape) == 1
-    if model.sde and not box:
+    if isinstance(action_space, gym.spaces.Box) and len(action_space.shape) == 1:
+        head = SDEHead if model.sde else GaussianHead
+        return head(in_dim, int(action_space.shape[0]), model.log_std_init)
+    if model.sde:
         raise ConfigError(f"model.sde=true: needs a continuous (1-D Box) action space, not "
                           f"{action_space}; set model.sde=false")
     if isinstance(action_space, gym.spaces.Discrete):
         return CategoricalHead(in_dim, int(action_space.n))
-    if isinstance(action_space, gym.spaces.Box) and len(action_space.shape) == 1:
-        act_dim = int(action_space.shape[0])
-        if model.sde:
-            return SDEHead(in_dim, act_dim, model.log_std_init)
-        return GaussianHead(in_dim, act_dim, model.log_std_init)
     if isinstance(action_space, gym.spaces.MultiDiscrete) and len(action_space.shape) == 1:
         return MultiCategoricalHead(in_dim, [int(n) for n in action_space.nvec])
     raise ValueError(f"no action head for {action_space}")
