@@ -179,6 +179,11 @@ class ModelConfig:
     # with model.sde: draw a new noise matrix every this many rollout steps; -1 = once per
     # rollout (Stable-Baselines3's default)
     sde_sample_freq: int = -1
+    # orthogonal weights and zero biases in every layer (gain sqrt 2, 0.01 for the action
+    # head, 1 for the value layer: the PPO implementation detail of CleanRL and
+    # Stable-Baselines3); false = PyTorch's default initialisation of each layer
+    # (Stable-Baselines3's ortho_init=False, which some rl-baselines3-zoo presets use)
+    ortho_init: bool = True
 
 
 @dataclass

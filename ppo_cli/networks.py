@@ -24,6 +24,14 @@ def layer_init(layer: nn.Linear, gain: float = float(np.sqrt(2)), bias: float = 
     return layer
 
 
+def default_init(module: nn.Module) -> None:
+    """PyTorch's own initialisation for every layer of ``module`` (model.ortho_init=false),
+    in place of the orthogonal one; a Gaussian's log-std stays at model.log_std_init."""
+    for layer in module.modules():
+        if isinstance(layer, (nn.Linear, nn.Conv2d, nn.GRU, nn.LSTM)):
+            layer.reset_parameters()
+
+
 def mlp(in_dim: int, hidden: list[int], activation: str) -> nn.Sequential:
     layers: list[nn.Module] = []
     for size in hidden:
@@ -449,6 +457,8 @@ class ActorCritic(nn.Module):
             self.critic_memory = Memory(model.recurrent, model.critic_hidden[-1],
                                         model.recurrent_hidden)
         self.register_buffer("eye", torch.eye(num_agents), persistent=False)
+        if not model.ortho_init:
+            default_init(self)
 
     @staticmethod
     def _body(obs_dim: int, extra: int, hidden: list[int], activation: str,

@@ -124,3 +124,32 @@ def test_multicategorical_over_batch_dims() -> None:
     mode = head.mode(dist)
     assert mode.shape == (4, 5, 2, 2)
     assert torch.equal(mode[..., 1], parts[1].probs.argmax(-1))
+
+
+@pytest.mark.parametrize("sde", [False, True])
+def test_ortho_init_false_leaves_every_layer_as_pytorch_initialises_it(sde: bool) -> None:
+    """model.ortho_init=false (Stable-Baselines3's ortho_init=False): no layer keeps the
+    orthogonal weights and zero biases, and the log-std stays at model.log_std_init."""
+    from ppo_cli.config import ModelConfig
+    from ppo_cli.networks import ActorCritic
+
+    def linears(ortho: bool) -> list[torch.nn.Linear]:
+        model = ModelConfig(ortho_init=ortho, sde=sde, log_std_init=-2.0)
+        torch.manual_seed(0)
+        net = ActorCritic(4, 4, 1, gym.spaces.Box(-1, 1, (2,)), model)
+        assert torch.all(net.head.log_std == -2.0)
+        return [m for m in net.modules() if isinstance(m, torch.nn.Linear)]
+
+    def orthogonal(w: torch.Tensor) -> bool:
+        rows = w if w.shape[0] <= w.shape[1] else w.T  # the orthogonal rows or columns
+        g = rows @ rows.T
+        return torch.allclose(g, g[0, 0] * torch.eye(len(g)), atol=1e-5)
+
+    ortho, default = linears(True), linears(False)
+    assert len(ortho) == len(default) == 6  # two hidden layers each, the mean, the value
+    assert all(orthogonal(m.weight) and torch.all(m.bias == 0) for m in ortho)
+    for m in default:
+        bound = 1 / m.in_features ** 0.5  # nn.Linear.reset_parameters: U(-bound, bound)
+        assert torch.all(m.bias != 0)
+        assert min(m.weight.shape) == 1 or not orthogonal(m.weight)  # one row: trivially so
+        assert m.weight.abs().max() <= bound and m.bias.abs().max() <= bound
