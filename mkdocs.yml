@@ -46,7 +46,9 @@ nav:
           - PPO, Acrobot: seeds/acrobot.md
           - PPO with gSDE, Pendulum: seeds/pendulum.md
           - PPO, LunarLander: seeds/lunarlander.md
+          - PPO, LunarLanderContinuous: seeds/lunarlander_continuous.md
           - PPO, MountainCar: seeds/mountaincar.md
+          - PPO, MountainCar with reward scaling: seeds/mountaincar_reward_scaling.md
           - PPO with gSDE, MountainCarContinuous: seeds/mountaincar_continuous.md
           - Recurrent PPO, CartPole without velocities: seeds/cartpole_novel.md
           - Recurrent PPO (GRU), CartPole without velocities: seeds/cartpole_novel_gru.md

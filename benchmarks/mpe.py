@@ -86,6 +86,9 @@ TRANSFER_MAPS = ["transfer.checkpoint=last", "transfer.obs_map.self_vel=self_vel
                  "transfer.obs_map.landmark_0=landmark",
                  "transfer.state_map.agent_0_self_vel=self_vel",
                  "transfer.state_map.agent_0_landmark_0=landmark"]
+# the MAPPO simple_spread values the transfer table of docs/transfer.md was measured with:
+# the truncation bootstrapped and lambda 0.95 (the tuned file before its horizon fix)
+TRANSFER_PINNED = ["algo.bootstrap_truncated=true", "algo.gae_lambda=0.95"]
 VARIANTS = {"copy": [], "head_fresh": ["transfer.head=fresh"],
             "head_fresh_critic_fresh": ["transfer.head=fresh", "transfer.critic=fresh"],
             "first_layer": ["transfer.layers=first"]}
@@ -103,7 +106,7 @@ def transfer_table(tmp: Path, seeds: list[int], agents: list[int], variants: lis
         run(["env=simple", "algo=ppo", f"seed={seed}"], source)
         for n in agents:
             base = ["env=simple_spread", "algo=mappo", f"env.kwargs.N={n}", f"seed={seed}",
-                    f"total_timesteps={steps}"]
+                    f"total_timesteps={steps}", *TRANSFER_PINNED]
             s = run(base, tmp / f"scratch{n}_{seed}")
             got = {"scratch": s["final_eval"]["return_mean"]}
             for v in variants:

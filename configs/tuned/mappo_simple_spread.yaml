@@ -1,7 +1,12 @@
 # @package _global_
 # MAPPO on MPE Simple Spread within the paper's budget (150 iterations x 40 episodes = 150k
 # env steps): 8 env copies x 50 steps (16 episodes) per iteration, 2 minibatches, 10 epochs,
-# ReLU MLPs and an entropy bonus of 0.01 as in the official MAPPO code for MPE.
+# ReLU MLPs and an entropy bonus of 0.01 as in the official MAPPO code for MPE; the 25-step
+# horizon is the task's end (no bootstrap from the critic at the time limit, as the official
+# code) with Monte Carlo advantages (lambda 1), as the IPPO preset. With the truncation
+# bootstrapped and lambda 0.95, seed 2 learned to drive the agents off the landmarks
+# (-108.94 at 150k, worse than random) while seed 0 ended 4 higher than now (-58.52 against
+# -62.61). Measured: docs/benchmarks.md, "Every seed", and docs/seeds/spread_mappo.md.
 env:
   num_envs: 8
 algo:
@@ -10,6 +15,8 @@ algo:
   num_minibatches: 2
   update_epochs: 10
   ent_coef: 0.01
+  bootstrap_truncated: false
+  gae_lambda: 1.0
 model:
   activation: relu
 total_timesteps: 150000

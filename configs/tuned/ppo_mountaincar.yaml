@@ -1,7 +1,10 @@
 # @package _global_
 # PPO on MountainCar-v0, from rl-baselines3-zoo's hyperparams/ppo.yml: 16 envs x 16 steps,
 # gamma 0.99, lambda 0.98, 4 epochs of 64-row minibatches, no entropy bonus, observation
-# normalization and reward scaling (the zoo's normalize: true).
+# normalization without reward scaling, as the zoo's trained MountainCar-v0 agent on the
+# Hugging Face hub (sb3/ppo-MountainCar-v0) was normalized. Over seeds 0-4 the mean is the
+# same either way (-113.06 without, -113.83 with reward scaling: the seeds trade places);
+# docs/benchmarks.md.
 env:
   num_envs: 16
 algo:
@@ -13,7 +16,7 @@ algo:
   gamma: 0.99
   gae_lambda: 0.98
   norm_obs: true
-  norm_reward: true
+  norm_reward: false
 total_timesteps: 1000000
 eval:
   # every 100 iterations of 256 env steps (every 10 would spend about half the run's env
