@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any, NoReturn
 from ppo_cli.commands import EXIT_FAILED, CommandFailed, argv_of, error_line
 from ppo_cli.commands import fail as command_fail
 from ppo_cli.config import JOB_NAME_EXCLUDED, RESUME_CHANGEABLE
+from ppo_cli.distributed import World
 from ppo_cli.errors import ConfigError
 from ppo_cli.interrupts import Abort, Interrupted, Interrupts, signal_name
 from ppo_cli.overrides import GROUPS
@@ -273,7 +274,7 @@ def run(cfg: Any) -> float:
 
     hc = HydraConfig.get()
     run_dir = Path(hc.runtime.output_dir)
-    with Interrupts() as stops:
+    with Interrupts(**ranks_interrupts() if WORLD.active else {}) as stops:
         stops.signum = SWEEP.signum  # a signal that came between two jobs of this sweep
         try:
             if hc.mode != RunMode.MULTIRUN:
@@ -328,13 +329,18 @@ def run_job(cfg: Any, run_dir: Path, action: str, stops: Interrupts | None = Non
                 raise ConfigError(f"{run_dir}: already holds a run (same name in the same "
                                   "second?); continue it with resume= or start again")
             tcfg = from_omegaconf(cfg)
+        from ppo_cli.distributed import check_resume, send_job
+
+        check_resume(WORLD, resume_from, run_dir)
+        if WORLD.active:  # the other ranks train the same run beside this one
+            send_job(WORLD, tcfg, run_dir, resume_from)
         init = None
         if tcfg.init_from is not None and resume_from is None:
             from ppo_cli.transfer import initializer
 
             init = initializer(tcfg)
         summary = train(tcfg, run_dir, resume_from, init=init, sweep=sweep, interrupts=stops,
-                        command=COMMAND or None)
+                        command=COMMAND or None, world=WORLD)
     except Interrupted as stop:
         print(stopped_line(stop, run_dir), file=sys.stderr, flush=True)
         raise
@@ -455,16 +461,57 @@ def is_multirun(argv: list[str]) -> bool:
 # the command line as the user gave it, for run.json (Hydra's task sees the argv ppo-train
 # hands it, with the overrides it adds)
 COMMAND: list[str] = []
+# this process's rank of a data-parallel run (torchrun); a one-process World outside one
+WORLD = World()
+# under torchrun a Ctrl-C reaches each rank twice (from the terminal, and forwarded by
+# torchrun): a second signal within this many seconds is the same stop
+RANKS_GRACE_S = 3.0
+
+
+def ranks_interrupts() -> dict[str, Any]:
+    """The stop mark of a rank under torchrun: a second signal within RANKS_GRACE_S is the
+    same stop, and torchrun's SIGTERM (it stops every rank when one fails) gets no notice
+    line: the run's last line says where it stopped."""
+    import signal
+
+    return {"grace_s": RANKS_GRACE_S, "quiet": (signal.SIGTERM,)}
 
 
 def main(argv: list[str] | None = None) -> None:
-    """``ppo-train [OVERRIDE ...]`` (Hydra's flags too); ``argv`` default: ``sys.argv[1:]``."""
-    import hydra
+    """``ppo-train [OVERRIDE ...]`` (Hydra's flags too); ``argv`` default: ``sys.argv[1:]``.
+    Under ``torchrun`` (several ranks) the main rank does all of this and the others train
+    beside it (:func:`ppo_cli.distributed.follow`)."""
 
+    global WORLD
     args = argv_of(argv)
     COMMAND[:] = ["ppo-train", *args]
+    from ppo_cli import distributed
+
+    try:
+        if distributed.launched() > 1:
+            WORLD = distributed.start()
+    except ConfigError as e:
+        fail(str(e))
+    try:
+        if WORLD.main:
+            _main(args)
+        else:  # the main rank reads the command line and shares the run it starts
+            distributed.follow(WORLD, ranks_interrupts())
+    finally:
+        if WORLD.active:
+            distributed.release(WORLD)  # a rank left waiting for a run learns there is none
+            WORLD = World()
+
+
+def _main(args: list[str]) -> None:
+    import hydra
+
     try:
         register_schema()
+        if WORLD.active and is_multirun(args):
+            flag = next((a for a in args if a in ("-m", "--multirun")), "hparams_search")
+            raise ConfigError(f"{flag}: torchrun runs one run on its ranks; sweep with a "
+                              "launcher (hydra/launcher=...) instead")
         args = preflight(args)
         args = with_sweep_dir(args)
     except ConfigError as e:

@@ -20,6 +20,7 @@ import os
 import signal
 import sys
 import threading
+import time
 from types import FrameType
 from typing import Any
 
@@ -78,10 +79,18 @@ class Interrupts:
     ``request(signum)`` marks the run from code (another thread, a test) as a signal would.
     """
 
-    def __init__(self, signals: tuple[int, ...] = SIGNALS, prog: str = "ppo-train"):
+    def __init__(self, signals: tuple[int, ...] = SIGNALS, prog: str = "ppo-train",
+                 grace_s: float = 0.0, quiet: tuple[int, ...] = ()):
         self.signals, self.prog = signals, prog
         self.signum: int | None = None
         self.previous: dict[int, Any] = {}
+        # a second signal within grace_s of the first is the same stop: under torchrun, a
+        # Ctrl-C reaches each rank from the terminal and again from torchrun, which forwards it
+        self.grace_s = grace_s
+        self._first_at = 0.0
+        # signals marked without the notice line (under torchrun, the SIGTERM it sends every
+        # rank when one fails or it is stopped: the run's last line says what happened)
+        self.quiet = quiet
 
     # -- the mark ---------------------------------------------------------------------------
 
@@ -98,8 +107,12 @@ class Interrupts:
 
     def _handle(self, signum: int, frame: FrameType | None) -> None:
         if self.signum is not None:
+            if time.monotonic() - self._first_at < self.grace_s:
+                return
             raise Abort(signum)
-        self.signum = signum
+        self.signum, self._first_at = signum, time.monotonic()
+        if signum in self.quiet:
+            return
         line = (f"{self.prog}: {signal_name(signum)}: stopping at the next safe point; send it "
                 "again to stop at once")
         try:

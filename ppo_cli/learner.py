@@ -16,6 +16,7 @@ from torch.distributions import Distribution
 
 from ppo_cli.advantages import compute_gae, compute_gae_turns
 from ppo_cli.config import TrainConfig, is_turn_based
+from ppo_cli.distributed import World
 from ppo_cli.envs.spaces import action_shape, state_space
 from ppo_cli.groups import Group
 from ppo_cli.networks import MultiCategorical, SDEHead, StateDependentNormal
@@ -89,10 +90,14 @@ class GroupLearner:
     def __init__(self, group: Group, obs_dim: int, state_dim: int,
                  action_space: gym.Space[Any], has_action_mask: bool, cfg: TrainConfig,
                  device: torch.device, obs_space: gym.Space[Any] | None = None,
-                 state_space: gym.Space[Any] | None = None):
+                 state_space: gym.Space[Any] | None = None, num_envs: int | None = None,
+                 world: World | None = None):
         a = cfg.algo
-        T, E, A = a.num_steps, cfg.env.num_envs, len(group.indices)
+        T, E, A = a.num_steps, num_envs or cfg.env.num_envs, len(group.indices)
         self.group, self.algo, self.device = group, a, device
+        # the ranks of a data-parallel run (ppo_cli.distributed): this process's env copies
+        # are ``E`` of the run's; gradients and statistics are summed over the ranks
+        self.world = world if world is not None else World()
         # a turn-based game (env.family=aec): ``alive`` is the agent whose move it is, and
         # advantages run over each agent's own moves (compute_gae_turns)
         self.turns = is_turn_based(cfg.env)
@@ -351,6 +356,7 @@ class GroupLearner:
                 # centred on are normalized with the same (updated) statistics as the targets,
                 # so that the clip window is around the old prediction in the targets' units
                 self.value_norm.update(flat_returns[mask > 0])
+                self.world.merge([self.value_norm])  # the targets of every rank
                 flat_returns = self.value_norm.normalize(flat_returns)
                 flat_values = self.value_norm.normalize(flat_values)
             n = mask.shape[0]
@@ -379,7 +385,8 @@ class GroupLearner:
                 action_mask=None if self.masks is None else flat(self.masks),
                 sequences=sequences,
             )
-        stats = ppo_update(self.agent, self.optimizer, batch, a, clip_coef, generator, check)
+        stats = ppo_update(self.agent, self.optimizer, batch, a, clip_coef, generator, check,
+                           self.world)
         stats["explained_variance"] = ev
         return stats
 
@@ -404,11 +411,14 @@ class GroupLearner:
         self.policy.train(mode)
 
 
-def make_learners(envs: Any, groups: list[Group], cfg: TrainConfig, device: torch.device
-                  ) -> list[GroupLearner]:
+def make_learners(envs: Any, groups: list[Group], cfg: TrainConfig, device: torch.device,
+                  world: World | None = None) -> list[GroupLearner]:
     """One learner per group, for ``envs`` (an env or vector env: its agents' spaces and
-    observation sizes)."""
+    observation sizes, and its number of copies; ``world``: the ranks of a data-parallel
+    run)."""
     state = state_space(envs)
     return [GroupLearner(g, envs.obs_dims[g.indices[0]], envs.state_dim,
                          envs.action_spaces[g.agents[0]], envs.has_action_mask, cfg, device,
-                         envs.observation_spaces[g.agents[0]], state) for g in groups]
+                         envs.observation_spaces[g.agents[0]], state,
+                         num_envs=getattr(envs, "num_envs", None), world=world)
+            for g in groups]

@@ -44,7 +44,8 @@ GIT_TIMEOUT_S = 5.0
 
 def start(run_dir: Path, *, device: str, threads: int,
           presets: Mapping[str, str | None] | None = None,
-          overrides: Sequence[str] | None = None, command: Sequence[str] | None = None) -> None:
+          overrides: Sequence[str] | None = None, command: Sequence[str] | None = None,
+          ranks: int = 1) -> None:
     """Record this process's part of the run in ``<run_dir>/run.json`` (written atomically):
     a new attempt with status ``running``, appended to the attempts already there.
 
@@ -52,6 +53,7 @@ def start(run_dir: Path, *, device: str, threads: int,
     Hydra job's (``hydra.runtime.choices``, ``hydra.overrides.task``) where this process runs
     a Hydra job in ``run_dir``, else null; ``command`` defaults to this process's command line.
     A resume (an override ``resume=...``) never changes the run's presets and overrides.
+    ``ranks``: the processes of a data-parallel run (``torchrun``; this is the main one).
     """
     run_dir = Path(run_dir)
     hydra_presets, hydra_overrides = _hydra_job(run_dir)
@@ -70,6 +72,7 @@ def start(run_dir: Path, *, device: str, threads: int,
         "pid": os.getpid(),
         "device": device,
         "torch_threads": threads,
+        "ranks": ranks,
         "versions": versions(),
         "git": git_state(),
     }

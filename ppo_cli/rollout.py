@@ -24,7 +24,7 @@ class Rollout:
 
     def __init__(self, run: Run):
         self.run = run
-        T, E, A = run.cfg.algo.num_steps, run.cfg.env.num_envs, run.envs.num_agents
+        T, E, A = run.cfg.algo.num_steps, run.num_envs, run.envs.num_agents
         device = run.device
         self.rewards = torch.zeros((T, E, A), device=device)
         self.terms = torch.zeros((T, E, A), dtype=torch.bool, device=device)
@@ -49,15 +49,15 @@ class Rollout:
         if run.env_snapshot is not None:
             self.restore(run.env_snapshot)
             return
-        seeds = [run.cfg.seed + i + 7919 * run.start_iteration
-                 for i in range(run.cfg.env.num_envs)]
+        seeds = [run.cfg.seed + i + 7919 * run.start_iteration  # a rank's copies: its own
+                 for i in range(run.env_offset, run.env_offset + run.num_envs)]
         try:
             obs, state, self.alive = run.envs.reset(seeds)
         except Exception as e:
             raise run.env_failed(e, "reset()") from e
         self.obs = obs
         if run.selfplay is not None:
-            run.selfplay.draw(range(run.cfg.env.num_envs))
+            run.selfplay.draw(range(run.num_envs))
         for learner in run.learners:
             learner.receive(obs, state, self.alive, run.envs.action_mask)
 
@@ -106,9 +106,10 @@ class Rollout:
                 step = run.envs.step(actions)
             except Exception as e:
                 raise run.env_failed(e, "step()") from e
-            run.global_step += run.cfg.env.num_envs
+            run.global_step += run.cfg.env.num_envs  # every rank's copies stepped
             self._store(t, step)
             episodes += step.episodes
+        run.merge_rollout_statistics()
         return episodes
 
     def _store(self, t: int, step: Any) -> None:

@@ -34,7 +34,7 @@ class SelfPlay:
 
     def __init__(self, run: Any):
         self.run, self.cfg = run, run.cfg.selfplay
-        E, self.num_agents = run.cfg.env.num_envs, run.envs.num_agents
+        E, self.num_agents = run.num_envs, run.envs.num_agents
         self.rng = np.random.default_rng(run.cfg.seed + 7919)
         self.random = random_policy(run.agent_spaces, run.cfg.seed + 7919)
         self.pool: list[int] = []  # snapshot ids, oldest first

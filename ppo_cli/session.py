@@ -25,6 +25,7 @@ import torch
 
 from ppo_cli import checkpoint
 from ppo_cli.config import TrainConfig, is_turn_based
+from ppo_cli.distributed import World
 from ppo_cli.envs import make_vector_env
 from ppo_cli.errors import ConfigError, EnvError, RemoteError
 from ppo_cli.evaluate import EvalResult, Policy
@@ -34,7 +35,7 @@ from ppo_cli.interrupts import Interrupts
 from ppo_cli.learner import GroupLearner, make_learners
 from ppo_cli.logger_backends import open_loggers
 from ppo_cli.loggers import Logger, Loggers, SweepInfo, close_all
-from ppo_cli.normalization import RewardScaler
+from ppo_cli.normalization import RewardScaler, RunningMeanStd
 from ppo_cli.policy import joint_policy
 
 log = logging.getLogger(__name__)
@@ -76,10 +77,14 @@ class Clock:
         return self.wall_before + time.time() - self.start
 
 
-def resolve_device(name: str) -> torch.device:
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    return torch.device(name)
+def resolve_device(name: str, world: World | None = None) -> torch.device:
+    """``device`` as a torch device; each rank of a data-parallel run takes the GPU of its
+    local rank."""
+    device = torch.device(("cuda" if torch.cuda.is_available() else "cpu")
+                          if name == "auto" else name)
+    if world is not None and world.active and device.type == "cuda" and device.index is None:
+        return torch.device("cuda", world.local_rank)
+    return device
 
 
 def seed_everything(seed: int) -> None:
@@ -108,8 +113,16 @@ class Run:
 
     def __init__(self, cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = None,
                  init: Init | None = None, loggers: Sequence[Logger] = (),
-                 sweep: SweepInfo | None = None, interrupts: Interrupts | None = None):
+                 sweep: SweepInfo | None = None, interrupts: Interrupts | None = None,
+                 world: World | None = None):
         self.cfg, self.run_dir, self.resumed = cfg, Path(run_dir), resume_from is not None
+        # the ranks of a data-parallel run (ppo_cli.distributed): this process steps
+        # ``num_envs`` of the run's env copies, from copy ``env_offset``; only the main rank
+        # evaluates, logs and writes
+        self.world = world if world is not None else World()
+        self.world.check(cfg.env.num_envs, cfg.algo.num_steps, cfg.algo.num_minibatches)
+        self.num_envs = self.world.envs_of(cfg.env.num_envs)
+        self.env_offset = self.world.rank * self.num_envs
         # the stop mark that the rollout, the update and evaluations check at their safe points
         self.interrupts = interrupts if interrupts is not None else Interrupts()
         self.rollout: Any = None  # the run's Rollout (it registers itself): its envs' snapshot
@@ -119,15 +132,15 @@ class Run:
         self.ckpt_dir = self.run_dir / "checkpoints"
         self.run_dir.mkdir(parents=True, exist_ok=True)
         torch.set_num_threads(cfg.torch_threads)
-        self.device = resolve_device(cfg.device)
+        self.device = resolve_device(cfg.device, self.world)
         seed_everything(cfg.seed)
-        self.envs = make_vector_env(cfg.env, device=self.device)
+        self.envs = make_vector_env(cfg.env, self.num_envs, device=self.device)
         self._owned: list[Any] = [self.envs]
         try:
             self._build(init, resume_from)
             self.logger = Loggers([*open_loggers(
                 cfg, self.run_dir, resumed_step=self.global_step if self.resumed else None,
-                sweep=sweep), *loggers])
+                sweep=sweep), *loggers] if self.world.main else [])
         except BaseException:
             with contextlib.suppress(Exception):  # the build's own error is the one to see
                 self.close()
@@ -139,15 +152,17 @@ class Run:
     def _build(self, init: Init | None, resume_from: dict[str, Any] | None) -> None:
         cfg, envs, ev = self.cfg, self.envs, self.cfg.eval
         most = max(ev.episodes, ev.final_episodes, ev.best_episodes)
-        self.evaluator = make_evaluator(cfg.env, min(ev.num_envs, most), self.device)
-        self.evaluator.check = self.interrupts.check
-        self._owned.append(self.evaluator)
+        self.evaluator: Any = None  # the main rank's
+        if self.world.main:
+            self.evaluator = make_evaluator(cfg.env, min(ev.num_envs, most), self.device)
+            self.evaluator.check = self.interrupts.check
+            self._owned.append(self.evaluator)
         a = cfg.algo
         self.groups = make_groups(envs.agents, envs.observation_spaces, envs.action_spaces,
                                   a.parameter_sharing, a.groups)
-        self.learners = make_learners(envs, self.groups, cfg, self.device)
+        self.learners = make_learners(envs, self.groups, cfg, self.device, self.world)
         self.agent_spaces = [envs.action_spaces[name] for name in envs.agents]  # agent order
-        self.reward_scaler = (RewardScaler((cfg.env.num_envs, envs.num_agents), a.gamma,
+        self.reward_scaler = (RewardScaler((self.num_envs, envs.num_agents), a.gamma,
                                            a.clip_reward) if a.norm_reward else None)
         self.generator = torch.Generator().manual_seed(cfg.seed)
         # a turn-based game's opponent pool (ppo_cli.selfplay)
@@ -162,6 +177,40 @@ class Run:
             self.progress.init_from = init(self.learners)
         if resume_from is not None:
             self.restore(resume_from)
+        if self.world.active:
+            self._join_ranks()
+
+    def _join_ranks(self) -> None:
+        """A data-parallel run: every rank starts from the main rank's weights and
+        statistics, and the other ranks draw their own actions and minibatches."""
+        world = self.world
+        for learner in self.learners:
+            world.broadcast([*learner.agent.parameters(), *learner.agent.buffers()])
+        world.track(self.statistics())
+        if not world.main:  # rank 0 keeps the random streams a one-process run has
+            seed = self.cfg.seed + 1_000_003 * world.rank + 7919 * self.start_iteration
+            seed_everything(seed)
+            self.generator.manual_seed(seed)
+
+    def statistics(self) -> list[RunningMeanStd]:
+        """The running statistics the ranks of a data-parallel run merge: observations and
+        state (per group), value targets, returns."""
+        out = []
+        for learner in self.learners:
+            if learner.obs_norm is not None:
+                out += [learner.obs_norm.obs_rms, learner.obs_norm.state_rms]
+            if learner.value_norm is not None:
+                out.append(learner.value_norm)
+        if self.reward_scaler is not None:
+            out.append(self.reward_scaler.rms)
+        return out
+
+    def merge_rollout_statistics(self) -> None:
+        """After a rollout: the observation and return statistics of every rank's env steps
+        (the value targets are merged in the update)."""
+        if self.world.active:
+            value_norms = {id(g.value_norm) for g in self.learners}
+            self.world.merge([s for s in self.statistics() if id(s) not in value_norms])
 
     # -- the one checkpoint format ----------------------------------------------------------
 
@@ -182,11 +231,15 @@ class Run:
             "agents": list(self.envs.agents),
             "envs": self.rollout.snapshot() if self.rollout is not None else None,
             "selfplay": self.selfplay.state_dict() if self.selfplay is not None else None,
+            "world_size": self.world.size,  # ranks of a data-parallel run (a resume keeps it)
         }
 
     def mark(self) -> None:
         """The end of a whole iteration (or the start of the loop): keep a copy of the run as
-        it stands, which a stop before the next iteration ends writes (:meth:`interrupted`)."""
+        it stands, which a stop before the next iteration ends writes (:meth:`interrupted`).
+        Only the main rank keeps it: it alone writes checkpoints."""
+        if not self.world.main:
+            return
         self.progress.wall_time_s = self.clock.now()
         data = self.payload(self.iteration)
         # the networks' and optimizers' tensors change in place in the next update; the rest
@@ -199,7 +252,9 @@ class Run:
     def save(self, *names: str) -> None:
         """``checkpoints/<name>.pt`` for each name: one payload of this run as it stands at
         the end of an iteration (:meth:`mark`), written atomically; the progress carries the
-        wall time so far."""
+        wall time so far. The main rank's alone."""
+        if not self.world.main:
+            return
         self.mark()
         assert self.boundary is not None
         for name in names:
@@ -210,6 +265,8 @@ class Run:
         part-way through the next one); ``before_first``: also where this process has done
         no whole iteration yet and no last.pt exists (a fresh run at iteration 0). Returns
         last.pt, or None where there is none."""
+        if not self.world.main:
+            return None
         last = self.ckpt_dir / "last.pt"
         if self.boundary is not None and (
                 self.boundary[0] > self.start_iteration

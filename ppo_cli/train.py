@@ -21,6 +21,7 @@ import torch
 
 from ppo_cli.callbacks import Callback, CallbackList, default_callbacks
 from ppo_cli.config import TrainConfig
+from ppo_cli.distributed import PeerLost, World
 from ppo_cli.envs.types import Episode
 from ppo_cli.evaluate import group_returns, random_policy
 from ppo_cli.files import write_json
@@ -38,8 +39,8 @@ UPDATE_STATS = ("policy_loss", "value_loss", "entropy", "approx_kl", "clipfrac",
 def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = None, *,
           init: Init | None = None, callbacks: Sequence[Callback] = (),
           loggers: Sequence[Logger] = (), sweep: SweepInfo | None = None,
-          interrupts: Interrupts | None = None, command: Sequence[str] | None = None
-          ) -> dict[str, Any]:
+          interrupts: Interrupts | None = None, command: Sequence[str] | None = None,
+          world: World | None = None) -> dict[str, Any]:
     """Train per ``cfg``, writing TensorBoard events, checkpoints and summary.json in ``run_dir``.
 
     ``resume_from``: a loaded checkpoint of this run to continue from; ``init`` (a new run
@@ -50,20 +51,26 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
     is a job of; ``interrupts``: the stop mark (:mod:`ppo_cli.interrupts`) that signal
     handlers set, checked at every env step and minibatch: a stop raises
     :class:`~ppo_cli.interrupts.Interrupted` after last.pt and summary.json are written;
-    ``command``: the command line, for run.json (:mod:`ppo_cli.provenance`). Returns the
+    ``command``: the command line, for run.json (:mod:`ppo_cli.provenance`); ``world``: this
+    process's rank of a data-parallel run (:mod:`ppo_cli.distributed`; the other ranks get
+    none of the caller's callbacks and loggers, and return an empty summary). Returns the
     summary.
     """
     from ppo_cli import provenance
     from ppo_cli.finals import final_evaluations, summary
 
-    if init is None and cfg.init_from is not None and resume_from is None:
+    if (init is None and cfg.init_from is not None and resume_from is None
+            and (world is None or world.main)):  # the other ranks take the main rank's weights
         from ppo_cli.transfer import initializer
 
         init = initializer(cfg)  # a new run with init_from: its weights come from there
-    with Run(cfg, run_dir, resume_from, init, loggers, sweep, interrupts) as run:
-        log.info(plan_line(cfg, run.run_dir, run.global_step if run.resumed else None))
+    with Run(cfg, run_dir, resume_from, init, loggers, sweep, interrupts, world) as run:
+        if not run.world.main:
+            return follow(run)
+        log.info(plan_line(cfg, run.run_dir, run.global_step if run.resumed else None,
+                           run.world.size))
         provenance.start(run.run_dir, device=str(run.device), threads=torch.get_num_threads(),
-                         command=command)
+                         command=command, ranks=run.world.size)
         events = CallbackList([*default_callbacks(), *callbacks])
         try:
             stopped = loop(run, events)
@@ -79,6 +86,8 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
                 provenance.end(run.run_dir, "interrupted", signal_name(stop.signum))
             raise
         except BaseException as e:
+            if isinstance(e, PeerLost):  # another rank stopped: keep the last whole iteration
+                e.checkpoint = run.save_boundary(before_first=False)
             events.on_exception(run, e)
             provenance.end(run.run_dir, *ended(e))
             raise
@@ -107,11 +116,20 @@ def loop(run: Run, events: Callback) -> bool:
             run.logger.log(update_metrics(stats, group), run.global_step)
         metrics = iteration_metrics(run, episodes, lr)
         run.logger.log(metrics, run.global_step)
-        stopped = events.on_iteration_end(run, metrics)
+        stopped = run.world.any(events.on_iteration_end(run, metrics))  # every rank stops
         run.mark()
         if stopped:
             return True
     return False
+
+
+def follow(run: Run) -> dict[str, Any]:
+    """A rank of a data-parallel run other than the main one: the iterations alone (its
+    opponent pool too, in a turn-based game); the main rank evaluates, logs and writes."""
+    from ppo_cli.callbacks import SelfPlaySnapshots
+
+    loop(run, SelfPlaySnapshots())
+    return {}
 
 
 def ended(e: BaseException) -> tuple[str, str]:
@@ -147,7 +165,9 @@ def interrupted(run: Run, stop: Interrupted) -> None:
 
 def begin(run: Run) -> None:
     """Before the first env step: the random policy's evaluation (once per run, on the
-    final evaluation's episodes) and the hyperparameters as text."""
+    final evaluation's episodes) and the hyperparameters as text: the main rank's."""
+    if not run.world.main:
+        return
     if run.progress.random_policy is None:
         rand = random_policy(run.agent_spaces, run.cfg.seed)
         result = run.evaluate(run.cfg.eval.final_episodes, rand)
@@ -179,12 +199,14 @@ def iteration_metrics(run: Run, episodes: list[Episode], lr: float) -> dict[str,
     return out
 
 
-def plan_line(cfg: TrainConfig, run_dir: Path, resume_at: int | None) -> str:
+def plan_line(cfg: TrainConfig, run_dir: Path, resume_at: int | None, ranks: int = 1) -> str:
     """The first line of a run: what it trains, how many env steps, and where it writes."""
     steps = cfg.num_iterations * cfg.batch_size
     what = (f"{cfg.env.id} (env={cfg.env.name}), algo={cfg.algo.name}, seed {cfg.seed}: "
             f"{steps} env steps, {cfg.num_iterations} iterations of {cfg.batch_size} "
             f"(env.num_envs={cfg.env.num_envs} x algo.num_steps={cfg.algo.num_steps})")
+    if ranks > 1:
+        what += f" on {ranks} ranks of {cfg.env.num_envs // ranks} env copies each"
     if steps != cfg.total_timesteps:
         what += f"; total_timesteps={cfg.total_timesteps} rounded down to whole iterations"
     if resume_at is not None:

@@ -9,6 +9,7 @@ import torch
 from torch import nn
 
 from ppo_cli.config import AlgoConfig
+from ppo_cli.distributed import World
 from ppo_cli.networks import ActorCritic
 
 
@@ -183,6 +184,22 @@ class Batch:
                 row_major(dist.entropy()))
 
 
+def ranks_step(world: World, adv: torch.Tensor, mask: torch.Tensor, norm_adv: bool
+               ) -> tuple[torch.Tensor, torch.Tensor]:
+    """A data-parallel minibatch step: this rank's advantages (normalized with the mean and
+    std of every rank's masked rows, where ``norm_adv``) and its share ``n_r / n`` of the
+    ranks' masked rows. Each rank's loss is a mean over its own rows: scaled by its share,
+    the gradients summed over the ranks are those of the mean over all their rows."""
+    n_r = mask.sum().to(torch.float64)
+    if not norm_adv:
+        return adv, (n_r / world.sum(n_r)).to(adv.dtype)
+    a = adv.to(torch.float64)
+    n, s1, s2 = world.sum(torch.stack([n_r, (a * mask).sum(), (a * a * mask).sum()]))
+    mean = s1 / n.clamp(min=1.0)
+    var = ((s2 - n * mean**2) / (n - 1.0).clamp(min=1.0)).clamp(min=0.0)
+    return ((a - mean) / (var.sqrt() + 1e-8)).to(adv.dtype), (n_r / n.clamp(min=1.0)).to(adv.dtype)
+
+
 def ppo_update(
     agent: ActorCritic,
     optimizer: torch.optim.Optimizer,
@@ -191,9 +208,13 @@ def ppo_update(
     clip_coef: float | None,
     generator: torch.Generator,
     check: Callable[[], None] | None = None,
+    world: World | None = None,
 ) -> dict[str, float]:
     """``algo.update_epochs`` passes of shuffled minibatches; ``check()`` before each step
-    (it raises to abandon the update: a stop asked).
+    (it raises to abandon the update: a stop asked). ``world``: the ranks of a data-parallel
+    run (:mod:`ppo_cli.distributed`), each with its own rows: every step is the step of the
+    ranks' minibatches together (:func:`ranks_step`); the statistics returned are this
+    rank's.
 
     Returns the means over all minibatch steps taken, ``epochs`` (full passes completed) and
     ``early_stop`` (1 when ``target_kl`` ended the update).
@@ -208,6 +229,7 @@ def ppo_update(
     # one gradient norm over all parameters, or the actor's and the critic's each on its own
     clip_groups = ([agent.actor_parameters(), agent.critic_parameters()]
                    if algo.separate_grad_clip else [list(agent.parameters())])
+    ranks = world if world is not None and world.active else None
     epochs = 0
     stop = False
     for _ in range(algo.update_epochs):
@@ -228,19 +250,26 @@ def ppo_update(
             mask = rows(batch.mask)
             new_logprob, entropies = batch.policy_of(agent, steps, idx)
             adv = rows(batch.advantages)
-            if algo.norm_adv:
+            share = None  # this rank's part of the ranks' rows
+            if ranks is not None:
+                adv, share = ranks_step(ranks, adv, mask, algo.norm_adv)
+            elif algo.norm_adv:
                 adv = normalize(adv, mask)
             pg_loss, approx_kl, clipfrac = policy_loss(
                 new_logprob, rows(batch.logprobs), adv, clip_coef, mask)
-            if algo.target_kl is not None and approx_kl.item() > algo.target_kl:
-                stop = True  # the policy moved far enough: skip this and later steps
-                break
+            if algo.target_kl is not None:
+                kl = approx_kl if share is None else ranks.sum(approx_kl * share)  # type: ignore[union-attr]
+                if kl.item() > algo.target_kl:
+                    stop = True  # the policy moved far enough: skip this and later steps
+                    break
             v_loss = value_loss(batch.values_of(agent, steps), rows(batch.values),
                                 rows(batch.returns), vclip, mask, delta)
             entropy = masked_mean(entropies, mask)
             loss = pg_loss - algo.ent_coef * entropy + algo.vf_coef * v_loss
             optimizer.zero_grad()
-            loss.backward()
+            (loss if share is None else loss * share).backward()
+            if ranks is not None:
+                ranks.grads(agent.parameters())
             for part in clip_groups:
                 clip_grad_norm(part, algo.max_grad_norm)
             optimizer.step()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import signal
 from typing import Any
 
 import gymnasium as gym
@@ -107,6 +109,21 @@ class FailingChainEnv(ChainEnv):
         self.steps += 1
         if self.steps == self.fail_at:
             raise ValueError(f"chain broke at its step {self.steps}")
+        return super().step(action)
+
+
+class DyingChainEnv(ChainEnv):
+    """ChainEnv whose process is killed (SIGKILL) at the ``die_at``-th step of a copy, on the
+    torchrun rank ``rank`` alone: a rank of a data-parallel run that dies."""
+
+    def __init__(self, die_at: int = 100, rank: int = 1) -> None:
+        super().__init__()
+        self.die_at, self.rank, self.steps = die_at, rank, 0
+
+    def step(self, action: int):
+        self.steps += 1
+        if self.steps == self.die_at and os.environ.get("RANK") == str(self.rank):
+            os.kill(os.getpid(), signal.SIGKILL)
         return super().step(action)
 
 

@@ -447,7 +447,8 @@ def test_lr_and_clip_annealing(tmp_path: Path, tiny, monkeypatch) -> None:
     used: list[tuple[float, float | None]] = []
     original = learner_module.ppo_update
 
-    def ppo_update(agent, optimizer, batch, algo, clip_coef, generator, check=None):
+    def ppo_update(agent, optimizer, batch, algo, clip_coef, generator, check=None,
+                   world=None):
         used.append((optimizer.param_groups[0]["lr"], clip_coef))
         return original(agent, optimizer, batch, algo, clip_coef, generator)
 

@@ -1,0 +1,301 @@
+"""Data-parallel training across processes with torch.distributed, launched by ``torchrun``.
+
+One run, W ranks: the run's ``env.num_envs`` env copies are split evenly among the ranks (rank
+r steps copies ``r * E/W .. (r + 1) * E/W - 1``, with the seeds a one-process run gives those
+copies), every rank holds the same networks, and each minibatch step all-reduces the gradients
+(gloo on the CPU, NCCL on GPUs) so that every rank takes the step the one-process run would
+take on the ranks' rows together: the loss terms are means over the minibatch rows of all
+ranks, and advantages are normalized with the statistics of all of them. The running
+statistics (observations, value targets, returns) are merged across the ranks once per
+rollout. Rank 0 alone evaluates, logs and writes checkpoints and the summary; a stop (a
+callback's, or a signal) is agreed at the end of each iteration.
+
+:class:`World` is the single-process case (``size`` 1) too: then every collective is the
+identity, and the trainer runs as it always has.
+"""
+
+from __future__ import annotations
+
+import datetime
+import os
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from ppo_cli.errors import ConfigError, RunError
+
+if TYPE_CHECKING:  # torch is imported where a collective runs: the CLI starts without it
+    import torch
+
+    from ppo_cli.config import TrainConfig
+    from ppo_cli.normalization import RunningMeanStd
+
+# how long a collective waits for a rank that stopped answering before it fails (a rank that
+# exits closes its connections, which the others see at once)
+TIMEOUT_S = 300
+
+
+class PeerLost(RunError):
+    """A collective failed: another rank of the run stopped (the collective's own error is
+    the cause, in the log)."""
+
+
+def launched() -> int:
+    """The number of ranks that ``torchrun`` (or any launcher setting its variables) started
+    this process among; 1 outside one."""
+    try:
+        return int(os.environ.get("WORLD_SIZE", "1"))
+    except ValueError:
+        raise ConfigError(f"WORLD_SIZE={os.environ['WORLD_SIZE']!r}: not a number of "
+                          "processes") from None
+
+
+@dataclass
+class World:
+    """This process's place in the run: ``rank`` of ``size`` (``local_rank`` on its node)."""
+
+    rank: int = 0
+    size: int = 1
+    local_rank: int = 0
+    # per tracked RunningMeanStd (by id): its (mean, var, count) at the last merge, which
+    # every rank holds alike
+    _base: dict[int, tuple[torch.Tensor, torch.Tensor, float]] = field(default_factory=dict)
+    sent: bool = False  # the main rank has shared the run (or that there is none)
+
+    @property
+    def main(self) -> bool:
+        """The rank that evaluates, logs and writes (the only one of a one-process run)."""
+        return self.rank == 0
+
+    @property
+    def active(self) -> bool:
+        return self.size > 1
+
+    # -- collectives -------------------------------------------------------------------------
+
+    def _lost(self) -> PeerLost:
+        return PeerLost(f"another rank of the {self.size} stopped: its connection closed "
+                        "during a collective")
+
+    def _all_reduce(self, t: torch.Tensor, op: Any = None) -> torch.Tensor:
+        import torch.distributed as dist
+
+        try:
+            dist.all_reduce(t, op=op or dist.ReduceOp.SUM)
+        except Exception as e:  # a peer's connection closed (it exited or was killed)
+            raise self._lost() from e
+        return t
+
+    def sum(self, t: torch.Tensor) -> torch.Tensor:
+        """``t`` summed over the ranks (a new tensor; ``t`` itself where there is one rank)."""
+        return self._all_reduce(t.clone()) if self.active else t
+
+    def any(self, flag: bool) -> bool:
+        """Whether ``flag`` is true on any rank (every rank gets the same answer)."""
+        if not self.active:
+            return flag
+        import torch
+
+        return bool(self._all_reduce(torch.tensor([float(flag)])).item() > 0)
+
+    def grads(self, params: Iterable[torch.nn.Parameter]) -> None:
+        """Sum the gradients of ``params`` over the ranks, in place, as one flat buffer."""
+        if not self.active:
+            return
+        grads = [p.grad for p in params if p.grad is not None]
+        if not grads:
+            return
+        import torch
+
+        flat = self._all_reduce(torch.cat([g.reshape(-1) for g in grads]))
+        parts = flat.split([g.numel() for g in grads])
+        torch._foreach_copy_(grads, [p.view_as(g) for p, g in zip(parts, grads, strict=True)])
+
+    def broadcast(self, tensors: Iterable[torch.Tensor]) -> None:
+        """Rank 0's values of ``tensors`` on every rank, in place."""
+        if not self.active:
+            return
+        import torch
+        import torch.distributed as dist
+
+        for t in tensors:
+            try:
+                dist.broadcast(t.data if isinstance(t, torch.nn.Parameter) else t, src=0)
+            except Exception as e:
+                raise self._lost() from e
+
+    def share(self, obj: Any) -> Any:
+        """Rank 0's ``obj`` on every rank (any picklable object)."""
+        if not self.active:
+            return obj
+        import torch.distributed as dist
+
+        box = [obj if self.main else None]
+        try:
+            dist.broadcast_object_list(box, src=0)
+        except Exception as e:
+            raise self._lost() from e
+        return box[0]
+
+    # -- running statistics ------------------------------------------------------------------
+
+    def track(self, stats: Sequence[RunningMeanStd]) -> None:
+        """Rank 0's values of ``stats`` on every rank, and the base the next :meth:`merge`
+        counts each rank's new data from."""
+        if not self.active:
+            return
+        for rms in stats:
+            box = self.share((rms.mean, rms.var, rms.count))
+            rms.mean, rms.var, rms.count = box[0].clone(), box[1].clone(), float(box[2])
+            self._base[id(rms)] = (rms.mean.clone(), rms.var.clone(), rms.count)
+
+    def merge(self, stats: Sequence[RunningMeanStd]) -> None:
+        """Each of ``stats`` as if every rank's data since the last merge had been added on one
+        process: the ranks' new counts, sums and sums of squares are summed (one collective
+        for all of them), and every rank then holds the same statistics."""
+        if not self.active or not stats:
+            return
+        import torch
+
+        parts = []
+        for rms in stats:
+            mean0, var0, count0 = self._base[id(rms)]
+            square0 = var0 + mean0**2
+            n = rms.count - count0
+            parts += [torch.tensor([n], dtype=torch.float64),
+                      (rms.mean * rms.count - mean0 * count0).reshape(-1),
+                      ((rms.var + rms.mean**2) * rms.count - square0 * count0).reshape(-1)]
+        total = self._all_reduce(torch.cat(parts))
+        at = 0
+        for rms in stats:
+            mean0, var0, count0 = self._base[id(rms)]
+            k = mean0.numel()
+            n = float(total[at])
+            s1, s2 = total[at + 1:at + 1 + k], total[at + 1 + k:at + 1 + 2 * k]
+            at += 1 + 2 * k
+            count = count0 + n
+            mean = (mean0.reshape(-1) * count0 + s1) / count
+            square = ((var0 + mean0**2).reshape(-1) * count0 + s2) / count
+            rms.mean = mean.reshape(mean0.shape)
+            rms.var = (square - mean**2).clamp(min=0.0).reshape(var0.shape)
+            rms.count = count
+            self._base[id(rms)] = (rms.mean.clone(), rms.var.clone(), rms.count)
+
+    # -- the run's shares ----------------------------------------------------------------------
+
+    def envs_of(self, num_envs: int) -> int:
+        """This rank's env copies of the run's ``num_envs``."""
+        return num_envs // self.size
+
+    def check(self, num_envs: int, num_steps: int, num_minibatches: int) -> None:
+        """One line for a run that cannot be split among the ranks."""
+        if not self.active:
+            return
+        if num_envs < self.size:
+            raise ConfigError(f"env.num_envs={num_envs}: fewer env copies than the {self.size} "
+                              f"ranks torchrun started; give at least {self.size}, or start "
+                              "fewer ranks")
+        if num_envs % self.size:
+            raise ConfigError(f"env.num_envs={num_envs}: the {self.size} ranks torchrun "
+                              "started each step an equal share of the env copies; give a "
+                              f"multiple of {self.size}")
+        rows = num_envs // self.size * num_steps
+        if rows % num_minibatches:
+            raise ConfigError(f"algo.num_minibatches={num_minibatches}: must divide each "
+                              f"rank's env.num_envs / {self.size} * algo.num_steps = {rows}")
+
+
+def check_resume(world: World, resume_from: dict[str, Any] | None, run_dir: Path) -> None:
+    """A resume runs on as many ranks as the run was trained on (each rank's env copies,
+    streams and share of the batch are its own)."""
+    if resume_from is None:
+        return
+    saved = int(resume_from.get("world_size", 1))
+    if saved == world.size:
+        return
+    here = (f"this torchrun started {world.size}" if world.active else "this process is 1")
+    how = (f"under torchrun with --nproc-per-node (x nodes) = {saved}" if saved > 1
+           else "without torchrun")
+    raise ConfigError(f"resume={str(run_dir)!r}: the run was trained on {saved} rank(s) "
+                      f"(world_size in its last.pt), {here}; resume it {how}")
+
+
+def send_job(world: World, cfg: TrainConfig, run_dir: Path,
+             resume_from: dict[str, Any] | None) -> None:
+    """The main rank: the run the others train beside it (its config, run dir, and the
+    checkpoint a resume continues from; no shared file system is needed). A resume keeps the
+    number of ranks it was trained on."""
+    check_resume(world, resume_from, run_dir)
+    world.check(cfg.env.num_envs, cfg.algo.num_steps, cfg.algo.num_minibatches)
+    world.sent = True
+    world.share({"config": cfg.to_dict(), "run_dir": str(run_dir), "resume": resume_from})
+
+
+def release(world: World) -> None:
+    """The end of the main rank's command: where it shared no run (bad input, ``--cfg job``),
+    the ranks waiting for one learn there is none; then every rank leaves the group."""
+    try:
+        if world.main and not world.sent:
+            world.sent = True
+            world.share(None)
+    except PeerLost:
+        pass  # they are gone already
+    finally:
+        stop(world)
+
+
+def follow(world: World, interrupts: dict[str, Any]) -> None:
+    """A rank other than the main one: train the run the main rank shares, beside it. It
+    writes nothing and says nothing unless it fails: the main rank reports the run.
+    ``interrupts``: its stop mark's settings (:class:`~ppo_cli.interrupts.Interrupts`)."""
+    import sys
+
+    from omegaconf import OmegaConf
+
+    from ppo_cli.config import from_omegaconf
+    from ppo_cli.interrupts import Interrupted, Interrupts
+    from ppo_cli.train import train
+
+    job = world.share(None)
+    world.sent = True
+    if job is None:  # the main rank stopped before a run (and said why)
+        return
+    cfg = from_omegaconf(OmegaConf.create(job["config"]))
+    with Interrupts(**interrupts) as stops:
+        try:
+            train(cfg, Path(job["run_dir"]), job["resume"], interrupts=stops, world=world)
+        except Interrupted as stop:  # the main rank says where the run stopped
+            raise SystemExit(stop.exit_code) from None
+        except Exception as e:  # an env of this rank's, or the main rank gone: one line
+            from ppo_cli.commands import error_line
+
+            print(f"ppo-train: rank {world.rank}: error: {error_line(e)}", file=sys.stderr,
+                  flush=True)
+            raise SystemExit(1) from None
+
+
+def start(device: str = "cpu") -> World:
+    """Join the run's process group where ``torchrun`` started this process among several
+    (gloo for CPU tensors, NCCL for CUDA ones where CUDA is there); a one-process World
+    otherwise."""
+    size = launched()
+    if size <= 1:
+        return World()
+    import torch
+    import torch.distributed as dist
+
+    rank, local = int(os.environ["RANK"]), int(os.environ.get("LOCAL_RANK", "0"))
+    if not dist.is_initialized():
+        backend = "cpu:gloo,cuda:nccl" if torch.cuda.is_available() else "gloo"
+        dist.init_process_group(backend, timeout=datetime.timedelta(seconds=TIMEOUT_S))
+    return World(rank=rank, size=size, local_rank=local)
+
+
+def stop(world: World) -> None:
+    """Leave the process group (at the end of the command)."""
+    if world.active:
+        import torch.distributed as dist
+
+        if dist.is_initialized():
+            dist.destroy_process_group()

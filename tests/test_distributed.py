@@ -1,0 +1,259 @@
+"""Data-parallel training (ppo_cli.distributed): two ranks take the steps one process takes on
+their rows together; their statistics merge to one process's; under torchrun only rank 0
+writes, a resume keeps the ranks, and bad launches get one line.
+
+The collectives need processes of their own: the unit checks run two gloo ranks through
+torch.multiprocessing (one start for all of them), the end-to-end ones run torchrun.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+import torch
+
+from ppo_cli.config import AlgoConfig
+from ppo_cli.distributed import World
+from ppo_cli.errors import ConfigError
+from ppo_cli.normalization import RunningMeanStd
+from ppo_cli.update import Batch, ppo_update
+from tests.conftest import REPO, run_cli
+from tests.test_update_reference import _batch
+
+N = 96  # rows of the whole batch; rank r holds rows r * N/2 .. (r + 1) * N/2 - 1
+
+
+class Probe(torch.optim.SGD):
+    """Records the gradients each step would apply, and steps nothing."""
+
+    def __init__(self, params: Any):
+        super().__init__(params, lr=0.0)
+        self.seen: list[torch.Tensor] = []
+
+    def step(self, closure: Any = None) -> None:  # type: ignore[override]
+        self.seen.append(torch.cat([p.grad.reshape(-1).clone()
+                                    for g in self.param_groups for p in g["params"]]))
+
+
+def rows(batch: Batch, part: slice) -> Batch:
+    return Batch(**{k: (v[part] if isinstance(v, torch.Tensor) else v)
+                    for k, v in batch.__dict__.items()})
+
+
+def lopsided(batch: Batch) -> Batch:
+    """Rank 0's rows far from the old policy, rank 1's at it: its own KL is far below the
+    whole batch's."""
+    b = copy.deepcopy(batch)
+    with torch.no_grad():
+        agent, _ = _batch(N, 0)
+        b.logprobs[N // 2:] = agent.dist(b.actor_in[N // 2:]).log_prob(b.actions[N // 2:])
+        b.logprobs[:N // 2] -= 1.0
+    return b
+
+
+ALGOS = {
+    "norm_adv": AlgoConfig(update_epochs=2, num_minibatches=1, max_grad_norm=1e9,
+                           clip_vloss=True, ent_coef=0.05),
+    "raw_adv": AlgoConfig(update_epochs=1, num_minibatches=1, max_grad_norm=1e9,
+                          norm_adv=False),
+    # the whole batch's KL is under the target, rank 0's own is over it
+    "target_kl": AlgoConfig(update_epochs=2, num_minibatches=1, max_grad_norm=1e9,
+                            target_kl=0.4),
+}
+
+
+def updates(batch: Batch, world: World | None) -> dict[str, list[torch.Tensor]]:
+    out = {}
+    for name, algo in ALGOS.items():
+        agent, _ = _batch(N, 0)
+        b = lopsided(batch) if name == "target_kl" else batch
+        if world is not None:
+            b = rows(b, slice(world.rank * N // 2, (world.rank + 1) * N // 2))
+        opt = Probe(agent.parameters())
+        ppo_update(agent, opt, b, algo, 0.2, torch.Generator().manual_seed(0), None, world)
+        out[name] = opt.seen
+    return out
+
+
+def statistics(world: World | None) -> list[tuple[torch.Tensor, torch.Tensor, float]]:
+    """Two rounds of data (rank r's rows of each), merged after each."""
+    out = []
+    rms = RunningMeanStd((3,))
+    gen = torch.Generator().manual_seed(5)
+    data = [torch.randn(40, 3, generator=gen) * 4 + 2, torch.randn(24, 3, generator=gen) - 7]
+    if world is not None:
+        world.track([rms])
+    for x in data:
+        # unequal shares: rank 0 has 3/4 of the rows
+        part = x if world is None else (x[:3 * len(x) // 4] if world.rank == 0
+                                        else x[3 * len(x) // 4:])
+        rms.update(part)
+        if world is not None:
+            world.merge([rms])
+        out.append((rms.mean.clone(), rms.var.clone(), rms.count))
+    return out
+
+
+def rank_main(rank: int, store: str, out_dir: str) -> None:
+    import torch.distributed as dist
+
+    dist.init_process_group("gloo", init_method=f"file://{store}", rank=rank, world_size=2)
+    world = World(rank=rank, size=2)
+    _, batch = _batch(N, 1)
+    torch.save({"updates": updates(batch, world), "statistics": statistics(world),
+                "any": [world.any(rank == 1), world.any(False)]},
+               Path(out_dir) / f"rank{rank}.pt")
+    dist.destroy_process_group()
+
+
+@pytest.fixture(scope="module")
+def two_ranks(tmp_path_factory: pytest.TempPathFactory) -> list[dict[str, Any]]:
+    import torch.multiprocessing as mp
+
+    out = tmp_path_factory.mktemp("ranks")
+    ranks = mp.spawn(rank_main, args=(str(out / "store"), str(out)), nprocs=2, join=False)
+    # ranks that disagree on their collectives (one stops, one waits) hang: fail instead
+    deadline = time.monotonic() + 120
+    while not ranks.join(timeout=5):
+        if time.monotonic() > deadline:
+            for p in ranks.processes:
+                p.kill()
+            pytest.fail("the two ranks did not finish in 120 s (a collective one skipped?)")
+    return [torch.load(out / f"rank{r}.pt", weights_only=False) for r in (0, 1)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(ALGOS))
+def test_two_ranks_take_the_steps_of_one_process_on_their_rows_together(
+        two_ranks: list[dict[str, Any]], name: str) -> None:
+    """Every minibatch step's gradients, summed over the ranks, are the one-process gradients
+    of the concatenated rows: the loss means and the advantages' normalization over both
+    ranks' rows (one fifth of the rows are masked, unequally), the target_kl stop decided on
+    the whole batch's KL."""
+    _, batch = _batch(N, 1)
+    want = updates(batch, None)[name]
+    assert len(want) == (1 if name == "raw_adv" else 2)
+    for rank in two_ranks:
+        got = rank["updates"][name]
+        assert len(got) == len(want)
+        for g, w in zip(got, want, strict=True):
+            torch.testing.assert_close(g, w, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_merged_statistics_are_those_of_all_the_ranks_data(
+        two_ranks: list[dict[str, Any]]) -> None:
+    want = statistics(None)
+    for rank in two_ranks:
+        for (m, v, c), (wm, wv, wc) in zip(rank["statistics"], want, strict=True):
+            torch.testing.assert_close(m, wm)
+            torch.testing.assert_close(v, wv)
+            assert c == pytest.approx(wc)
+    assert [r["any"] for r in two_ranks] == [[True, False], [True, False]]
+
+
+def test_a_run_that_cannot_be_split_among_the_ranks_is_named() -> None:
+    world = World(rank=0, size=4)
+    with pytest.raises(ConfigError, match=r"^env.num_envs=2: fewer env copies than the 4 "):
+        world.check(2, 16, 1)
+    with pytest.raises(ConfigError, match=r"^env.num_envs=6: the 4 ranks .* a multiple of 4$"):
+        world.check(6, 16, 1)
+    with pytest.raises(ConfigError, match=r"^algo.num_minibatches=3: must divide each rank's "
+                                          r"env.num_envs / 4 \* algo.num_steps = 16$"):
+        world.check(8, 8, 3)
+    world.check(8, 8, 4)
+    World().check(1, 3, 1)  # one process: nothing to split
+
+
+# -- under torchrun ----------------------------------------------------------------------------
+
+TINY = ["env.num_envs=4", "algo.num_steps=32", "eval.every=2", "eval.episodes=2",
+        "eval.final_episodes=3", "eval.num_envs=2", "checkpoint.every=2", "progress=false"]
+
+
+def torchrun(args: list[str], cwd: Path, ranks: int = 2, timeout: float = 240
+             ) -> subprocess.CompletedProcess:
+    script = Path(sys.executable).parent / "ppo-train"
+    launcher = Path(sys.executable).parent / "torchrun"
+    env = {**os.environ, "HYDRA_FULL_ERROR": "0", "PYTHONPATH": str(REPO),
+           "OMP_NUM_THREADS": "1"}
+    cmd = [str(launcher), "--standalone", f"--nproc-per-node={ranks}", "--no-python",
+           str(script), *args]
+    return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout,
+                          env=env)
+
+
+needs_torchrun = pytest.mark.skipif(
+    not (Path(sys.executable).parent / "ppo-train").exists()
+    or shutil.which("torchrun", path=str(Path(sys.executable).parent)) is None,
+    reason="needs the installed ppo-train and torchrun scripts")
+
+
+@pytest.mark.e2e
+@needs_torchrun
+def test_torchrun_trains_one_run_that_rank_0_alone_writes_and_resumes(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    out = torchrun([*TINY, "total_timesteps=512", f"hydra.run.dir={run}"], tmp_path)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "on 2 ranks of 2 env copies each" in out.stdout
+    assert out.stdout.count("final evaluation over 3 episodes") == 1  # rank 0's line alone
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["total_timesteps"] == 512 and summary["num_iterations"] == 4
+    assert len(list(run.glob("events.out.tfevents.*"))) == 1
+    record = json.loads((run / "run.json").read_text())
+    assert [a["ranks"] for a in record["attempts"]] == [2]
+    last = torch.load(run / "checkpoints" / "last.pt", weights_only=False)
+    assert last["world_size"] == 2 and last["config"]["env"]["num_envs"] == 4
+    # one process cannot continue it: its env copies and streams are split in two
+    alone = run_cli([f"resume={run}", "total_timesteps=1024"], tmp_path)
+    assert alone.returncode == 2
+    assert alone.stderr.strip() == (
+        f"ppo-train: error: resume={str(run)!r}: the run was trained on 2 rank(s) (world_size "
+        "in its last.pt), this process is 1; resume it under torchrun with "
+        "--nproc-per-node (x nodes) = 2")
+    again = torchrun([f"resume={run}", "total_timesteps=1024"], tmp_path)
+    assert again.returncode == 0, again.stderr[-3000:]
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["total_timesteps"] == 1024 and summary["num_iterations"] == 8
+    record = json.loads((run / "run.json").read_text())
+    assert [a["status"] for a in record["attempts"]] == ["finished", "finished"]
+
+
+@pytest.mark.e2e
+@needs_torchrun
+def test_torchrun_with_more_ranks_than_env_copies_gets_one_line(tmp_path: Path) -> None:
+    out = torchrun([*TINY, "env.num_envs=1", "total_timesteps=256",
+                    f"hydra.run.dir={tmp_path / 'run'}"], tmp_path)
+    assert out.returncode != 0
+    ours = [line for line in out.stderr.splitlines() if line.startswith("ppo-train")]
+    assert ours == ["ppo-train: error: env.num_envs=1: fewer env copies than the 2 ranks "
+                    "torchrun started; give at least 2, or start fewer ranks"]
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.e2e
+@needs_torchrun
+def test_a_rank_that_dies_stops_the_run_with_last_pt_intact(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    out = torchrun([*TINY, "env=gym", "env.id=tests.envs_for_tests:DyingChainEnv",
+                    "env.kwargs.die_at=150", "env.kwargs.rank=1", "env.max_episode_steps=20",
+                    "total_timesteps=2048", f"hydra.run.dir={run}"], tmp_path)
+    assert out.returncode != 0
+    ours = [line for line in out.stderr.splitlines() if line.startswith("ppo-train")]
+    assert len(ours) == 1, out.stderr[-3000:]
+    assert ours[0].startswith(("ppo-train: error: another rank of the 2 stopped: its "
+                               "connection closed during a collective; traceback in",
+                               "ppo-train: stopped at env step")), ours
+    assert f"last checkpoint {run}/checkpoints/last.pt" in ours[0], ours
+    last = torch.load(run / "checkpoints" / "last.pt", weights_only=False)
+    # rank 1's copies die at their 150th step, in the 5th iteration of 32 steps
+    assert last["iteration"] == 4 and last["global_step"] == 512
