@@ -1,7 +1,7 @@
 """Seed tables: N seeds of one preset, one line per seed and the spread over seeds, as Markdown.
 
     python benchmarks/seeds.py NAME [--seeds 0-9] [--out outputs/seeds] [--docs docs/seeds]
-                               [--target 475] [--reuse] -- OVERRIDE...
+                               [--target 475] [--reuse] [--ranks 2] -- OVERRIDE...
 
 Runs ``ppo-train seed=S OVERRIDE...`` for each seed, one after another (a run uses both cores'
 worth of this machine's time; two at once would distort the wall times), in
@@ -11,7 +11,8 @@ same episodes), the random policy's, the env step of best.pt, the run's wall tim
 training env steps per second (summary.json's sps); then
 the mean, std, min and max over seeds of each column, and, with ``--target``, how many seeds
 reached it. ``--reuse`` keeps runs that already finished (their summary.json) and runs only
-the missing seeds, so a table can be rebuilt or extended.
+the missing seeds, so a table can be rebuilt or extended. ``--ranks N`` runs each seed as a
+data-parallel run on N torchrun ranks (:mod:`ppo_cli.distributed`).
 """
 
 from __future__ import annotations
@@ -35,16 +36,19 @@ def parse_seeds(text: str) -> list[int]:
     return out
 
 
-def run_seed(run_dir: Path, seed: int, overrides: list[str], reuse: bool) -> dict[str, Any]:
+def run_seed(run_dir: Path, seed: int, overrides: list[str], reuse: bool, ranks: int = 1
+             ) -> dict[str, Any]:
     summary = run_dir / "summary.json"
     if reuse and summary.is_file():
         return dict(json.loads(summary.read_text()))
     if run_dir.exists():
         sys.exit(f"{run_dir}: exists; remove it or pass --reuse")
-    ppo_train = Path(sys.executable).parent / "ppo-train"
+    bin_dir = Path(sys.executable).parent
+    launcher = ([] if ranks == 1 else [str(bin_dir / "torchrun"), "--standalone",
+                                       f"--nproc-per-node={ranks}", "--no-python"])
     start = time.time()
-    subprocess.run([str(ppo_train), f"seed={seed}", "progress=false", *overrides,
-                    f"hydra.run.dir={run_dir}"], check=True)
+    subprocess.run([*launcher, str(bin_dir / "ppo-train"), f"seed={seed}", "progress=false",
+                    *overrides, f"hydra.run.dir={run_dir}"], check=True)
     print(f"seed {seed}: {time.time() - start:.0f} s", flush=True)
     return dict(json.loads(summary.read_text()))
 
@@ -62,11 +66,11 @@ def row_of(s: dict[str, Any]) -> dict[str, float | None]:
 
 
 def table(name: str, overrides: list[str], summaries: list[dict[str, Any]],
-          target: float | None) -> str:
+          target: float | None, command: str = "ppo-train") -> str:
     s0 = summaries[0]
     mode = s0["final_eval"]["mode"]
     lines = [f"## {name}", "",
-             f"`ppo-train {' '.join(overrides)}` (env {s0['env']}, algo {s0['algo']}), "
+             f"`{command} {' '.join(overrides)}` (env {s0['env']}, algo {s0['algo']}), "
              f"{s0['total_timesteps']} env steps per run, {len(summaries)} seeds. Returns are "
              f"summed over agents, each the mean over the final evaluation's "
              f"{s0['final_eval']['episodes']} episodes; *last* is the last policy "
@@ -108,13 +112,17 @@ def main() -> None:
     p.add_argument("--docs", type=Path, default=Path("docs/seeds"))
     p.add_argument("--target", type=float, default=None)
     p.add_argument("--reuse", action="store_true")
+    p.add_argument("--ranks", type=int, default=1,
+                   help="run each seed on this many torchrun ranks (data-parallel)")
     argv = sys.argv[1:]
     cut = argv.index("--") if "--" in argv else len(argv)
     args = p.parse_args(argv[:cut])
     args.overrides = argv[cut + 1:]
-    summaries = [run_seed(args.out / args.name / f"s{seed}", seed, args.overrides, args.reuse)
-                 for seed in parse_seeds(args.seeds)]
-    text = table(args.name, args.overrides, summaries, args.target)
+    summaries = [run_seed(args.out / args.name / f"s{seed}", seed, args.overrides, args.reuse,
+                          args.ranks) for seed in parse_seeds(args.seeds)]
+    command = ("ppo-train" if args.ranks == 1 else
+               f"torchrun --standalone --nproc-per-node={args.ranks} --no-python ppo-train")
+    text = table(args.name, args.overrides, summaries, args.target, command)
     args.docs.mkdir(parents=True, exist_ok=True)
     (args.docs / f"{args.name}.md").write_text(text)
     print(text)

@@ -78,11 +78,23 @@ class World:
         return PeerLost(f"another rank of the {self.size} stopped: its connection closed "
                         "during a collective")
 
-    def _all_reduce(self, t: torch.Tensor, op: Any = None) -> torch.Tensor:
+    def _all_reduce(self, t: torch.Tensor) -> torch.Tensor:
+        """``t`` summed over the ranks, in place. Two ranks on the CPU swap their tensors and
+        add (one message each way: gloo's all-reduce takes several, about 4x the time of a
+        swap for a small model's gradients on one machine); the sum is the same on both."""
+        import torch
         import torch.distributed as dist
 
         try:
-            dist.all_reduce(t, op=op or dist.ReduceOp.SUM)
+            if self.size == 2 and t.device.type == "cpu":
+                other = torch.empty_like(t)
+                peer = 1 - self.rank
+                for request in (dist.isend(t, peer), dist.irecv(other, peer)):
+                    if request is not None:  # None only for a rank outside the group
+                        request.wait()
+                t.add_(other)
+            else:
+                dist.all_reduce(t)
         except Exception as e:  # a peer's connection closed (it exited or was killed)
             raise self._lost() from e
         return t

@@ -184,20 +184,30 @@ class Batch:
                 row_major(dist.entropy()))
 
 
-def ranks_step(world: World, adv: torch.Tensor, mask: torch.Tensor, norm_adv: bool
+def rank_moments(world: World, parts: list[tuple[torch.Tensor, torch.Tensor]]) -> torch.Tensor:
+    """A data-parallel epoch: per minibatch ``(advantages, mask)`` of this rank, the count, sum
+    and sum of squares of the masked advantages over every rank's rows, ``[M, 3]`` (float64),
+    in one collective for the whole epoch."""
+    local = [torch.stack([m.sum(), (a * m).sum(), (a * a * m).sum()]).to(torch.float64)
+             for a, m in parts]
+    return world.sum(torch.stack(local))
+
+
+def ranks_step(adv: torch.Tensor, mask: torch.Tensor, moments: torch.Tensor, norm_adv: bool
                ) -> tuple[torch.Tensor, torch.Tensor]:
     """A data-parallel minibatch step: this rank's advantages (normalized with the mean and
-    std of every rank's masked rows, where ``norm_adv``) and its share ``n_r / n`` of the
-    ranks' masked rows. Each rank's loss is a mean over its own rows: scaled by its share,
-    the gradients summed over the ranks are those of the mean over all their rows."""
+    unbiased std of every rank's masked rows, where ``norm_adv``; ``moments``: their count,
+    sum and sum of squares) and its share ``n_r / n`` of the ranks' masked rows. Each rank's
+    loss is a mean over its own rows: scaled by its share, the gradients summed over the
+    ranks are those of the mean over all their rows."""
+    n, s1, s2 = moments
     n_r = mask.sum().to(torch.float64)
+    share = (n_r / n.clamp(min=1.0)).to(adv.dtype)
     if not norm_adv:
-        return adv, (n_r / world.sum(n_r)).to(adv.dtype)
-    a = adv.to(torch.float64)
-    n, s1, s2 = world.sum(torch.stack([n_r, (a * mask).sum(), (a * a * mask).sum()]))
+        return adv, share
     mean = s1 / n.clamp(min=1.0)
     var = ((s2 - n * mean**2) / (n - 1.0).clamp(min=1.0)).clamp(min=0.0)
-    return ((a - mean) / (var.sqrt() + 1e-8)).to(adv.dtype), (n_r / n.clamp(min=1.0)).to(adv.dtype)
+    return ((adv.to(torch.float64) - mean) / (var.sqrt() + 1e-8)).to(adv.dtype), share
 
 
 def ppo_update(
@@ -238,11 +248,16 @@ def ppo_update(
         perm = (torch.randperm(n, generator=generator).to(batch.mask.device)
                 if algo.num_minibatches > 1 else None)
         # equal parts (a recurrent policy's sequences vary in number: parts within one)
-        for steps in (torch.tensor_split(perm, algo.num_minibatches) if perm is not None
-                      else [None]):
+        parts: list[torch.Tensor | None] = (list(torch.tensor_split(perm, algo.num_minibatches))
+                                            if perm is not None else [None])
+        units = [steps if k == 1 or steps is None else (steps[:, None] * k + within).reshape(-1)
+                 for steps in parts]
+        moments = (rank_moments(ranks, [(batch.advantages, batch.mask) if i is None else
+                                        (batch.advantages[i], batch.mask[i]) for i in units])
+                   if ranks is not None else None)
+        for m, (steps, idx) in enumerate(zip(parts, units, strict=True)):
             if check is not None:
                 check()
-            idx = steps if k == 1 or steps is None else (steps[:, None] * k + within).reshape(-1)
 
             def rows(x: torch.Tensor, idx: torch.Tensor | None = idx) -> torch.Tensor:
                 return x if idx is None else x[idx]
@@ -251,8 +266,8 @@ def ppo_update(
             new_logprob, entropies = batch.policy_of(agent, steps, idx)
             adv = rows(batch.advantages)
             share = None  # this rank's part of the ranks' rows
-            if ranks is not None:
-                adv, share = ranks_step(ranks, adv, mask, algo.norm_adv)
+            if moments is not None:
+                adv, share = ranks_step(adv, mask, moments[m], algo.norm_adv)
             elif algo.norm_adv:
                 adv = normalize(adv, mask)
             pg_loss, approx_kl, clipfrac = policy_loss(
