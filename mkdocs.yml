@@ -34,6 +34,7 @@ nav:
   - Sweeps and launchers: sweeps.md
   - Resume and errors: resume-and-errors.md
   - Transfer: transfer.md
+  - Data-parallel training: distributed.md
   - Benchmarks:
       - Benchmarks: benchmarks.md
       - "The paper's experiments": results.md
@@ -43,6 +44,7 @@ nav:
           - CartPole, one gradient norm: seeds/cartpole_joint_clip.md
           - MAPPO, Simple Spread: seeds/spread_mappo.md
           - rMAPPO, Simple Spread: seeds/spread_rmappo.md
+          - MAPPO, Simple Spread, 2 torchrun ranks: seeds/spread_mappo_2ranks.md
           - PPO, Acrobot: seeds/acrobot.md
           - PPO with gSDE, Pendulum: seeds/pendulum.md
           - PPO, LunarLander: seeds/lunarlander.md

@@ -22,6 +22,8 @@ from ppo_cli.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 TOOLS = ("ppo-train", "ppo-eval", "ppo-plot", "ppo-summary")
+# commands that start ppo-train (data-parallel runs): their ppo-train part is checked
+LAUNCHERS = ("torchrun", "srun")
 FENCE = re.compile(r"^\s*(```|~~~)")
 
 
@@ -41,8 +43,9 @@ def doc_files() -> list[Path]:
 
 
 def commands_in(path: Path) -> list[Command]:
-    """The lines of the fenced code blocks of ``path`` that start with one of the tools,
-    with ``\\`` continuations joined."""
+    """The lines of the fenced code blocks of ``path`` that start with one of the tools (or
+    launch ``ppo-train`` under torchrun: from ``ppo-train`` on), with ``\\`` continuations
+    joined."""
     found: list[Command] = []
     fenced, pending, start = False, "", 0
     rel = path.relative_to(ROOT).as_posix()
@@ -59,6 +62,9 @@ def commands_in(path: Path) -> list[Command]:
             pending = text[:-1].rstrip() + " "
             continue
         pending = ""
+        words = text.split()
+        if words and words[0] in LAUNCHERS and "ppo-train" in words:  # torchrun ... ppo-train
+            text = " ".join(words[words.index("ppo-train"):])
         if text.split(" ", 1)[0] in TOOLS:
             found.append(Command(rel, start, text))
     return found
@@ -214,3 +220,9 @@ def test_doc_command(command: Command, schema: None, monkeypatch: pytest.MonkeyP
         error = str(e)
     if error is not None:
         pytest.fail(f"{command.where}: {command.text}: {error}", pytrace=False)
+
+
+def test_torchrun_lines_are_checked_from_their_ppo_train_part() -> None:
+    found = [c for c in commands_in(ROOT / "docs" / "distributed.md")]
+    assert "ppo-train algo=mappo env=simple_spread env.num_envs=64" in [c.text for c in found]
+    assert all(c.text.startswith("ppo-train ") for c in found) and len(found) >= 3
