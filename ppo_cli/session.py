@@ -277,8 +277,9 @@ class Run:
         return last if last.is_file() else None
 
     def restore(self, data: dict[str, Any]) -> None:
-        """Continue from a loaded checkpoint of this run."""
-        self.env_snapshot = data.get("envs")
+        """Continue from a loaded checkpoint of this run (the envs' episodes in flight are the
+        main rank's: the other ranks of a data-parallel run start theirs anew)."""
+        self.env_snapshot = data.get("envs") if self.world.main else None
         for learner in self.learners:
             learner.load_state_dict(data["groups"][learner.group.name])
         if self.reward_scaler is not None and data.get("reward_scaler") is not None:

@@ -120,8 +120,10 @@ def test_run_writes_events_checkpoints_and_summary(tmp_path: Path) -> None:
     assert names == {"last.pt", "best.pt", "iter_000002.pt", "iter_000004.pt"}
     last = torch.load(run / "checkpoints" / "last.pt", weights_only=False)
     assert set(last) == {"format", "config", "groups", "reward_scaler", "iteration",
-                         "global_step", "rng", "progress", "agents", "envs", "selfplay"}
+                         "global_step", "rng", "progress", "agents", "envs", "selfplay",
+                         "world_size"}
     assert last["selfplay"] is None  # a turn-based game's opponent pool only
+    assert last["world_size"] == 1  # one process (torchrun: its ranks)
     assert last["global_step"] == 1024 and last["iteration"] == 4
     assert last["agents"] == ["agent_0"] and last["reward_scaler"] is None
     # the checkpoint's config is the run's config: the command line and the tuned values
