@@ -367,9 +367,11 @@ def run_job(cfg: Any, run_dir: Path, action: str, stops: Interrupts | None = Non
 
 
 def stopped_line(stop: Interrupted, run_dir: Path) -> str:
-    """The one line of a run stopped on a signal."""
-    where = (f"last checkpoint {stop.checkpoint}; continue with: ppo-train resume={run_dir}"
-             if stop.checkpoint is not None else "no checkpoint was written")
+    """The one line of a run stopped on a signal (a data-parallel run continues on as many
+    ranks)."""
+    launch = (f"torchrun --nproc-per-node={WORLD.size} --no-python " if WORLD.active else "")
+    where = (f"last checkpoint {stop.checkpoint}; continue with: {launch}ppo-train "
+             f"resume={run_dir}" if stop.checkpoint is not None else "no checkpoint was written")
     return f"ppo-train: stopped at env step {stop.step} ({signal_name(stop.signum)}); {where}"
 
 
@@ -468,13 +470,16 @@ WORLD = World()
 RANKS_GRACE_S = 3.0
 
 
-def ranks_interrupts() -> dict[str, Any]:
+def ranks_interrupts(main: bool = True) -> dict[str, Any]:
     """The stop mark of a rank under torchrun: a second signal within RANKS_GRACE_S is the
     same stop, and torchrun's SIGTERM (it stops every rank when one fails) gets no notice
-    line: the run's last line says where it stopped."""
+    line: the run's last line says where it stopped. The other ranks give no notice at all
+    (the main rank's is the run's)."""
     import signal
 
-    return {"grace_s": RANKS_GRACE_S, "quiet": (signal.SIGTERM,)}
+    from ppo_cli.interrupts import SIGNALS
+
+    return {"grace_s": RANKS_GRACE_S, "quiet": (signal.SIGTERM,) if main else SIGNALS}
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -496,7 +501,7 @@ def main(argv: list[str] | None = None) -> None:
         if WORLD.main:
             _main(args)
         else:  # the main rank reads the command line and shares the run it starts
-            distributed.follow(WORLD, ranks_interrupts())
+            distributed.follow(WORLD, ranks_interrupts(main=False))
     finally:
         if WORLD.active:
             distributed.release(WORLD)  # a rank left waiting for a run learns there is none

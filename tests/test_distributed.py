@@ -257,3 +257,42 @@ def test_a_rank_that_dies_stops_the_run_with_last_pt_intact(tmp_path: Path) -> N
     last = torch.load(run / "checkpoints" / "last.pt", weights_only=False)
     # rank 1's copies die at their 150th step, in the 5th iteration of 32 steps
     assert last["iteration"] == 4 and last["global_step"] == 512
+
+
+def test_a_stopped_data_parallel_run_says_to_continue_it_under_torchrun(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    from ppo_cli import cli
+    from ppo_cli.interrupts import Interrupted
+
+    stop = Interrupted(2, step=800)
+    stop.checkpoint = tmp_path / "checkpoints" / "last.pt"
+    monkeypatch.setattr(cli, "WORLD", World(rank=0, size=2))
+    assert cli.stopped_line(stop, tmp_path) == (
+        f"ppo-train: stopped at env step 800 (SIGINT); last checkpoint {stop.checkpoint}; "
+        f"continue with: torchrun --nproc-per-node=2 --no-python ppo-train resume={tmp_path}")
+    # the other ranks give no notice of a signal; the main rank only of its own (torchrun's
+    # SIGTERM is not the user's)
+    import signal
+
+    assert set(cli.ranks_interrupts(main=False)["quiet"]) >= {signal.SIGINT, signal.SIGTERM}
+    assert cli.ranks_interrupts()["quiet"] == (signal.SIGTERM,)
+
+
+def test_a_signal_torchrun_forwards_after_the_terminals_is_the_same_stop(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    import signal
+
+    from ppo_cli.interrupts import Abort, Interrupts
+
+    ranks = Interrupts(grace_s=60.0, quiet=(signal.SIGTERM,))
+    ranks._handle(signal.SIGINT, None)
+    ranks._handle(signal.SIGINT, None)  # within the grace: the same stop, no Abort
+    assert ranks.signum == signal.SIGINT
+    assert capsys.readouterr().err.count("stopping at the next safe point") == 1
+    quiet = Interrupts(grace_s=60.0, quiet=(signal.SIGTERM,))
+    quiet._handle(signal.SIGTERM, None)
+    assert quiet.signum == signal.SIGTERM and capsys.readouterr().err == ""
+    alone = Interrupts()  # one process: a second signal stops at once
+    alone._handle(signal.SIGINT, None)
+    with pytest.raises(Abort):
+        alone._handle(signal.SIGINT, None)
