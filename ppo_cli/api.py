@@ -58,6 +58,12 @@ def run(overrides: Sequence[str] = (), run_dir: str | Path | None = None, *,
     if run_dir is None:
         raise ConfigError("run_dir: required (where the run writes its checkpoints, events "
                           "and summary.json)")
+    from ppo_cli.distributed import launched
+
+    if launched() > 1:  # each rank would train a run of its own into the same run_dir
+        raise ConfigError(f"ppo_cli.run: started by torchrun among {launched()} processes; "
+                          "a data-parallel run is launched with the command: torchrun ... "
+                          "--no-python ppo-train OVERRIDE...")
     from ppo_cli.overrides import check_overrides
 
     where = Path(run_dir).expanduser().resolve()

@@ -203,3 +203,12 @@ def test_ppo_eval_and_video_act_through_the_policy_object(tiny_run: Path, monkey
     assert f"{summary['final_eval']['return_mean']:.2f}" in out
     (report,) = (tiny_run / "evals").glob("last_greedy_*.json")
     assert Path(json.loads(report.read_text())["video"]).is_file()
+
+
+def test_the_api_under_torchrun_points_to_the_command(tmp_path: Path,
+                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("WORLD_SIZE", "2")
+    with pytest.raises(ConfigError, match=r"^ppo_cli.run: started by torchrun among 2 "
+                                          r"processes; a data-parallel run is launched with"):
+        ppo_cli.run(["env=cartpole"], tmp_path / "run")
+    assert not (tmp_path / "run").exists()
