@@ -19,15 +19,15 @@ import subprocess
 import sys
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from seeds import ppo_train  # noqa: E402
+
 
 def run(out: Path, ranks: int, overrides: list[str]) -> float:
     if out.exists():
         shutil.rmtree(out)
-    bin_dir = Path(sys.executable).parent
-    launcher = ([] if ranks == 1 else [str(bin_dir / "torchrun"), "--standalone",
-                                       f"--nproc-per-node={ranks}", "--no-python"])
-    subprocess.run([*launcher, str(bin_dir / "ppo-train"), "progress=false", "eval.every=0",
-                    *overrides, f"hydra.run.dir={out}"], check=True, capture_output=True)
+    subprocess.run([*ppo_train(ranks), "progress=false", "eval.every=0", *overrides,
+                    f"hydra.run.dir={out}"], check=True, capture_output=True)
     return float(json.loads((out / "summary.json").read_text())["sps"])
 
 

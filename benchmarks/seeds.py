@@ -36,6 +36,15 @@ def parse_seeds(text: str) -> list[int]:
     return out
 
 
+def ppo_train(ranks: int = 1) -> list[str]:
+    """The command that starts ``ppo-train`` (beside this interpreter), on ``ranks`` torchrun
+    ranks where more than one."""
+    bin_dir = Path(sys.executable).parent
+    launcher = ([] if ranks == 1 else [str(bin_dir / "torchrun"), "--standalone",
+                                       f"--nproc-per-node={ranks}", "--no-python"])
+    return [*launcher, str(bin_dir / "ppo-train")]
+
+
 def run_seed(run_dir: Path, seed: int, overrides: list[str], reuse: bool, ranks: int = 1
              ) -> dict[str, Any]:
     summary = run_dir / "summary.json"
@@ -43,12 +52,9 @@ def run_seed(run_dir: Path, seed: int, overrides: list[str], reuse: bool, ranks:
         return dict(json.loads(summary.read_text()))
     if run_dir.exists():
         sys.exit(f"{run_dir}: exists; remove it or pass --reuse")
-    bin_dir = Path(sys.executable).parent
-    launcher = ([] if ranks == 1 else [str(bin_dir / "torchrun"), "--standalone",
-                                       f"--nproc-per-node={ranks}", "--no-python"])
     start = time.time()
-    subprocess.run([*launcher, str(bin_dir / "ppo-train"), f"seed={seed}", "progress=false",
-                    *overrides, f"hydra.run.dir={run_dir}"], check=True)
+    subprocess.run([*ppo_train(ranks), f"seed={seed}", "progress=false", *overrides,
+                    f"hydra.run.dir={run_dir}"], check=True)
     print(f"seed {seed}: {time.time() - start:.0f} s", flush=True)
     return dict(json.loads(summary.read_text()))
 

@@ -485,7 +485,7 @@ def ranks_interrupts(main: bool = True) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> None:
     """``ppo-train [OVERRIDE ...]`` (Hydra's flags too); ``argv`` default: ``sys.argv[1:]``.
     Under ``torchrun`` (several ranks) the main rank does all of this and the others train
-    beside it (:func:`ppo_cli.distributed.follow`)."""
+    beside it (:func:`follow`)."""
 
     global WORLD
     args = argv_of(argv)
@@ -501,11 +501,35 @@ def main(argv: list[str] | None = None) -> None:
         if WORLD.main:
             _main(args)
         else:  # the main rank reads the command line and shares the run it starts
-            distributed.follow(WORLD, ranks_interrupts(main=False))
+            follow(WORLD)
     finally:
         if WORLD.active:
             distributed.release(WORLD)  # a rank left waiting for a run learns there is none
             WORLD = World()
+
+
+def follow(world: World) -> None:
+    """A rank other than the main one: train the run the main rank shares, beside it. It
+    writes nothing and says nothing unless it fails: the main rank reports the run."""
+    from omegaconf import OmegaConf
+
+    from ppo_cli.config import from_omegaconf
+    from ppo_cli.train import train
+
+    job = world.share(None)
+    world.sent = True
+    if job is None:  # the main rank stopped before a run (and said why)
+        return
+    cfg = from_omegaconf(OmegaConf.create(job["config"]))
+    with Interrupts(**ranks_interrupts(main=False)) as stops:
+        try:
+            train(cfg, Path(job["run_dir"]), job["resume"], interrupts=stops, world=world)
+        except Interrupted as stop:  # the main rank says where the run stopped
+            raise SystemExit(stop.exit_code) from None
+        except Exception as e:  # an env of this rank's, or the main rank gone: one line
+            print(f"ppo-train: rank {world.rank}: error: {error_line(e)}", file=sys.stderr,
+                  flush=True)
+            raise SystemExit(1) from None
 
 
 def _main(args: list[str]) -> None:

@@ -236,9 +236,8 @@ def check_resume(world: World, resume_from: dict[str, Any] | None, run_dir: Path
 def send_job(world: World, cfg: TrainConfig, run_dir: Path,
              resume_from: dict[str, Any] | None) -> None:
     """The main rank: the run the others train beside it (its config, run dir, and the
-    checkpoint a resume continues from; no shared file system is needed). A resume keeps the
-    number of ranks it was trained on."""
-    check_resume(world, resume_from, run_dir)
+    checkpoint a resume continues from; no shared file system is needed), once the run is
+    known to split among the ranks (:func:`check_resume` comes first)."""
     world.check(cfg.env.num_envs, cfg.algo.num_steps, cfg.algo.num_minibatches)
     world.sent = True
     world.share({"config": cfg.to_dict(), "run_dir": str(run_dir), "resume": resume_from})
@@ -257,37 +256,7 @@ def release(world: World) -> None:
         stop(world)
 
 
-def follow(world: World, interrupts: dict[str, Any]) -> None:
-    """A rank other than the main one: train the run the main rank shares, beside it. It
-    writes nothing and says nothing unless it fails: the main rank reports the run.
-    ``interrupts``: its stop mark's settings (:class:`~ppo_cli.interrupts.Interrupts`)."""
-    import sys
-
-    from omegaconf import OmegaConf
-
-    from ppo_cli.config import from_omegaconf
-    from ppo_cli.interrupts import Interrupted, Interrupts
-    from ppo_cli.train import train
-
-    job = world.share(None)
-    world.sent = True
-    if job is None:  # the main rank stopped before a run (and said why)
-        return
-    cfg = from_omegaconf(OmegaConf.create(job["config"]))
-    with Interrupts(**interrupts) as stops:
-        try:
-            train(cfg, Path(job["run_dir"]), job["resume"], interrupts=stops, world=world)
-        except Interrupted as stop:  # the main rank says where the run stopped
-            raise SystemExit(stop.exit_code) from None
-        except Exception as e:  # an env of this rank's, or the main rank gone: one line
-            from ppo_cli.commands import error_line
-
-            print(f"ppo-train: rank {world.rank}: error: {error_line(e)}", file=sys.stderr,
-                  flush=True)
-            raise SystemExit(1) from None
-
-
-def start(device: str = "cpu") -> World:
+def start() -> World:
     """Join the run's process group where ``torchrun`` started this process among several
     (gloo for CPU tensors, NCCL for CUDA ones where CUDA is there); a one-process World
     otherwise."""

@@ -192,14 +192,14 @@ class Run:
             seed_everything(seed)
             self.generator.manual_seed(seed)
 
-    def statistics(self) -> list[RunningMeanStd]:
+    def statistics(self, targets: bool = True) -> list[RunningMeanStd]:
         """The running statistics the ranks of a data-parallel run merge: observations and
-        state (per group), value targets, returns."""
+        state (per group), value targets (``targets``), returns."""
         out = []
         for learner in self.learners:
             if learner.obs_norm is not None:
                 out += [learner.obs_norm.obs_rms, learner.obs_norm.state_rms]
-            if learner.value_norm is not None:
+            if targets and learner.value_norm is not None:
                 out.append(learner.value_norm)
         if self.reward_scaler is not None:
             out.append(self.reward_scaler.rms)
@@ -208,9 +208,7 @@ class Run:
     def merge_rollout_statistics(self) -> None:
         """After a rollout: the observation and return statistics of every rank's env steps
         (the value targets are merged in the update)."""
-        if self.world.active:
-            value_norms = {id(g.value_norm) for g in self.learners}
-            self.world.merge([s for s in self.statistics() if id(s) not in value_norms])
+        self.world.merge(self.statistics(targets=False))
 
     # -- the one checkpoint format ----------------------------------------------------------
 

@@ -184,6 +184,22 @@ class Batch:
                 row_major(dist.entropy()))
 
 
+def minibatches(batch: Batch, num_minibatches: int, generator: torch.Generator
+                ) -> list[tuple[torch.Tensor | None, torch.Tensor | None]]:
+    """One epoch's minibatches as ``(units, rows)``: the shuffled units (of ``batch.unit``
+    rows: a sequence, a step's agents, or one row) split in ``num_minibatches`` equal parts (a
+    recurrent policy's sequences vary in number: parts within one), and the rows they hold;
+    one minibatch is the whole rollout in its own order, ``(None, None)`` (a shuffle changes no
+    sum but the rounding, and costs a gather of every row per epoch)."""
+    if num_minibatches == 1:
+        return [(None, None)]
+    k, device = batch.unit, batch.mask.device
+    perm = torch.randperm(batch.mask.shape[0] // k, generator=generator).to(device)
+    within = torch.arange(k, device=device)
+    return [(steps, steps if k == 1 else (steps[:, None] * k + within).reshape(-1))
+            for steps in torch.tensor_split(perm, num_minibatches)]
+
+
 def rank_moments(world: World, parts: list[tuple[torch.Tensor, torch.Tensor]]) -> torch.Tensor:
     """A data-parallel epoch: per minibatch ``(advantages, mask)`` of this rank, the count, sum
     and sum of squares of the masked advantages over every rank's rows, ``[M, 3]`` (float64),
@@ -229,9 +245,6 @@ def ppo_update(
     Returns the means over all minibatch steps taken, ``epochs`` (full passes completed) and
     ``early_stop`` (1 when ``target_kl`` ended the update).
     """
-    k = batch.unit
-    n = batch.mask.shape[0] // k  # minibatches draw units of k rows (a sequence, or a step)
-    within = torch.arange(k, device=batch.mask.device)
     vclip = clip_coef if algo.clip_vloss else None
     names = ("policy_loss", "value_loss", "entropy", "approx_kl", "clipfrac")
     stats: list[torch.Tensor] = []  # one row of the five per step; read back once at the end
@@ -243,19 +256,11 @@ def ppo_update(
     epochs = 0
     stop = False
     for _ in range(algo.update_epochs):
-        # one minibatch: the whole rollout, in its own order (a shuffle changes no sum but the
-        # rounding, and costs a gather of every row per epoch)
-        perm = (torch.randperm(n, generator=generator).to(batch.mask.device)
-                if algo.num_minibatches > 1 else None)
-        # equal parts (a recurrent policy's sequences vary in number: parts within one)
-        parts: list[torch.Tensor | None] = (list(torch.tensor_split(perm, algo.num_minibatches))
-                                            if perm is not None else [None])
-        units = [steps if k == 1 or steps is None else (steps[:, None] * k + within).reshape(-1)
-                 for steps in parts]
+        parts = minibatches(batch, algo.num_minibatches, generator)
         moments = (rank_moments(ranks, [(batch.advantages, batch.mask) if i is None else
-                                        (batch.advantages[i], batch.mask[i]) for i in units])
+                                        (batch.advantages[i], batch.mask[i]) for _, i in parts])
                    if ranks is not None else None)
-        for m, (steps, idx) in enumerate(zip(parts, units, strict=True)):
+        for m, (steps, idx) in enumerate(parts):
             if check is not None:
                 check()
 
@@ -273,7 +278,9 @@ def ppo_update(
             pg_loss, approx_kl, clipfrac = policy_loss(
                 new_logprob, rows(batch.logprobs), adv, clip_coef, mask)
             if algo.target_kl is not None:
-                kl = approx_kl if share is None else ranks.sum(approx_kl * share)  # type: ignore[union-attr]
+                # a data-parallel run decides on the KL over every rank's rows
+                kl = (ranks.sum(approx_kl * share) if ranks is not None and share is not None
+                      else approx_kl)
                 if kl.item() > algo.target_kl:
                     stop = True  # the policy moved far enough: skip this and later steps
                     break
