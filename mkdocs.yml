@@ -55,7 +55,8 @@ nav:
           - Recurrent PPO, CartPole without velocities: seeds/cartpole_novel.md
           - Recurrent PPO (GRU), CartPole without velocities: seeds/cartpole_novel_gru.md
           - MLP PPO, CartPole without velocities: seeds/cartpole_novel_mlp.md
-          - PPO with a CNN, MiniGrid DoorKey: seeds/minigrid_doorkey.md
+          - PPO, MiniGrid DoorKey: seeds/minigrid_doorkey.md
+          - PPO with the CNN, MiniGrid DoorKey: seeds/minigrid_doorkey_cnn.md
           - PPO with a CNN, MinAtar Breakout: seeds/minatar_breakout.md
           - PPO with an MLP, MinAtar Breakout: seeds/minatar_breakout_mlp.md
           - MAPPO with CNNs, pistonball: seeds/pistonball.md

@@ -164,14 +164,15 @@ def test_a_dict_image_env_trains_a_few_steps(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_a_short_minigrid_run_beats_random(tmp_path: Path) -> None:
-    """env=minigrid_doorkey's wrapper and CNN on MiniGrid-Empty-5x5-v0 (reach the goal), 4k
-    env steps. Measured over the 50 evaluation episodes: the random policy 0.20, a policy that
+    """env=minigrid_doorkey's wrapper and the small CNN (the preset's MLP and normalization
+    off) on MiniGrid-Empty-5x5-v0 (reach the goal), 4k env steps. Measured over the 50 evaluation episodes: the random policy 0.20, a policy that
     does nothing 0.0 (it never reaches the goal), the trained policy sampled 0.47 (greedy
     0.00: the argmax policy turns in place, as on DoorKey's seeds 1 and 2). The bar: sampled
     above 0.35."""
     pytest.importorskip("minigrid")
     run = tmp_path / "run"
     r = run_cli(["env=minigrid_doorkey", "env.id=minigrid:MiniGrid-Empty-5x5-v0",
+                 "model.encoder=cnn", "algo.norm_obs=false", "algo.norm_reward=false",
                  "total_timesteps=4096", "algo.lr=1e-3", "algo.num_steps=32",
                  "algo.num_minibatches=4", "algo.update_epochs=4", "eval.every=0",
                  "eval.final_episodes=50", f"hydra.run.dir={run}"], cwd=tmp_path)
