@@ -270,6 +270,13 @@ class CategoricalHead(nn.Module):
             logits = logits.masked_fill(~mask, torch.finfo(logits.dtype).min)
         return Categorical(logits=logits, validate_args=False)
 
+    def greedy(self, features: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        """The most likely legal action, from the logits (no distribution built)."""
+        logits = self.logits(features)
+        if mask is not None:
+            logits = logits.masked_fill(~mask, torch.finfo(logits.dtype).min)
+        return logits.argmax(-1)
+
     @staticmethod
     def mode(dist: Distribution) -> torch.Tensor:
         assert isinstance(dist, Categorical)
@@ -293,6 +300,10 @@ class GaussianHead(nn.Module):
         mean = self.mean(features)
         std = self.log_std.expand_as(mean).exp()
         return Independent(Normal(mean, std, validate_args=False), 1, validate_args=False)
+
+    def greedy(self, features: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        """The mean action."""
+        return self.mean(features)
 
     @staticmethod
     def mode(dist: Distribution) -> torch.Tensor:
@@ -339,6 +350,10 @@ class SDEHead(nn.Module):
         std = self.log_std.detach().exp()
         return torch.randn(*rows, *std.shape, device=std.device) * std
 
+    def greedy(self, features: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        """The mean action (no noise)."""
+        return self.mean(features)
+
     @staticmethod
     def mode(dist: Distribution) -> torch.Tensor:
         return dist.mean
@@ -373,6 +388,11 @@ class MultiCategoricalHead(nn.Module):
     def forward(self, features: torch.Tensor,
                 mask: torch.Tensor | None = None) -> MultiCategorical:
         return MultiCategorical(list(self.logits(features).split(self.nvec, dim=-1)))
+
+    def greedy(self, features: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        """Each dimension's most likely value, from the logits."""
+        return torch.stack([x.argmax(-1) for x in self.logits(features).split(self.nvec, dim=-1)],
+                           dim=-1)
 
     @staticmethod
     def mode(dist: MultiCategorical) -> torch.Tensor:
@@ -538,5 +558,6 @@ class ActorCritic(nn.Module):
     @torch.no_grad()
     def act(self, obs: torch.Tensor, deterministic: bool = False,
             action_mask: torch.Tensor | None = None) -> torch.Tensor:
-        dist = self.dist(self.actor_input(obs), action_mask)
-        return self.head.mode(dist) if deterministic else dist.sample()  # type: ignore[arg-type]
+        if deterministic:  # the head's greedy action, without building a distribution
+            return self.head.greedy(self.actor_body(self.actor_input(obs)), action_mask)
+        return self.dist(self.actor_input(obs), action_mask).sample()

@@ -153,3 +153,29 @@ def test_ortho_init_false_leaves_every_layer_as_pytorch_initialises_it(sde: bool
         assert torch.all(m.bias != 0)
         assert min(m.weight.shape) == 1 or not orthogonal(m.weight)  # one row: trivially so
         assert m.weight.abs().max() <= bound and m.bias.abs().max() <= bound
+
+
+@pytest.mark.parametrize("space", [gym.spaces.Discrete(5), gym.spaces.MultiDiscrete([3, 4]),
+                                   gym.spaces.Box(-1, 1, (3,)), "sde"])
+def test_greedy_is_the_distributions_mode_masks_included(space: gym.Space | str) -> None:
+    """The greedy action that evaluation takes without building a distribution is the mode of
+    the head's distribution: argmax of the probabilities over the legal actions, the mean."""
+    from ppo_cli.config import ModelConfig
+
+    torch.manual_seed(3)
+    sde = space == "sde"
+    head = make_head(gym.spaces.Box(-1, 1, (3,)) if sde else space, 8, ModelConfig(sde=sde))
+    x = torch.randn(64, 8) * 3
+    mask = None
+    if isinstance(space, gym.spaces.Discrete):
+        mask = torch.rand(64, 5) < 0.5
+        mask[:, 2] = True  # one legal action at least
+        # the most likely action of every row is illegal: greedy has to skip it
+        with torch.no_grad():
+            best = head.logits(x).argmax(-1)
+        mask[torch.arange(64), best] = False
+        mask[best == 2, 0] = True
+    greedy = head.greedy(x, mask)
+    assert torch.equal(greedy, head.mode(head(x, mask)))
+    if mask is not None:
+        assert mask[torch.arange(64), greedy].all()

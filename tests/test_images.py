@@ -165,10 +165,10 @@ def test_a_dict_image_env_trains_a_few_steps(tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_a_short_minigrid_run_beats_random(tmp_path: Path) -> None:
     """env=minigrid_doorkey's wrapper and the small CNN (the preset's MLP and normalization
-    off) on MiniGrid-Empty-5x5-v0 (reach the goal), 4k env steps. Measured over the 50 evaluation episodes: the random policy 0.20, a policy that
-    does nothing 0.0 (it never reaches the goal), the trained policy sampled 0.47 (greedy
-    0.00: the argmax policy turns in place, as on DoorKey's seeds 1 and 2). The bar: sampled
-    above 0.35."""
+    off) on MiniGrid-Empty-5x5-v0 (reach the goal), 4k env steps. Measured over the 50
+    evaluation episodes: the random policy 0.20, a policy that does nothing 0.0 (it never
+    reaches the goal), the trained policy sampled 0.47 (greedy 0.00: the argmax policy turns
+    in place, as the CNN did on DoorKey's seeds 1 and 2). The bar: sampled above 0.35."""
     pytest.importorskip("minigrid")
     run = tmp_path / "run"
     r = run_cli(["env=minigrid_doorkey", "env.id=minigrid:MiniGrid-Empty-5x5-v0",
