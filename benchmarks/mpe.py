@@ -87,8 +87,10 @@ TRANSFER_MAPS = ["transfer.checkpoint=last", "transfer.obs_map.self_vel=self_vel
                  "transfer.state_map.agent_0_self_vel=self_vel",
                  "transfer.state_map.agent_0_landmark_0=landmark"]
 # the MAPPO simple_spread values the transfer table of docs/transfer.md was measured with:
-# the truncation bootstrapped and lambda 0.95 (the tuned file before its horizon fix)
-TRANSFER_PINNED = ["algo.bootstrap_truncated=true", "algo.gae_lambda=0.95"]
+# the truncation bootstrapped and lambda 0.95 (the tuned file before its horizon fix), and no
+# time column (the tuned file before env.time_feature)
+TRANSFER_PINNED = ["algo.bootstrap_truncated=true", "algo.gae_lambda=0.95",
+                   "env.time_feature=false"]
 VARIANTS = {"copy": [], "head_fresh": ["transfer.head=fresh"],
             "head_fresh_critic_fresh": ["transfer.head=fresh", "transfer.critic=fresh"],
             "first_layer": ["transfer.layers=first"]}

@@ -54,6 +54,11 @@ class EnvConfig:
     # for env.family=gymnasium (not with env.vectorization=native), SuperSuit's wrappers (any
     # callable that takes and returns a PettingZoo env) for env.family=pettingzoo
     wrappers: list[Any] = field(default_factory=list)
+    # append t / T to every agent's observation and to the global state: the share of the
+    # episode's step limit T used so far (T: env.max_episode_steps, else env.kwargs.max_cycles),
+    # so that the critic can tell how many steps are left (ppo_cli.envs.time_feature);
+    # env.family gymnasium or pettingzoo, flat observations
+    time_feature: bool = False
     # named slices of an agent's observation, {name: "start:stop"}, for transfer maps
     # (transfer.obs_map); the MPE presets name their features
     obs_features: dict[str, str] = field(default_factory=dict)
@@ -499,6 +504,19 @@ def _check_recurrent(cfg: TrainConfig) -> None:
                           f"env steps; set it false")
 
 
+def _check_time_feature(env: EnvConfig) -> None:
+    """env.time_feature: a family whose copies are single envs, and a known step limit."""
+    if env.family not in ("gymnasium", "pettingzoo"):
+        raise ConfigError(f"env.time_feature=true: for env.family gymnasium or pettingzoo, not "
+                          f"{env.family!r} (set it false)")
+    if env.vectorization == "native":
+        raise ConfigError("env.time_feature=true: not with env.vectorization='native' (the "
+                          "env's own vector implementation); use sync or subprocess")
+    if env.max_episode_steps is None and env.kwargs.get("max_cycles") is None:
+        raise ConfigError("env.time_feature=true: needs the episode's step limit; set "
+                          "env.max_episode_steps (or the env's env.kwargs.max_cycles)")
+
+
 def validate(cfg: TrainConfig) -> TrainConfig:
     """Raise :class:`ConfigError` naming the first bad key and value."""
     for key, value in _floats(cfg):
@@ -542,6 +560,8 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         _check_recurrent(cfg)
     if cfg.env.wrappers:
         _check_wrappers(cfg.env)
+    if cfg.env.time_feature:
+        _check_time_feature(cfg.env)
     if cfg.model.sde_sample_freq == 0 or cfg.model.sde_sample_freq < -1:
         raise ConfigError(f"model.sde_sample_freq={cfg.model.sde_sample_freq!r}: must be -1 "
                           "(once per rollout) or a positive number of steps")

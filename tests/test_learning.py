@@ -39,12 +39,12 @@ def do_nothing_return(cfg: TrainConfig, action: object = 0) -> EvalResult:
 
 
 def test_mappo_simple_spread_improves_over_random(tmp_path: Path) -> None:
-    # the truncation bootstrapped, lambda 0.95: the tuned file's Monte Carlo advantages
-    # learn more slowly at first (-73.6 / -69.8 / -72.8 at this budget, seeds 1 / 2 / 3, too
-    # close to doing nothing) and pay off later, past a test's budget
+    # the truncation bootstrapped, lambda 0.95, no time column: the values these bars were
+    # measured with (the tuned file's Monte Carlo advantages learned more slowly at first:
+    # -73.6 / -69.8 / -72.8 at this budget, seeds 1 / 2 / 3, too close to doing nothing)
     cfg = compose_cfg(["env=simple_spread", "algo=mappo", "total_timesteps=30000",
                        "progress=false", "eval.every=0", "algo.bootstrap_truncated=true",
-                       "algo.gae_lambda=0.95"])
+                       "algo.gae_lambda=0.95", "env.time_feature=false"])
     summary = train(cfg, tmp_path / "run")
     final, rand = summary["final_eval"], summary["random_policy"]
     idle = do_nothing_return(cfg).mean

@@ -4,6 +4,7 @@ memory task that only a recurrent policy solves."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import signal
 from pathlib import Path
@@ -235,7 +236,10 @@ def test_rmappo_is_mappo_with_a_gru_on_chunks_of_10() -> None:
     assert cfg.algo.critic == "global" and cfg.algo.name == "rmappo"
     for key in ("lr", "num_steps", "num_minibatches", "update_epochs", "ent_coef"):
         assert getattr(cfg.algo, key) == getattr(mappo.algo, key), key
-    assert cfg.env == mappo.env and cfg.total_timesteps == mappo.total_timesteps
+    # the same env but for MAPPO's time column (rMAPPO's GRU was measured without it)
+    assert not cfg.env.time_feature and mappo.env.time_feature
+    assert cfg.env == dataclasses.replace(mappo.env, time_feature=False)
+    assert cfg.total_timesteps == mappo.total_timesteps
     assert compose_cfg(["algo=rmappo", "env=simple_spread", "model=lstm"]).model.recurrent == (
         "lstm")
 

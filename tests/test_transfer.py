@@ -43,8 +43,10 @@ def learners_for(cfg) -> list[GroupLearner]:
 
 
 def spread_cfg(simple_run: Path, *extra: str):
+    # without MAPPO's time column: the 18 observation and 54 state features the maps name
     return compose_cfg(["env=simple_spread", "algo=mappo", "total_timesteps=800",
-                        f"init_from={simple_run}", "transfer.checkpoint=last", *TINY, *extra])
+                        "env.time_feature=false", f"init_from={simple_run}",
+                        "transfer.checkpoint=last", *TINY, *extra])
 
 
 def transferred(simple_run: Path, *extra: str

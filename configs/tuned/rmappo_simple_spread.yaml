@@ -3,10 +3,13 @@
 # 8 env copies x 50 steps, 2 minibatches, 10 epochs, lr 1e-3, entropy 0.01, ReLU, 150k env
 # steps) with the GRU on chunks of 10 steps (algo=rmappo), and the truncation bootstrapped
 # with lambda 0.95, as its seed table was measured (MAPPO's file ends the return at the time
-# limit since; the GRU did not collapse with the bootstrap on seeds 0-4)
+# limit since; the GRU did not collapse with the bootstrap on seeds 0-4), and without the
+# time column that MAPPO's file adds (env.time_feature), as its table was measured
 defaults:
   - mappo_simple_spread
   - _self_
 algo:
   bootstrap_truncated: true
   gae_lambda: 0.95
+env:
+  time_feature: false

@@ -18,7 +18,19 @@ from ppo_cli.errors import ConfigError
 
 
 def make_env(cfg: EnvConfig) -> AgentEnv:
-    """One env copy of the configured family."""
+    """One env copy of the configured family (with ``env.time_feature``, the time column
+    added: :mod:`~ppo_cli.envs.time_feature`)."""
+    env = _make_env(cfg)
+    if not cfg.time_feature:
+        return env
+    from ppo_cli.envs.time_feature import TimeFeatureEnv, horizon_of
+
+    horizon = horizon_of(cfg)
+    assert horizon is not None  # config.validate refuses the feature without one
+    return TimeFeatureEnv(env, horizon)  # type: ignore[return-value]
+
+
+def _make_env(cfg: EnvConfig) -> AgentEnv:
     if cfg.family == "gymnasium":
         from ppo_cli.envs.gymnasium_env import make_gymnasium_env
 
