@@ -68,6 +68,7 @@ nav:
           - PPO self-play, connect four: seeds/connect_four.md
           - PPO self-play, Leduc hold'em: seeds/leduc_holdem.md
           - IPPO, Simple Spread: seeds/spread_ippo.md
+          - IPPO, Simple Spread, no time column: seeds/spread_ippo_no_time.md
           - IPPO, Simple Spread, the truncation bootstrapped: seeds/spread_ippo_bootstrap.md
           - IPPO, Simple Spread, MAPPO's values: seeds/spread_ippo_mappo_values.md
           - IPPO, Simple Spread, observation normalization: seeds/spread_ippo_norm_obs.md
