@@ -438,15 +438,21 @@ def _floats(obj: Any, prefix: str = "") -> list[tuple[str, float]]:
     return out
 
 
+def _check_own_copies(env: EnvConfig, key: str, families: str) -> None:
+    """What wraps each env copy (``key``) needs copies of their own: a gymnasium or pettingzoo
+    env, not the env's own vector implementation (``families``: the first error's text)."""
+    if env.family not in ("gymnasium", "pettingzoo"):
+        raise ConfigError(f"{key}: {families}, not {env.family}")
+    if env.vectorization == "native":
+        raise ConfigError(f"{key}: not with env.vectorization=native (the env's own vector "
+                          "implementation); use sync or subprocess")
+
+
 def _check_wrappers(env: EnvConfig) -> None:
     from ppo_cli.envs.wrappers import wrapper_specs
 
-    if env.family not in ("gymnasium", "pettingzoo"):
-        raise ConfigError(f"env.wrappers: wrappers wrap env.family=gymnasium (Gymnasium "
-                          f"wrappers) or pettingzoo (SuperSuit's) envs, not {env.family}")
-    if env.vectorization == "native":
-        raise ConfigError("env.wrappers: not with env.vectorization=native (the env's own "
-                          "vector implementation); use sync or subprocess")
+    _check_own_copies(env, "env.wrappers", "wrappers wrap env.family=gymnasium (Gymnasium "
+                      "wrappers) or pettingzoo (SuperSuit's) envs")
     wrapper_specs(env.wrappers)
 
 
@@ -506,12 +512,7 @@ def _check_recurrent(cfg: TrainConfig) -> None:
 
 def _check_time_feature(env: EnvConfig) -> None:
     """env.time_feature: a family whose copies are single envs, and a known step limit."""
-    if env.family not in ("gymnasium", "pettingzoo"):
-        raise ConfigError(f"env.time_feature=true: for env.family gymnasium or pettingzoo, not "
-                          f"{env.family!r} (set it false)")
-    if env.vectorization == "native":
-        raise ConfigError("env.time_feature=true: not with env.vectorization='native' (the "
-                          "env's own vector implementation); use sync or subprocess")
+    _check_own_copies(env, "env.time_feature=true", "for env.family gymnasium or pettingzoo")
     if env.max_episode_steps is None and env.kwargs.get("max_cycles") is None:
         raise ConfigError("env.time_feature=true: needs the episode's step limit; set "
                           "env.max_episode_steps (or the env's env.kwargs.max_cycles)")

@@ -68,11 +68,11 @@ def test_a_gymnasium_env_divides_by_env_max_episode_steps() -> None:
 
 @pytest.mark.parametrize("env, needle", [
     (dict(family="vmas", id="navigation", max_episode_steps=100),
-     "for env.family gymnasium or pettingzoo, not 'vmas'"),
+     "for env.family gymnasium or pettingzoo, not vmas"),
     (dict(family="aec", id="pettingzoo.classic.tictactoe_v3"),
-     "for env.family gymnasium or pettingzoo, not 'aec'"),
+     "for env.family gymnasium or pettingzoo, not aec"),
     (dict(id="CartPole-v1", vectorization="native", max_episode_steps=50),
-     "not with env.vectorization='native'"),
+     "not with env.vectorization=native"),
     (dict(id="CartPole-v1"), "needs the episode's step limit; set env.max_episode_steps"),
 ])
 def test_settings_the_feature_cannot_serve_are_one_line(env: dict, needle: str) -> None:
