@@ -60,8 +60,9 @@ def run(overrides: Sequence[str] = (), run_dir: str | Path | None = None, *,
                           "and summary.json)")
     from ppo_cli.distributed import launched
 
-    if launched() > 1:  # each rank would train a run of its own into the same run_dir
-        raise ConfigError(f"ppo_cli.run: started by torchrun among {launched()} processes; "
+    ranks = launched()
+    if ranks > 1:  # each rank would train a run of its own into the same run_dir
+        raise ConfigError(f"ppo_cli.run: started by torchrun among {ranks} processes; "
                           "a data-parallel run is launched with the command: torchrun ... "
                           "--no-python ppo-train OVERRIDE...")
     from ppo_cli.overrides import check_overrides

@@ -512,8 +512,10 @@ def _check_recurrent(cfg: TrainConfig) -> None:
 
 def _check_time_feature(env: EnvConfig) -> None:
     """env.time_feature: a family whose copies are single envs, and a known step limit."""
+    from ppo_cli.envs.time_feature import horizon_of
+
     _check_own_copies(env, "env.time_feature=true", "for env.family gymnasium or pettingzoo")
-    if env.max_episode_steps is None and env.kwargs.get("max_cycles") is None:
+    if horizon_of(env) is None:
         raise ConfigError("env.time_feature=true: needs the episode's step limit; set "
                           "env.max_episode_steps (or the env's env.kwargs.max_cycles)")
 

@@ -263,19 +263,21 @@ class CategoricalHead(nn.Module):
         super().__init__()
         self.logits = layer_init(nn.Linear(in_dim, n), gain=0.01)
 
-    def forward(self, features: torch.Tensor, mask: torch.Tensor | None = None) -> Distribution:
-        """``mask`` (bool, legal actions): illegal actions get probability 0."""
+    def masked_logits(self, features: torch.Tensor, mask: torch.Tensor | None = None
+                      ) -> torch.Tensor:
+        """``mask`` (bool, legal actions): illegal actions' logits at the lowest float."""
         logits = self.logits(features)
         if mask is not None:
             logits = logits.masked_fill(~mask, torch.finfo(logits.dtype).min)
-        return Categorical(logits=logits, validate_args=False)
+        return logits
+
+    def forward(self, features: torch.Tensor, mask: torch.Tensor | None = None) -> Distribution:
+        """``mask`` (bool, legal actions): illegal actions get probability 0."""
+        return Categorical(logits=self.masked_logits(features, mask), validate_args=False)
 
     def greedy(self, features: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
         """The most likely legal action, from the logits (no distribution built)."""
-        logits = self.logits(features)
-        if mask is not None:
-            logits = logits.masked_fill(~mask, torch.finfo(logits.dtype).min)
-        return logits.argmax(-1)
+        return self.masked_logits(features, mask).argmax(-1)
 
     @staticmethod
     def mode(dist: Distribution) -> torch.Tensor:

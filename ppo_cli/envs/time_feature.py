@@ -56,7 +56,9 @@ class TimeFeatureEnv:
         self.action_spaces = env.action_spaces
         self.has_env_state = env.has_env_state
         self.has_action_mask = env.has_action_mask
-        self._cols = np.asarray(env.obs_dims)
+        # each agent's row and time column; every agent's final observation carries the time
+        self._rows, self._cols = np.arange(len(self.agents)), np.asarray(env.obs_dims)
+        self._everyone = np.ones(len(self.agents), dtype=bool)
 
     @property
     def action_mask(self) -> np.ndarray | None:
@@ -65,7 +67,7 @@ class TimeFeatureEnv:
     def _obs(self, obs: np.ndarray, alive: np.ndarray) -> np.ndarray:
         out = np.zeros((len(self.agents), self.obs_dim), dtype=np.float32)
         out[:, :obs.shape[1]] = obs
-        out[np.arange(len(self.agents)), self._cols] = np.where(alive, self.t / self.horizon, 0.0)
+        out[self._rows, self._cols] = np.where(alive, self.t / self.horizon, 0.0)
         return out
 
     def _state(self, state: np.ndarray) -> np.ndarray:
@@ -79,11 +81,10 @@ class TimeFeatureEnv:
     def step(self, actions: Sequence[np.ndarray]) -> Step:
         s = self.env.step(actions)
         self.t += 1
-        every = np.ones(len(self.agents), dtype=bool)
         return Step(
             obs=self._obs(s.obs, s.alive), state=self._state(s.state), alive=s.alive,
             reward=s.reward, terminated=s.terminated, truncated=s.truncated, done=s.done,
-            final_obs=None if s.final_obs is None else self._obs(s.final_obs, every),
+            final_obs=None if s.final_obs is None else self._obs(s.final_obs, self._everyone),
             final_state=None if s.final_state is None else self._state(s.final_state))
 
     def render(self) -> Any:
