@@ -152,6 +152,7 @@ def tiny_cartpole(**overrides) -> TrainConfig:
     cfg.eval.every = 2
     cfg.eval.episodes = 2
     cfg.eval.final_episodes = 3
+    cfg.eval.best_episodes = 2
     cfg.eval.num_envs = 2
     cfg.checkpoint.every = 2
     for key, value in overrides.items():

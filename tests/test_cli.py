@@ -31,7 +31,8 @@ from ppo_cli.update import Batch, ppo_update
 from tests.conftest import ppo_train_cmd, run_cli, run_cli_process
 
 TINY = ["total_timesteps=1024", "env.num_envs=4", "algo.num_steps=64", "eval.every=2",
-        "eval.episodes=2", "eval.final_episodes=3", "checkpoint.every=2", "progress=false"]
+        "eval.episodes=2", "eval.final_episodes=3", "eval.best_episodes=2", "checkpoint.every=2",
+        "progress=false"]
 
 
 def with_args(base: list[str], *extra: str) -> list[str]:

@@ -162,7 +162,7 @@ def test_a_missing_box2d_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> Non
 
 
 TINY = ["env.num_envs=4", "algo.num_steps=64", "eval.every=2", "eval.episodes=2",
-        "eval.final_episodes=3", "progress=false"]
+        "eval.final_episodes=3", "eval.best_episodes=2", "progress=false"]
 
 
 @pytest.mark.slow

@@ -177,7 +177,8 @@ def test_a_run_that_cannot_be_split_among_the_ranks_is_named() -> None:
 # -- under torchrun ----------------------------------------------------------------------------
 
 TINY = ["env.num_envs=4", "algo.num_steps=32", "eval.every=2", "eval.episodes=2",
-        "eval.final_episodes=3", "eval.num_envs=2", "checkpoint.every=2", "progress=false"]
+        "eval.final_episodes=3", "eval.best_episodes=2", "eval.num_envs=2", "checkpoint.every=2",
+        "progress=false"]
 
 
 def torchrun(args: list[str], cwd: Path, ranks: int = 2, timeout: float = 240

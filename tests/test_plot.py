@@ -12,7 +12,8 @@ from ppo_cli.plot_cli import Run, _presets, ema, final_of, iqm, label, label_key
 from tests.conftest import run_cli, run_tool
 
 TINY = ["total_timesteps=2048", "env.num_envs=4", "algo.num_steps=64", "eval.every=2",
-        "eval.episodes=2", "eval.final_episodes=3", "checkpoint.every=0", "progress=false"]
+        "eval.episodes=2", "eval.final_episodes=3", "eval.best_episodes=2", "checkpoint.every=0",
+        "progress=false"]
 
 
 @pytest.fixture(scope="module")
