@@ -266,8 +266,8 @@ def test_resume_after_kill_finishes_at_same_step_count(tmp_path: Path) -> None:
     run = tmp_path / "run"
     total = 10240
     args = [f"total_timesteps={total}", "env.num_envs=4", "algo.num_steps=64", "eval.every=20",
-            "eval.episodes=2", "eval.final_episodes=3", "checkpoint.every=5",
-            "progress=false", f"hydra.run.dir={run}"]
+            "eval.episodes=2", "eval.final_episodes=3", "eval.best_episodes=2",
+            "checkpoint.every=5", "progress=false", f"hydra.run.dir={run}"]
     proc = subprocess.Popen([*ppo_train_cmd(), *args], cwd=tmp_path,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     last = run / "checkpoints" / "last.pt"

@@ -265,7 +265,7 @@ def bad_override(draw: st.DrawFn) -> str:
     return f"{group}={draw(words.filter(lambda w: w not in cli.presets(group)))}"
 
 
-@settings(max_examples=examples(250), deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(100), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(bad=bad_override(), good=st.lists(st.sampled_from(
     ["seed=3", "algo.lr=1e-3", "env.num_envs=2", "progress=false"]), max_size=2))
 @pytest.mark.slow

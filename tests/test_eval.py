@@ -33,7 +33,8 @@ def assert_real_video(path: Path) -> None:
 def cartpole_run(tmp_path_factory) -> Path:
     run_dir = tmp_path_factory.mktemp("cartpole")
     train(compose_cfg(["total_timesteps=4096", "progress=false", "eval.every=2",
-                       "eval.final_episodes=7", "eval.num_envs=3", "algo.norm_obs=true"]),
+                       "eval.final_episodes=7", "eval.best_episodes=5", "eval.num_envs=3",
+                       "algo.norm_obs=true"]),
           run_dir)
     return run_dir
 

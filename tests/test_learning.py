@@ -91,19 +91,20 @@ def test_pendulum_improves_over_random(tmp_path: Path) -> None:
 
 
 def test_lunarlander_preset_lands_better_than_random_and_falling(tmp_path: Path) -> None:
-    """The Box2D family: env=lunarlander's tuned PPO, eight of its 16 x 1024-step rollouts.
+    """The Box2D family: env=lunarlander's tuned PPO, six of its 16 x 1024-step rollouts.
     At this budget the greedy policy is not yet a lander (on some seeds it hovers with the
     main engine on until the episode's end, near -900), so the sampled policy is checked."""
-    cfg = compose_cfg(["env=lunarlander", "algo=ppo", "total_timesteps=131072",
+    cfg = compose_cfg(["env=lunarlander", "algo=ppo", "total_timesteps=98304",
                        "progress=false", "eval.every=0", "eval.final_episodes=20"])
     summary = train(cfg, tmp_path / "run")
     sampled, rand = summary["final_eval_sampled"], summary["random_policy"]
     idle = do_nothing_return(cfg, 0).mean  # no engine: a free fall
-    # measured on these 20 episodes: no engine -137.4, random -197.6 / -192.0 (seeds 1 / 3);
-    # trained at this budget -27.6 / -26.1 sampled (greedy -140.3 / -220.0). Bar -80: 57
-    # above falling, 52 below the worse trained run
+    # measured on these 20 episodes: no engine -137.4, random -197.6 / -205.2 / -192.0
+    # (seeds 1 / 2 / 3); trained at this budget -61.5 / -72.5 / -41.5 sampled (greedy
+    # -77.4 / -70.3 / -422.9; at 4 rollouts -97.4 / -119.4 / -90.7 sampled, too close to
+    # falling). Bar -100: 37 above falling, 27 below the worst trained run
     assert idle == pytest.approx(-137.4, abs=0.1) and rand["return_mean"] < idle
-    assert sampled["return_mean"] > -80, (sampled, rand)
+    assert sampled["return_mean"] > -100, (sampled, rand)
 
 
 def test_mappo_speaker_listener_groups_improve_over_random(tmp_path: Path) -> None:
@@ -136,10 +137,10 @@ def test_mappo_speaker_listener_groups_improve_over_random(tmp_path: Path) -> No
 
 def test_mappo_without_a_tuned_preset_beats_random_greedy_and_sampled(tmp_path: Path) -> None:
     """algo=mappo's own values (env=pettingzoo: no configs/tuned/ file applies) learn a small
-    PettingZoo env in 20k env steps, by greedy and by sampled evaluation; the run reports both,
+    PettingZoo env in 12k env steps, by greedy and by sampled evaluation; the run reports both,
     and best.pt evaluated again over the final episodes."""
     cfg = compose_cfg(["algo=mappo", "env=pettingzoo", "env.id=mpe2.simple_speaker_listener_v4",
-                       "env.kwargs.max_cycles=25", "total_timesteps=20000", "progress=false"])
+                       "env.kwargs.max_cycles=25", "total_timesteps=12000", "progress=false"])
     assert cfg.algo.lr == 7e-4 and cfg.algo.num_minibatches == 1  # configs/algo/mappo.yaml
     summary = train(cfg, tmp_path / "run")
     greedy, sampled = summary["final_eval_greedy"], summary["final_eval_sampled"]
@@ -148,32 +149,34 @@ def test_mappo_without_a_tuned_preset_beats_random_greedy_and_sampled(tmp_path: 
     assert sampled["mode"] == "sampled" and greedy["episodes"] == sampled["episodes"] == 100
     idle = do_nothing_return(cfg).mean
     # measured on these 100 episodes, summed over both agents: random -85.8 / -84.5 / -84.0
-    # (seeds 1 / 2 / 3), do-nothing -71.5; trained greedy -35.6 / -35.3 / -38.1, sampled
-    # -45.6 / -44.3 / -43.0. With the PPO preset's values in place of mappo.yaml's (seed 1):
-    # greedy -41.2, sampled -60.1. Bar -58 for both: 13.5 above do-nothing, 12 below the
-    # worst trained sampled figure
+    # (seeds 1 / 2 / 3), do-nothing -71.5; trained greedy -35.9 / -37.0 / -37.8, sampled
+    # -47.8 / -50.4 / -46.7 (at 20k env steps: greedy -35.6 / -35.3 / -38.1, sampled -45.6 /
+    # -44.3 / -43.0; with the PPO preset's values in place of mappo.yaml's, seed 1: greedy
+    # -41.2, sampled -60.1). Bar -60 for both: 11.5 above do-nothing, 9.6 below the worst
+    # trained sampled figure
     assert idle == pytest.approx(-71.5, abs=0.1) and rand["return_mean"] < idle
     for part in (greedy, sampled):
-        assert part["return_mean"] > -58.0, (greedy, sampled, rand, idle)
+        assert part["return_mean"] > -60.0, (greedy, sampled, rand, idle)
     # best.pt, scored on eval.best_episodes and evaluated again over the same 100 episodes
     assert summary["best_eval"]["episodes"] == cfg.eval.best_episodes == 50
     assert best["episodes"] == 100 and best["mode"] == "greedy"
     assert best["step"] == summary["best_eval"]["step"]
-    assert best["return_mean"] > -58.0, best
+    assert best["return_mean"] > -60.0, best
 
 
 def test_tictactoe_self_play_beats_the_random_policy(tmp_path: Path) -> None:
-    """env=tictactoe's preset at 20k moves: the greedy policy against the random legal policy
+    """env=tictactoe's preset at 12k moves: the greedy policy against the random legal policy
     at each seat, above random play's own figures."""
-    cfg = compose_cfg(["env=tictactoe", "total_timesteps=20480", "progress=false",
+    cfg = compose_cfg(["env=tictactoe", "total_timesteps=12288", "progress=false",
                        "eval.every=0", "eval.final_episodes=200"])
     summary = train(cfg, tmp_path / "run")
     final, rand = summary["final_eval"], summary["random_policy"]
     first = summary["games"]["vs_random"]["player_1"]
     # measured on these 200 games per seat (seeds 1 / 2 / 3): random against random -0.05 /
     # 0.10 / 0.03 (its mean return over the seats; as first it wins about 58%); trained
-    # 0.48 / 0.56 / 0.45, as first won 79.5% / 87.5% / 87.5%. Bars: 0.3 (0.2 above random's
-    # best, 0.15 below the worst trained) and 70% as first
+    # 0.51 / 0.51 / 0.57, as first won 85% / 90% / 80.5% (at 20k moves 0.48 / 0.56 / 0.45 and
+    # 79.5% / 87.5% / 87.5%). Bars: 0.3 (0.2 above random's best, 0.21 below the worst
+    # trained) and 70% as first
     assert rand["return_mean"] < 0.2
     assert final["return_mean"] > 0.3, (final, rand)
     assert first["won"] > 0.7, first

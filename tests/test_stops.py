@@ -277,13 +277,8 @@ def test_a_training_process_stopped_by_a_signal(tmp_path: Path, signum: int) -> 
         f"ppo-train: stopped at env step {step} ({signal.Signals(signum).name}); last "
         f"checkpoint {run / 'checkpoints' / 'last.pt'}; continue with: ppo-train resume={run}")
     assert torch.load(run / "checkpoints" / "last.pt", weights_only=False)["global_step"] == step
-    if signum == signal.SIGTERM:  # the resume ends as the run never stopped would
-        assert run_cli([f"resume={run}"], cwd=tmp_path).returncode == 0
-        unbroken = tmp_path / "unbroken"
-        assert run_cli([*LONG, f"hydra.run.dir={unbroken}"], cwd=tmp_path).returncode == 0
-        done, want = (json.loads((d / "summary.json").read_text()) for d in (run, unbroken))
-        assert done["total_timesteps"] == 8192
-        assert [done[k] for k in FINAL] == [want[k] for k in FINAL]
+    # that the resume then ends as the run never stopped would is checked in this process,
+    # with the same real signals (test_a_signal_mid_rollout_stops_saves_and_the_resume_...)
 
 
 @pytest.mark.e2e

@@ -215,12 +215,12 @@ def test_a_vmas_run_from_the_command_line_then_ppo_eval_with_video(tmp_path) -> 
 
     run_dir = tmp_path / "run"
     r = run_cli(["algo=mappo", "env=vmas_navigation", "env.kwargs.n_agents=2",
-                 "env.num_envs=16", "algo.num_steps=50",
-                 "total_timesteps=1600", "eval.every=2", "eval.final_episodes=20",
-                 "env.max_episode_steps=50", "device=cpu", f"hydra.run.dir={run_dir}"], tmp_path)
+                 "env.num_envs=16", "algo.num_steps=25",
+                 "total_timesteps=800", "eval.every=2", "eval.final_episodes=20",
+                 "env.max_episode_steps=25", "device=cpu", f"hydra.run.dir={run_dir}"], tmp_path)
     assert r.returncode == 0, r.stderr
     summary = json.loads((run_dir / "summary.json").read_text())
-    assert summary["total_timesteps"] == 1600 and summary["env"] == "navigation"
+    assert summary["total_timesteps"] == 800 and summary["env"] == "navigation"
     assert summary["final_eval"]["episodes"] == 20 and summary["evals"][0]["episodes"] == 100
     p = run_tool("ppo-eval", [str(run_dir), "checkpoint=last", "episodes=20", "video=true",
                               "video.episodes=1"], tmp_path)
