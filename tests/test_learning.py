@@ -110,7 +110,7 @@ def test_lunarlander_preset_lands_better_than_random_and_falling(tmp_path: Path)
 def test_mappo_speaker_listener_groups_improve_over_random(tmp_path: Path) -> None:
     """Two agents with different spaces, one network each, a shared reward: the pair beats
     random and do-nothing, and each group's figure against random others tells them apart."""
-    cfg = compose_cfg(["env=simple_speaker_listener", "algo=mappo", "total_timesteps=20000",
+    cfg = compose_cfg(["env=simple_speaker_listener", "algo=mappo", "total_timesteps=12000",
                        "progress=false", "eval.every=0", "eval.final_episodes=50"])
     summary = train(cfg, tmp_path / "run")
     groups, final, rand = summary["groups"], summary["final_eval"], summary["random_policy"]
@@ -118,15 +118,16 @@ def test_mappo_speaker_listener_groups_improve_over_random(tmp_path: Path) -> No
     idle = do_nothing_return(cfg)
     # measured on these 50 episodes, summed over both agents (each agent gets the same
     # shared reward, half of it): random -96.7 / -100.5 / -85.8 (seeds 1 / 2 / 3), do-nothing
-    # -83.1, the untrained greedy policy -204.3 (seed 1), trained -38.4 / -37.1 / -40.5.
-    # Bar -60: 23 above do-nothing, 19 below the worst trained run
+    # -83.1, the untrained greedy policy -204.3 (seed 1), trained -37.7 / -36.0 / -40.4 at
+    # this budget (-38.4 / -37.1 / -40.5 at 20k). Bar -60: 23 above do-nothing, 19 below the
+    # worst trained run
     assert idle.mean == pytest.approx(-83.1, abs=0.1)
     assert final["return_mean"] > -60.0, (final, rand, idle.mean)
     assert final["return_mean"] > max(rand["return_mean"], idle.mean) + 15.0
     speaker, listener = groups["speaker"], groups["listener"]
     assert speaker["return_sum"] == pytest.approx(listener["return_sum"])  # shared reward
     # each group beside agents acting at random: the listener alone still goes near the
-    # goal (measured -19.0 / -18.3 / -20.4 against random -48.3 / -50.2 / -42.9 and
+    # goal (measured -19.1 / -18.3 / -20.4 against random -48.3 / -50.2 / -42.9 and
     # do-nothing -41.5); the speaker's messages are lost on a random listener, so its figure
     # is exactly that of the all-random policy (the same random listener stream)
     assert listener["vs_random_return_sum"] > -30.0, groups

@@ -287,7 +287,7 @@ def test_a_preempted_submitit_job_saves_is_requeued_and_finishes(tmp_path: Path)
     the job save last.pt and submitit requeue it; the requeued job resumes and finishes."""
     pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
     sweep = tmp_path / "sweep"
-    total = 8192
+    total = 4096
     args = ["-m", "hydra/launcher=local", "seed=1", *RUN, f"total_timesteps={total}",
             "checkpoint.every=0", "eval.every=0", f"hydra.sweep.dir={sweep}",
             "hydra.sweep.subdir=job"]
@@ -298,7 +298,7 @@ def test_a_preempted_submitit_job_saves_is_requeued_and_finishes(tmp_path: Path)
     deadline = time.time() + 180
     while time.time() < deadline and not list(job.glob("events.out.tfevents.*")):
         time.sleep(0.05)
-    time.sleep(1.0)  # training part-way
+    time.sleep(0.5)  # training part-way
     pid = json.loads(lock.read_text())["pid"]
     os.kill(pid, signal.SIGUSR2)
     stdout, stderr = proc.communicate(timeout=300)
