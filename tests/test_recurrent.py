@@ -261,14 +261,16 @@ def test_cartpole_novel_hides_the_velocities() -> None:
 @pytest.mark.slow
 def test_a_recurrent_policy_remembers_the_cue_an_mlp_cannot(tmp_path: Path) -> None:
     """CueEnv: the MLP's best is 0 on average (it cannot tell the cues apart at the last
-    step); the GRU learns to answer the cue."""
+    step); the GRU learns to answer the cue. Measured at 3072 env steps, seeds 0 / 1 / 2: the
+    GRU 1.0 greedy on each (sampled 1.0 / 0.94 / 0.98), the MLP 0.22 / -0.22 / 0.22 (one
+    answer for every cue: the share of one cue over the other in these 100 episodes)."""
     scores = {}
     for recurrent in ("gru", "null"):
         run = tmp_path / recurrent
         r = run_cli(["env=gym", f"env.id={CUE}", "env.num_envs=8", "algo.num_steps=16",
                      "algo.num_minibatches=2", "algo.lr=3e-3", "algo.ent_coef=0.01",
                      f"model.recurrent={recurrent}", "model.recurrent_hidden=16",
-                     "total_timesteps=12288", "eval.every=0", "eval.final_episodes=100",
+                     "total_timesteps=4096", "eval.every=0", "eval.final_episodes=100",
                      "seed=0", f"hydra.run.dir={run}"], cwd=tmp_path)
         assert r.returncode == 0, r.stderr
         scores[recurrent] = json.loads((run / "summary.json").read_text())["final_eval"][
