@@ -32,14 +32,10 @@ def pytest_configure(config: pytest.Config) -> None:
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """A test that runs a command as a process of its own is slow too: the dev loop
-    (``pytest -m "not slow"``) leaves out every process, training and learning bar.
-
-    The slow tests run first (each file's in their order), so that the two xdist workers
-    end on the short ones rather than one of them idling beside a last long run."""
+    (``pytest -m "not slow"``) leaves out every process, training and learning bar."""
     for item in items:
         if item.get_closest_marker("e2e") and not item.get_closest_marker("slow"):
             item.add_marker(pytest.mark.slow)
-    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
 
 
 def examples(n: int) -> int:
