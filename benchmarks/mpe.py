@@ -7,8 +7,8 @@
     python benchmarks/mpe.py envs [--envs ...] # MAPPO on the heterogeneous / competitive /
                                                # continuous envs, per group, at their presets
     python benchmarks/mpe.py transfer --seeds 0 1 2 --agents 3 4 [--variants copy head_fresh]
-                                               # Simple -> simple_spread with N agents, against
-                                               # the same run from scratch
+                                     [--as-tuned]  # Simple -> simple_spread with N agents,
+                                               # against the same run from scratch
 
 The README's figures were measured in an environment installed with
 ``pip install -c constraints.txt torch==2.13.0 -e '.[test,bench]'`` (the exact package
@@ -97,10 +97,12 @@ VARIANTS = {"copy": [], "head_fresh": ["transfer.head=fresh"],
 
 
 def transfer_table(tmp: Path, seeds: list[int], agents: list[int], variants: list[str],
-                   steps: int) -> None:
+                   steps: int, as_tuned: bool = False) -> None:
     """Per seed: PPO on Simple (its preset, 25k env steps), then MAPPO on simple_spread with N
     agents for ``steps`` env steps from scratch and from Simple's last weights (each variant);
-    one Markdown row per N and seed, and the mean over seeds."""
+    one Markdown row per N and seed, and the mean over seeds. The simple_spread runs pin
+    TRANSFER_PINNED (the values the docs' first table was measured with), or with
+    ``as_tuned`` take MAPPO's tuned file as it is (its time column included)."""
     finals: dict[tuple[int, str], list[float]] = {}
     rows = []
     for seed in seeds:
@@ -108,7 +110,7 @@ def transfer_table(tmp: Path, seeds: list[int], agents: list[int], variants: lis
         run(["env=simple", "algo=ppo", f"seed={seed}"], source)
         for n in agents:
             base = ["env=simple_spread", "algo=mappo", f"env.kwargs.N={n}", f"seed={seed}",
-                    f"total_timesteps={steps}", *TRANSFER_PINNED]
+                    f"total_timesteps={steps}", *([] if as_tuned else TRANSFER_PINNED)]
             s = run(base, tmp / f"scratch{n}_{seed}")
             got = {"scratch": s["final_eval"]["return_mean"]}
             for v in variants:
@@ -174,6 +176,8 @@ def main() -> None:
     p.add_argument("--envs", nargs="+", default=list(ENVS), help="env presets (envs)")
     p.add_argument("--steps", type=int, default=None, help="env steps (throughput, long)")
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    p.add_argument("--as-tuned", action="store_true",
+                   help="transfer: MAPPO's tuned values as they are, not TRANSFER_PINNED")
     args = p.parse_args()
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
@@ -203,7 +207,8 @@ def main() -> None:
         elif args.what == "envs":
             envs_table(tmp, args.envs, args.seeds, args.steps)
         elif args.what == "transfer":
-            transfer_table(tmp, args.seeds, args.agents, args.variants, args.steps or 150_000)
+            transfer_table(tmp, args.seeds, args.agents, args.variants, args.steps or 150_000,
+                           args.as_tuned)
         else:
             steps = args.steps or 1_000_000
             for s in args.seeds:
