@@ -287,7 +287,7 @@ def test_a_preempted_submitit_job_saves_is_requeued_and_finishes(tmp_path: Path)
     the job save last.pt and submitit requeue it; the requeued job resumes and finishes."""
     pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
     sweep = tmp_path / "sweep"
-    total = 4096
+    total = 8192
     args = ["-m", "hydra/launcher=local", "seed=1", *RUN, f"total_timesteps={total}",
             "checkpoint.every=0", "eval.every=0", f"hydra.sweep.dir={sweep}",
             "hydra.sweep.subdir=job"]
