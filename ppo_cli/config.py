@@ -510,10 +510,18 @@ def _check_recurrent(cfg: TrainConfig) -> None:
                           f"env steps; set it false")
 
 
+def horizon_of(cfg: EnvConfig) -> int | None:
+    """The step limit ``T`` that ``env.time_feature`` divides by: ``env.max_episode_steps``,
+    else the PettingZoo convention ``env.kwargs.max_cycles`` (MPE, SISL, Butterfly); None if
+    neither."""
+    if cfg.max_episode_steps is not None:
+        return int(cfg.max_episode_steps)
+    cycles = cfg.kwargs.get("max_cycles")
+    return None if cycles is None else int(cycles)
+
+
 def _check_time_feature(env: EnvConfig) -> None:
     """env.time_feature: a family whose copies are single envs, and a known step limit."""
-    from ppo_cli.envs.time_feature import horizon_of
-
     _check_own_copies(env, "env.time_feature=true", "for env.family gymnasium or pettingzoo")
     if horizon_of(env) is None:
         raise ConfigError("env.time_feature=true: needs the episode's step limit; set "

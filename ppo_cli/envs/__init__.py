@@ -11,7 +11,7 @@ from __future__ import annotations
 import functools
 from typing import Any
 
-from ppo_cli.config import EnvConfig
+from ppo_cli.config import EnvConfig, horizon_of
 from ppo_cli.envs.types import AgentEnv, VectorEnv
 from ppo_cli.envs.vector import SubprocVectorEnv, SyncVectorEnv
 from ppo_cli.errors import ConfigError
@@ -23,7 +23,7 @@ def make_env(cfg: EnvConfig) -> AgentEnv:
     env = _make_env(cfg)
     if not cfg.time_feature:
         return env
-    from ppo_cli.envs.time_feature import TimeFeatureEnv, horizon_of
+    from ppo_cli.envs.time_feature import TimeFeatureEnv
 
     horizon = horizon_of(cfg)
     assert horizon is not None  # config.validate refuses the feature without one

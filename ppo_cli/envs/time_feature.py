@@ -16,18 +16,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from ppo_cli.config import EnvConfig
 from ppo_cli.envs.types import AgentEnv, Step
 from ppo_cli.errors import ConfigError
-
-
-def horizon_of(cfg: EnvConfig) -> int | None:
-    """The step limit ``T`` the feature divides by: ``env.max_episode_steps``, else the
-    PettingZoo convention ``env.kwargs.max_cycles`` (MPE, SISL, Butterfly); None if neither."""
-    if cfg.max_episode_steps is not None:
-        return int(cfg.max_episode_steps)
-    cycles = cfg.kwargs.get("max_cycles")
-    return None if cycles is None else int(cycles)
 
 
 def widened(space: gym.Space[Any]) -> gym.spaces.Box:
