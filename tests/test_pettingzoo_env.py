@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -295,3 +296,44 @@ def test_other_pettingzoo_envs_go_through_parallel_env() -> None:
 
     env = make_parallel("pettingzoo.classic.rps_v2", {})
     assert isinstance(env, aec_to_parallel_wrapper)
+
+
+@pytest.mark.parametrize("vectorization", ["sync", pytest.param("subprocess",
+                                                                 marks=pytest.mark.slow)])
+def test_an_env_snapshot_continues_the_very_episodes_it_was_taken_in(vectorization: str
+                                                                     ) -> None:
+    """What a checkpoint keeps of the envs (``env_state``; mpe2's scenarios pickle as their
+    constructor's arguments, and hold a pygame surface) puts back the same episodes at the
+    same step, in this process or in the workers of subprocess vectorization."""
+    from ppo_cli.envs.vector import env_state, set_env_state
+
+    cfg = dataclasses.replace(SPREAD, num_envs=3, vectorization=vectorization, num_workers=2)
+    venv = make_vector_env(cfg)
+    try:
+        venv.reset([1, 2, 3])
+        rng = np.random.default_rng(0)
+
+        def play(steps: int) -> list[tuple[np.ndarray, ...]]:
+            out = []
+            for actions in moves[:steps]:
+                s = venv.step(list(actions.T))  # agent i: its action in each copy
+                out.append((s.obs, s.reward, s.state, s.done))
+            return out
+
+        moves = [rng.integers(0, 5, size=(3, 3)) for _ in range(30)]
+        play(12)  # into the episodes: the next 13 steps cross their end (max_cycles 25)
+        blob = env_state(venv)
+        assert blob is not None
+        moves = moves[12:]
+        first = play(18)
+        set_env_state(venv, blob)
+        again = play(18)
+        assert any(done.any() for *_, done in first)
+        for a, b in zip(first, again, strict=True):
+            for x, y in zip(a, b, strict=True):
+                assert np.array_equal(x, y)
+        # a fresh episode from the same seed is not what the snapshot continues
+        venv.reset([1, 2, 3])
+        assert not np.array_equal(play(1)[0][0], first[0][0])
+    finally:
+        venv.close()
