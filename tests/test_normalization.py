@@ -46,6 +46,25 @@ def test_running_stats_with_prior_match_pooled_numpy():
     assert np.allclose(rms.normalize(x).numpy(), expected, atol=1e-5)
 
 
+def test_float32_batches_accumulate_in_float64():
+    """The trainer's batches are float32; the statistics are kept, and each batch's moments
+    computed, in float64 (observations far from 0 would otherwise lose their variance)."""
+    rng = np.random.default_rng(2)
+    data = (1e4 + rng.normal(0.0, 0.01, size=(4000, 2))).astype(np.float32)
+    rms = RunningMeanStd((2,), epsilon=0.0)
+    assert rms.mean.dtype == rms.var.dtype == torch.float64
+    for chunk in np.array_split(data, 4):
+        rms.update(torch.as_tensor(chunk))
+    exact = data.astype(np.float64)
+    assert rms.mean.dtype == rms.var.dtype == torch.float64
+    assert np.allclose(rms.mean.numpy(), exact.mean(0), rtol=1e-13, atol=0)
+    assert np.allclose(rms.var.numpy(), exact.var(0), rtol=1e-9, atol=0)
+    # a state saved in float32 (or as lists) goes on accumulating in float64
+    other = RunningMeanStd((2,))
+    other.load_state_dict({"mean": rms.mean.float(), "var": rms.var.tolist(), "count": 4000})
+    assert other.mean.dtype == other.var.dtype == torch.float64
+
+
 def test_scalar_stats_and_state_dict_round_trip():
     rms = RunningMeanStd()
     rms.update(torch.tensor([1.0, 2.0, 3.0]))
