@@ -72,3 +72,20 @@ def test_masked_and_unmasked_groups_with_different_action_counts(tmp_path: Path,
     summary = train(tiny(env=env_cfg), tmp_path)
     assert set(summary["groups"]) == {"player", "free"}
     assert summary["random_policy"]["episode_length_mean"] == 6
+
+
+@pytest.mark.slow
+def test_a_recurrent_policy_and_a_resumed_run_take_only_legal_actions(tmp_path: Path, tiny
+                                                                      ) -> None:
+    """The env raises on action 0 (illegal at every step): a recurrent policy masks its
+    rollout's actions too, and a run resumed mid-episode acts first on the mask that came
+    with the envs' snapshot."""
+    from ppo_cli import checkpoint
+
+    env = EnvConfig(name="gym", id="tests.envs_for_tests:InfoMaskEnv", max_episode_steps=20)
+    train(tiny(env=env, total_timesteps=256, **{"model.recurrent": "gru"}), tmp_path / "gru")
+    train(tiny(env=env, total_timesteps=256), tmp_path / "mlp")
+    data = checkpoint.load(tmp_path / "mlp" / "checkpoints" / "last.pt")
+    assert data["envs"] is not None  # 64 steps per copy: the 20-step episodes are in flight
+    summary = train(tiny(env=env, total_timesteps=512), tmp_path / "mlp", data)
+    assert summary["total_timesteps"] == 512
