@@ -179,3 +179,14 @@ def test_greedy_is_the_distributions_mode_masks_included(space: gym.Space | str)
     assert torch.equal(greedy, head.mode(head(x, mask)))
     if mask is not None:
         assert mask[torch.arange(64), greedy].all()
+
+
+def test_a_gaussian_head_starts_at_std_one_and_a_near_zero_mean() -> None:
+    """CleanRL's continuous actor: log-std 0, the mean's layer orthogonal with gain 0.01 (so
+    every first action is a draw from about N(0, 1)); gSDE's head likewise."""
+    from ppo_cli.networks import SDEHead
+
+    for head in (GaussianHead(16, 3), SDEHead(16, 3)):
+        torch.testing.assert_close(head.log_std.exp(), torch.ones_like(head.log_std))
+        singular = torch.linalg.svdvals(head.mean.weight)
+        torch.testing.assert_close(singular, torch.full_like(singular, 0.01))

@@ -413,3 +413,21 @@ def test_recurrent_runs_on_each_family_and_records_a_video(tmp_path: Path) -> No
     assert r.returncode == 0, r.stderr
     (video,) = (gym_run / "videos").glob("*")
     assert_real_video(video)
+
+
+@pytest.mark.parametrize("kind", ["gru", "lstm"])
+def test_the_recurrent_layer_starts_orthogonal_with_zero_biases(kind: str) -> None:
+    """CleanRL's ppo_atari_lstm and the official MAPPO code: orthogonal weights of gain 1
+    (every gate's block together), zero biases."""
+    memory = Memory(kind, 6, 8)
+    for name, param in memory.rnn.named_parameters():
+        if "bias" in name:
+            assert torch.count_nonzero(param) == 0, name
+        else:  # [gates * H, in]: orthonormal columns
+            torch.testing.assert_close(param.T @ param, torch.eye(param.shape[1]),
+                                       atol=1e-5, rtol=0)
+
+
+def test_an_unknown_recurrent_layer_is_named() -> None:
+    with pytest.raises(ValueError, match="model.recurrent='rnn': must be gru or lstm"):
+        Memory("rnn", 6, 8)
