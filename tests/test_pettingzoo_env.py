@@ -317,6 +317,8 @@ def test_an_env_snapshot_continues_the_very_episodes_it_was_taken_in(vectorizati
             out = []
             for actions in moves[:steps]:
                 s = venv.step(list(actions.T))  # agent i: its action in each copy
+                # each finished episode names the copy it ran in (across the workers too)
+                assert sorted(e.index for e in s.episodes) == np.flatnonzero(s.done).tolist()
                 out.append((s.obs, s.reward, s.state, s.done))
             return out
 
