@@ -112,6 +112,7 @@ def main() -> None:
     counts = collections.Counter(status.values())
     total = len(status)
     killed = counts["killed"]
+    unchecked = counts["not checked"]
     groups: dict[str, list[tuple[str, str]]] = collections.defaultdict(list)
     for name, st in status.items():
         if st not in ("survived", "no tests"):
@@ -137,8 +138,12 @@ def main() -> None:
         "`pyproject.toml` names the tests).",
         "",
         f"{total} mutants: {killed} killed, {counts['survived']} survived, "
-        f"{counts['no tests']} without tests, {counts['timeout']} timed out. "
-        f"Score {100 * killed / total:.1f}% (killed / all).",
+        f"{counts['no tests']} without tests, {counts['timeout']} timed out"
+        + (f", {unchecked} not checked" if unchecked else "") + ". "
+        f"Score {100 * killed / total:.1f}% (killed / all)"
+        + (f"; {100 * killed / (total - unchecked):.1f}% of the {total - unchecked} checked "
+           "(a run stopped before the end, or one that named a sample of mutants)"
+           if unchecked else "") + ".",
         "",
     ]
     unexplained = len(groups.get("unexplained", []))

@@ -180,3 +180,25 @@ def test_a_short_minigrid_run_beats_random(tmp_path: Path) -> None:
     summary = json.loads((run / "summary.json").read_text())
     assert summary["random_policy"]["return_mean"] < 0.25
     assert summary["final_eval_sampled"]["return_mean"] > 0.35
+
+
+@pytest.mark.parametrize(("side", "kernel", "out_dim"), [(36, 8, 64), (35, 3, 32 * 35 * 35)])
+def test_the_nature_cnn_from_36_pixels_a_side_both_with_cleanrls_initialisation(
+        side: int, kernel: int, out_dim: int) -> None:
+    """Frames of 36 pixels a side or more get the Nature CNN (8x8/4, 4x4/2, 3x3/1: one 64-channel
+    cell at 36), smaller ones the padded 3x3 pair; every convolution orthogonal with gain
+    sqrt(2) and zero biases (CleanRL's ppo_atari)."""
+    encoder = ImageEncoder((3, side, side), False, 1.0)
+    convs = [m for m in encoder.convs if isinstance(m, torch.nn.Conv2d)]
+    assert convs[0].kernel_size == (kernel, kernel) and encoder.out_dim == out_dim
+    for conv in convs:
+        assert conv.bias is not None and torch.count_nonzero(conv.bias) == 0
+        w = conv.weight.flatten(1)  # [out, in * k * k]: orthogonal rows or columns
+        gram = w @ w.T if w.shape[0] <= w.shape[1] else w.T @ w
+        torch.testing.assert_close(gram, 2.0 * torch.eye(len(gram)), atol=1e-4, rtol=0)
+
+
+def test_an_image_too_small_for_a_convolution_points_to_the_mlp() -> None:
+    with pytest.raises(ConfigError, match=r"the image 2x5 \(channels 3\) is too small .*; use "
+                                          r"model.encoder=mlp$"):
+        ImageEncoder((3, 2, 5), False, 1.0)
