@@ -202,3 +202,17 @@ def test_an_image_too_small_for_a_convolution_points_to_the_mlp() -> None:
     with pytest.raises(ConfigError, match=r"the image 2x5 \(channels 3\) is too small .*; use "
                                           r"model.encoder=mlp$"):
         ImageEncoder((3, 2, 5), False, 1.0)
+
+
+def test_a_shared_encoder_over_images_and_vectors_passes_the_vectors_as_they_are() -> None:
+    """A centralised critic's state of every agent's Dict observation (image, vector): one CNN
+    for both agents' images, their vectors passed through, in the state's order."""
+    torch.manual_seed(0)
+    view = image_layout(box(7, 7, 3))
+    encoder = ObsEncoder([(147, view), (4, None), (147, view), (4, None)], shared=True)
+    assert len(encoder.parts) == 1
+    cnn = encoder.parts[0]
+    assert encoder.out_dim == 2 * cnn.out_dim + 8
+    x = torch.rand(5, 302)
+    want = torch.cat([cnn(x[:, :147]), x[:, 147:151], cnn(x[:, 151:298]), x[:, 298:]], -1)
+    torch.testing.assert_close(encoder(x), want)
