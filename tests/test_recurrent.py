@@ -431,3 +431,25 @@ def test_the_recurrent_layer_starts_orthogonal_with_zero_biases(kind: str) -> No
 def test_an_unknown_recurrent_layer_is_named() -> None:
     with pytest.raises(ValueError, match="model.recurrent='rnn': must be gru or lstm"):
         Memory("rnn", 6, 8)
+
+
+def test_a_recurrent_actor_critic_splits_its_parameters_and_masks_its_sequences() -> None:
+    """The actor's and the critic's parameters (each recurrent layer with its own side: the
+    gradient clip groups) cover the network once; a sequence's distributions take the action
+    mask and its values are ``[L, rows]``."""
+    torch.manual_seed(0)
+    net = ActorCritic(3, 5, 1, gym.spaces.Discrete(4),
+                      ModelConfig(recurrent="gru", recurrent_hidden=8), critic="global")
+    actor, critic = net.actor_parameters(), net.critic_parameters()
+    assert net.actor_memory is not None and net.critic_memory is not None
+    assert {id(p) for p in net.actor_memory.parameters()} <= {id(p) for p in actor}
+    assert {id(p) for p in net.critic_memory.parameters()} <= {id(p) for p in critic}
+    assert sorted(map(id, actor + critic)) == sorted(map(id, net.parameters()))
+    L, N = 6, 2
+    starts = torch.zeros(L, N, dtype=torch.bool)
+    mask = torch.ones(L, N, 4, dtype=torch.bool)
+    mask[..., 1] = False
+    dist, _ = net.dist_sequence(torch.randn(L, N, 3), net.actor_memory.initial(N), starts, mask)
+    assert torch.all(dist.probs[..., 1] == 0) and torch.all(dist.probs[..., 0] > 0)
+    values, _ = net.value_sequence(torch.randn(L, N, 5), net.critic_memory.initial(N), starts)
+    assert values.shape == (L, N)

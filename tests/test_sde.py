@@ -136,3 +136,16 @@ def test_a_run_with_sde_trains_saves_and_evaluates(tmp_path: Path, recurrent: st
     assert model["head.log_std"].shape == (hidden, 1)
     # the std learned from its start
     assert not torch.allclose(model["head.log_std"], torch.full((hidden, 1), -1.0))
+
+
+def test_an_exploration_sample_is_the_mean_plus_features_times_its_rows_own_noise() -> None:
+    """SB3's gSDE action: ``mean + latent @ noise`` with a noise matrix per row (each env
+    copy and agent explores with its own)."""
+    torch.manual_seed(1)
+    head = SDEHead(4, 2, log_std_init=-0.3)
+    features = torch.randn(3, 4)
+    dist = head(features)
+    noise = head.noise((3,))
+    assert noise.shape == (3, 4, 2) and not torch.allclose(noise[0], noise[1])
+    want = torch.stack([dist.mean[i] + features[i] @ noise[i] for i in range(3)])
+    torch.testing.assert_close(dist.explore(noise), want)
