@@ -297,3 +297,30 @@ def test_a_signal_torchrun_forwards_after_the_terminals_is_the_same_stop(
     alone._handle(signal.SIGINT, None)
     with pytest.raises(Abort):
         alone._handle(signal.SIGINT, None)
+
+
+def test_each_ranks_share_and_advantages_are_those_of_all_the_ranks_rows() -> None:
+    """The data-parallel step's arithmetic, in this process: two ranks' moments summed (what
+    the collective does) normalize each rank's advantages as the one-process update
+    normalizes the concatenated rows, and each rank's share is its part of the masked rows."""
+    from ppo_cli.update import normalize, rank_moments, ranks_step
+
+    gen = torch.Generator().manual_seed(0)
+    adv = torch.randn(20, generator=gen) * 3.0 + 1.5
+    mask = (torch.rand(20, generator=gen) > 0.25).float()
+    one = World()  # one rank: its collective sum is the identity
+    cut = 13
+    ranks = [(adv[:cut], mask[:cut]), (adv[cut:], mask[cut:])]
+    moments = sum(rank_moments(one, [part])[0] for part in ranks)
+    assert isinstance(moments, torch.Tensor) and moments.dtype == torch.float64
+    torch.testing.assert_close(moments[0], mask.sum().double())
+    whole = normalize(adv, mask)
+    shares = []
+    for (a, m), rows in zip(ranks, (slice(0, cut), slice(cut, None)), strict=True):
+        got, share = ranks_step(a, m, moments, norm_adv=True)
+        torch.testing.assert_close(got, whole[rows])
+        raw, same = ranks_step(a, m, moments, norm_adv=False)
+        assert raw is a and same == share
+        shares.append(share)
+    torch.testing.assert_close(torch.stack(shares),
+                               torch.stack([m.sum() for _, m in ranks]) / mask.sum())
