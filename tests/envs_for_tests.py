@@ -251,6 +251,16 @@ def masked_choice(**kwargs: Any) -> MaskedChoice:
     return MaskedChoice(**kwargs)
 
 
+class LockedChainEnv(ChainEnv):
+    """A ChainEnv holding a lock: it cannot be pickled, so a checkpoint keeps no envs."""
+
+    def __init__(self, length: int = 4):
+        import threading
+
+        super().__init__(length)
+        self.lock = threading.Lock()
+
+
 class InfoMaskEnv(ChainEnv):
     """A gymnasium env that gives its action mask in ``info``; action 0 is illegal."""
 

@@ -306,7 +306,7 @@ def test_each_ranks_share_and_advantages_are_those_of_all_the_ranks_rows() -> No
     from ppo_cli.update import normalize, rank_moments, ranks_step
 
     gen = torch.Generator().manual_seed(0)
-    adv = torch.randn(20, generator=gen) * 3.0 + 1.5
+    adv = torch.randn(20, generator=gen) * 0.3 + 1.5  # a variance below 1
     mask = (torch.rand(20, generator=gen) > 0.25).float()
     one = World()  # one rank: its collective sum is the identity
     cut = 13

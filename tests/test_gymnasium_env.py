@@ -6,6 +6,7 @@ import copy
 
 import gymnasium as gym
 import numpy as np
+import pytest
 import torch
 
 from ppo_cli.config import EnvConfig
@@ -154,3 +155,29 @@ def test_multidiscrete_actions_train(tmp_path, tiny) -> None:
     # (measured on seeds 1-3; a random policy takes 9-11.3 steps on average)
     assert summary["final_eval"]["episode_length_mean"] == 3.0
     assert summary["final_eval"]["return_mean"] == 1.0
+
+
+@pytest.mark.parametrize("vectorization", ["sync", pytest.param("subprocess",
+                                                                 marks=pytest.mark.slow)])
+def test_envs_that_cannot_be_pickled_have_no_snapshot_and_say_so(
+        vectorization: str, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+        ) -> None:
+    """An env holding a lock: no snapshot (a resume starts new episodes), and one warning
+    that names why (in this process; a worker's goes to its own log)."""
+    from ppo_cli.envs import vector
+
+    monkeypatch.setattr(vector, "_warned", [])
+    cfg = EnvConfig(name="gym", id="tests.envs_for_tests:LockedChainEnv", max_episode_steps=20,
+                    num_envs=2, vectorization=vectorization, num_workers=2)
+    venv = make_vector_env(cfg)
+    try:
+        venv.reset([1, 2])
+        with caplog.at_level("WARNING", logger="ppo_cli.envs.vector"):
+            assert vector.env_state(venv) is None
+            assert vector.env_state(venv) is None
+        if vectorization == "sync":
+            assert caplog.messages == [
+                "ppo-train: the envs cannot be saved in checkpoints (TypeError: cannot pickle "
+                "'_thread.lock' object); a resumed run starts new episodes"]
+    finally:
+        venv.close()

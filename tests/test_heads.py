@@ -190,3 +190,17 @@ def test_a_gaussian_head_starts_at_std_one_and_a_near_zero_mean() -> None:
         torch.testing.assert_close(head.log_std.exp(), torch.ones_like(head.log_std))
         singular = torch.linalg.svdvals(head.mean.weight)
         torch.testing.assert_close(singular, torch.full_like(singular, 0.01))
+
+
+def test_multi_discrete_greedy_is_each_dimensions_argmax_for_any_leading_rows() -> None:
+    """``[E, A, F]`` features (env copies x agents, as a rollout's step has them) give
+    ``[E, A, dims]`` actions, each the most likely value of its dimension: the distribution's
+    mode."""
+    from ppo_cli.networks import MultiCategoricalHead
+
+    torch.manual_seed(0)
+    head = MultiCategoricalHead(6, [2, 3, 4])
+    features = torch.randn(5, 2, 6)
+    greedy = head.greedy(features)
+    assert greedy.shape == (5, 2, 3)
+    assert torch.equal(greedy, MultiCategoricalHead.mode(head(features)))

@@ -453,3 +453,16 @@ def test_a_recurrent_actor_critic_splits_its_parameters_and_masks_its_sequences(
     assert torch.all(dist.probs[..., 1] == 0) and torch.all(dist.probs[..., 0] > 0)
     values, _ = net.value_sequence(torch.randn(L, N, 5), net.critic_memory.initial(N), starts)
     assert values.shape == (L, N)
+
+
+def test_the_recurrent_layer_takes_the_last_hidden_layers_width() -> None:
+    """The memory sits between the body's last hidden layer and the head, whatever the body's
+    depth and widths."""
+    net = ActorCritic(3, 3, 1, gym.spaces.Discrete(2),
+                      ModelConfig(recurrent="lstm", recurrent_hidden=8,
+                                  actor_hidden=[32, 24, 16], critic_hidden=[20, 12, 10]))
+    assert net.actor_memory is not None and net.critic_memory is not None
+    assert net.actor_memory.rnn.input_size == 16 and net.critic_memory.rnn.input_size == 10
+    dist, _ = net.dist_sequence(torch.randn(4, 2, 3), net.actor_memory.initial(2),
+                                torch.zeros(4, 2, dtype=torch.bool))
+    assert dist.sample().shape == (4, 2)
