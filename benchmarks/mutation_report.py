@@ -84,6 +84,32 @@ RULES: list[tuple[str, str]] = [
      r"next_mask: .* = \"\"|np\.empty\(1\)|action_mask: np\.ndarray \| None = \"\"",
      "an initial placeholder that `receive()` / `reset()` / the loop overwrites before it is "
      "read."),
+    (r"self\.which: list\[int\] = None|self\.state: torch\.Tensor \| None = \"\"",
+     "an initial placeholder that the constructor or the first act overwrites before it is "
+     "read."),
+    (r"nn\.Conv2d\(64, 64, 3, \)", "a stride of 1 is `Conv2d`'s default."),
+    (r"nn\.init\.orthogonal_\(param, \)", "a gain of 1 is `orthogonal_`'s default."),
+    (r"self\.convs\(torch\.zeros\(2, C, H, W\)\)",
+     "the size of the probe batch does not change the number of features."),
+    (r"^\+.*out\[0\] if \(len\(out\) == 1\) and False|^\+.*out\[0\] if len\(out\) == 2",
+     "concatenating a single tensor gives that tensor."),
+    (r"^\+.*if x\.shape\[(0|1)\] == (1|2):",
+     "the one-step fast path of the recurrent layer: the sequence path gives the same output "
+     "and state for one step."),
+    (r"^\+.*\[-2 if lay is None",
+     "any negative index marks a part that passes as it is (`w < 0`)."),
+    (r"^\+.*if x\.shape\[-1\] >= self\.obs_dim",
+     "without extra columns the split leaves an empty part, which the concatenation drops."),
+    (r"^\+.*\(variance - 1e-6\)\.sqrt\(\)",
+     "the epsilon's sign: the variance is a sum of squares times positive scales, far above "
+     "1e-6 wherever a feature is nonzero."),
+    (r"^\+.*return x if \(steps is None\) and False",
+     "the whole sequence: `x[None]` adds a leading axis of one, which the masked means sum over "
+     "the same way."),
+    (r"-1, dtype=None,|-1, device=starts\.device\)|\(len\(self\.begin\), length\), -2,",
+     "the padding of the pieces' index: its dtype follows the integer fill value, and any "
+     "negative fill marks the same entries invalid (`index >= 0`), clamped to 0 before the "
+     "gather."),
     (r"def train\(self, mode: bool = False\)",
      "the default of `mode` is never used: every caller passes it."),
     (r"torch\.optim\.Adam\(self\.agent\.parameters\(\), eps=",
@@ -98,6 +124,16 @@ RULES: list[tuple[str, str]] = [
     (r"self\.rms\.std\(None\)",
      "the scaled reward computed in float64 instead of the reward's float32: the trainer stores "
      "it in a float32 array either way."),
+]
+
+
+# (pattern over the mutant's name, why no in-process test can kill it)
+NAME_RULES: list[tuple[str, str]] = [
+    (r"\.x__worker__",
+     "the subprocess vector env's worker loop runs in a spawned process, where mutmut's "
+     "switch to the mutant does not take effect: these survive although breaking the same "
+     "lines by hand fails tests/test_pettingzoo_env.py::test_an_env_snapshot_continues_the_"
+     "very_episodes_it_was_taken_in[subprocess]."),
 ]
 
 
@@ -122,11 +158,14 @@ def main() -> None:
                             if line[:1] in "+-" and not line.startswith(("+++", "---")))
         removed = "\n".join(line for line in changed.splitlines() if line.startswith("-"))
         added = "\n".join(line for line in changed.splitlines() if line.startswith("+"))
-        if "device" in removed and ("device" not in added or "device=None" in added):
+        by_name = next((w for rx, w in NAME_RULES if re.search(rx, name)), None)
+        if by_name is not None:
+            why = by_name
+        elif "device" in removed and ("device" not in added or "device=None" in added):
             why = DEVICE
         else:
             why = next((w for rx, w in RULES if re.search(rx, changed, re.M)), "unexplained")
-        if st == "no tests":
+        if st == "no tests" and by_name is None:
             why = "no tests: " + why
         groups[why].append((name, changed))
     out = [
@@ -135,7 +174,8 @@ def main() -> None:
         "Made by `python benchmarks/mutation_report.py` after `mutmut run --max-children 2` "
         "(mutmut over `ppo_cli/advantages.py`, `update.py`, `learner.py`, `policy.py`, "
         "`normalization.py`, `networks.py` and `envs/vector.py`; `[tool.mutmut]` in "
-        "`pyproject.toml` names the tests).",
+        "`pyproject.toml` names the tests; where a run checked only part of the mutants, "
+        "`CONTRIBUTING.md` says how the rest were sampled).",
         "",
         f"{total} mutants: {killed} killed, {counts['survived']} survived, "
         f"{counts['no tests']} without tests, {counts['timeout']} timed out"
