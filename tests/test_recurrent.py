@@ -126,15 +126,19 @@ def test_the_state_starts_anew_after_each_episode_end() -> None:
     assert learner.actor_states[1:4].abs().sum() > 0
 
 
-def test_the_update_replays_the_rollouts_policy_and_values_from_the_stored_states() -> None:
+@pytest.mark.parametrize(("kind", "critic"), [("gru", "local"), ("lstm", "global")])
+def test_the_update_replays_the_rollouts_policy_and_values_from_the_stored_states(
+        kind: str, critic: str) -> None:
     """Before any gradient step, the sequences of the update (chunks of 8 from the stored
     states) give the rollout's own log-probabilities and values: the ratio is 1 and the
-    clipped value loss sees the old values."""
+    clipped value loss sees the old values. A GRU on the observation, an LSTM (hidden and cell
+    state) with a critic on the global state."""
     from ppo_cli.update import Batch
 
     for chunk in (8, None):
         # 5-step episodes: the second chunk starts inside one, from its stored state
         learner, cfg = learner_on(CUE, **{"algo.chunk_length": chunk, "algo.num_steps": 16,
+                                          "model.recurrent": kind, "algo.critic": critic,
                                           "algo.num_minibatches": 2 if chunk else 1,
                                           "env.kwargs": {"length": 5}})
         roll(learner, cfg)
