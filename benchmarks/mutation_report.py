@@ -137,14 +137,21 @@ NAME_RULES: list[tuple[str, str]] = [
 ]
 
 
-def main() -> None:
+def mutant_statuses() -> dict[str, str]:
+    """Each mutant's status as ``mutmut results --all true`` gives it (killed, survived, no
+    tests, timeout, not checked, ...)."""
     lines = subprocess.run(["mutmut", "results", "--all", "true"], capture_output=True,
-                           text=True).stdout.splitlines()
+                           text=True, check=True).stdout.splitlines()
     status: dict[str, str] = {}
     for line in lines:
         if ": " in line:
             name, st = line.strip().rsplit(": ", 1)
             status[name] = st
+    return status
+
+
+def main() -> None:
+    status = mutant_statuses()
     counts = collections.Counter(status.values())
     total = len(status)
     killed = counts["killed"]

@@ -9,7 +9,11 @@ from __future__ import annotations
 
 import argparse
 import random
-import subprocess
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from mutation_report import mutant_statuses  # noqa: E402
 
 
 def main() -> None:
@@ -17,10 +21,7 @@ def main() -> None:
     parser.add_argument("n", type=int, help="how many unchecked mutants to draw")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    lines = subprocess.run(["mutmut", "results", "--all", "true"], capture_output=True,
-                           text=True, check=True).stdout.splitlines()
-    unchecked = sorted(line.strip().rsplit(": ", 1)[0] for line in lines
-                       if line.strip().endswith(": not checked"))
+    unchecked = sorted(name for name, st in mutant_statuses().items() if st == "not checked")
     sample = random.Random(args.seed).sample(unchecked, min(args.n, len(unchecked)))
     print("\n".join(sorted(sample)))
 

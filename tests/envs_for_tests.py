@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import signal
+import threading
 from typing import Any
 
 import gymnasium as gym
@@ -255,8 +256,6 @@ class LockedChainEnv(ChainEnv):
     """A ChainEnv holding a lock: it cannot be pickled, so a checkpoint keeps no envs."""
 
     def __init__(self, length: int = 4):
-        import threading
-
         super().__init__(length)
         self.lock = threading.Lock()
 

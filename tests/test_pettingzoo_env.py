@@ -313,9 +313,9 @@ def test_an_env_snapshot_continues_the_very_episodes_it_was_taken_in(vectorizati
         venv.reset([1, 2, 3])
         rng = np.random.default_rng(0)
 
-        def play(steps: int) -> list[tuple[np.ndarray, ...]]:
+        def play(moves: list[np.ndarray]) -> list[tuple[np.ndarray, ...]]:
             out = []
-            for actions in moves[:steps]:
+            for actions in moves:
                 s = venv.step(list(actions.T))  # agent i: its action in each copy
                 # each finished episode names the copy it ran in (across the workers too)
                 assert sorted(e.index for e in s.episodes) == np.flatnonzero(s.done).tolist()
@@ -323,19 +323,18 @@ def test_an_env_snapshot_continues_the_very_episodes_it_was_taken_in(vectorizati
             return out
 
         moves = [rng.integers(0, 5, size=(3, 3)) for _ in range(30)]
-        play(12)  # into the episodes: the next 13 steps cross their end (max_cycles 25)
+        play(moves[:12])  # into the episodes: the next 13 steps cross their end (max_cycles 25)
         blob = env_state(venv)
         assert blob is not None
-        moves = moves[12:]
-        first = play(18)
+        first = play(moves[12:])
         set_env_state(venv, blob)
-        again = play(18)
+        again = play(moves[12:])
         assert any(done.any() for *_, done in first)
         for a, b in zip(first, again, strict=True):
             for x, y in zip(a, b, strict=True):
                 assert np.array_equal(x, y)
         # a fresh episode from the same seed is not what the snapshot continues
         venv.reset([1, 2, 3])
-        assert not np.array_equal(play(1)[0][0], first[0][0])
+        assert not np.array_equal(play(moves[12:13])[0][0], first[0][0])
     finally:
         venv.close()
