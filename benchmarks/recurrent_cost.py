@@ -5,16 +5,24 @@ against the MLP, on one thread, with the same preset values.
     python benchmarks/recurrent_cost.py --preset algo=rmappo env=simple_spread
 
 For each model (``model.recurrent`` = the preset's, and null), builds the trainer's learner
-for the composed config, collects ``--rollouts`` rollouts on the preset's envs as the
-trainer does (actions, env steps, bootstrap, episode ends), runs ``update()`` after each, and
-prints milliseconds per env step of the rollout's acting and of the update, and the ratio of
-the recurrent update's time to the MLP's.
+for the composed config and collects rollouts on the preset's envs as the trainer does
+(actions, env steps, bootstrap, episode ends), with ``update()`` after each, over the
+preset's whole budget (``--steps`` for less), so that the episodes lengthen as the policies
+learn, as they do in a training run. The two models take turns, ``--block`` rollouts each,
+so that a machine that slows down or speeds up during the run slows both alike. Prints
+microseconds per env step of the rollout's acting and of the update, the ratio of the
+recurrent update's time to the MLP's over the run, and the spread of that ratio over the
+turns (each turn's ratio against the MLP's neighbouring turn), and the recurrent layers'
+own share: their forward and backward alone (``torch.nn.LSTM`` / ``GRU`` on the sequences'
+shapes that each update drew, times the epochs and minibatches), the part of the update that
+no rearrangement of the rest can remove.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import statistics
 import time
 
 import torch
@@ -23,77 +31,141 @@ from ppo_cli.api import compose
 from ppo_cli.config import TrainConfig
 from ppo_cli.envs import make_vector_env
 from ppo_cli.groups import make_groups
-from ppo_cli.learner import make_learners
+from ppo_cli.learner import Pieces, make_learners
 
 
-def measure(cfg: TrainConfig, rollouts: int) -> tuple[float, float]:
-    """(acting, update) seconds per env step, over ``rollouts`` rollouts after one warm-up."""
-    torch.manual_seed(cfg.seed)
-    envs = make_vector_env(cfg.env)
-    groups = make_groups(envs.agents, envs.observation_spaces, envs.action_spaces,
-                         cfg.algo.parameter_sharing, cfg.algo.groups)
-    learners = make_learners(envs, groups, cfg, torch.device("cpu"))
-    T, E, A = cfg.algo.num_steps, cfg.env.num_envs, envs.num_agents
-    obs, state, alive = envs.reset([cfg.seed + i for i in range(E)])
-    for g in learners:
-        g.receive(obs, state, alive, envs.action_mask)
-    generator = torch.Generator().manual_seed(cfg.seed)
-    acting = updating = 0.0
-    for it in range(rollouts + 1):
-        rew = torch.zeros(T, E, A)
-        term, trunc = torch.zeros(T, E, A, dtype=torch.bool), torch.zeros(T, E, A, dtype=torch.bool)
-        done = torch.zeros(T, E, dtype=torch.bool)
-        act_s = 0.0
-        for t in range(T):
+class Runner:
+    """One model's envs and learners, stepped a few rollouts at a time."""
+
+    def __init__(self, cfg: TrainConfig):
+        self.cfg = cfg
+        torch.manual_seed(cfg.seed)
+        self.envs = make_vector_env(cfg.env)
+        envs = self.envs
+        groups = make_groups(envs.agents, envs.observation_spaces, envs.action_spaces,
+                             cfg.algo.parameter_sharing, cfg.algo.groups)
+        self.learners = make_learners(envs, groups, cfg, torch.device("cpu"))
+        obs, state, alive = envs.reset([cfg.seed + i for i in range(cfg.env.num_envs)])
+        for g in self.learners:
+            g.receive(obs, state, alive, envs.action_mask)
+        self.generator = torch.Generator().manual_seed(cfg.seed)
+        self.shapes: list[tuple[int, int]] = []  # (length, sequences) of each update's batch
+
+    def rollouts(self, n: int) -> tuple[float, float]:
+        """(acting, update) seconds of ``n`` rollouts, each followed by its update."""
+        cfg, envs = self.cfg, self.envs
+        T, E, A = cfg.algo.num_steps, cfg.env.num_envs, envs.num_agents
+        acting = updating = 0.0
+        for _ in range(n):
+            rew = torch.zeros(T, E, A)
+            term = torch.zeros(T, E, A, dtype=torch.bool)
+            trunc = torch.zeros(T, E, A, dtype=torch.bool)
+            done = torch.zeros(T, E, dtype=torch.bool)
+            for t in range(T):
+                start = time.perf_counter()
+                actions: list = [None] * A
+                for g in self.learners:
+                    a = g.act(t).numpy()
+                    for j, i in enumerate(g.group.indices):
+                        actions[i] = a[:, j]
+                acting += time.perf_counter() - start
+                step = envs.step(actions)
+                rew[t], term[t] = torch.as_tensor(step.reward), torch.as_tensor(step.terminated)
+                trunc[t], done[t] = torch.as_tensor(step.truncated), torch.as_tensor(step.done)
+                ended = term[t] | trunc[t] | done[t][:, None]
+                for g in self.learners:
+                    if trunc[t][:, g.sel].any():
+                        g.bootstrap(t, step.final_obs, step.final_state)
+                    g.receive(step.obs, step.state, step.alive, envs.action_mask, ended)
+            for g in self.learners:
+                if g.recurrent:
+                    length = cfg.algo.chunk_length or T
+                    self.shapes.append((length, len(Pieces(g.starts, length).begin)))
             start = time.perf_counter()
-            actions: list = [None] * A
-            for g in learners:
-                a = g.act(t).numpy()
-                for j, i in enumerate(g.group.indices):
-                    actions[i] = a[:, j]
-            act_s += time.perf_counter() - start
-            step = envs.step(actions)
-            rew[t], term[t] = torch.as_tensor(step.reward), torch.as_tensor(step.terminated)
-            trunc[t], done[t] = torch.as_tensor(step.truncated), torch.as_tensor(step.done)
-            ended = term[t] | trunc[t] | done[t][:, None]
-            for g in learners:
-                if trunc[t][:, g.sel].any():
-                    g.bootstrap(t, step.final_obs, step.final_state)
-                g.receive(step.obs, step.state, step.alive, envs.action_mask, ended)
-        start = time.perf_counter()
-        for g in learners:
-            g.update(rew, term, trunc, done, cfg.algo.lr, cfg.algo.clip_coef, generator)
-        if it:  # the first is a warm-up
+            for g in self.learners:
+                g.update(rew, term, trunc, done, cfg.algo.lr, cfg.algo.clip_coef,
+                         self.generator)
             updating += time.perf_counter() - start
-            acting += act_s
-    envs.close()
-    steps = rollouts * T * E
-    return acting / steps, updating / steps
+        return acting, updating
+
+
+def layer_seconds(runner: Runner, repeats: int = 5) -> float:
+    """Seconds that the recurrent layers' forward and backward alone take over the run's
+    updates: each distinct ``(length, sequences)`` shape timed ``repeats`` times on random
+    inputs, weighted by how often updates drew it."""
+    algo = runner.cfg.algo
+    passes = algo.update_epochs  # each epoch runs every sequence once, whatever the split
+    total = 0.0
+    for g in runner.learners:
+        layers = [m.rnn for m in (g.agent.actor_memory, g.agent.critic_memory) if m is not None]
+        counts: dict[tuple[int, int], int] = {}
+        for shape in runner.shapes:
+            counts[shape] = counts.get(shape, 0) + 1
+        for (length, n), times in counts.items():
+            per = []
+            for _ in range(repeats):
+                start = time.perf_counter()
+                for rnn in layers:
+                    x = torch.randn(length, n, rnn.input_size, requires_grad=True)
+                    y, _ = rnn(x)
+                    y.sum().backward()
+                per.append(time.perf_counter() - start)
+            total += statistics.median(per) * times * passes
+    return total / len(runner.learners)
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--preset", nargs="*", default=["env=cartpole_novel"],
                    help="ppo-train overrides (default: env=cartpole_novel)")
-    p.add_argument("--rollouts", type=int, default=40)
+    p.add_argument("--steps", type=int, default=None,
+                   help="env steps per model (default: the preset's total_timesteps)")
+    p.add_argument("--block", type=int, default=10, help="rollouts per turn")
     args = p.parse_args()
     torch.set_num_threads(1)
     cfg = compose(args.preset)
     if cfg.model.recurrent is None:
         raise SystemExit(f"{' '.join(args.preset)}: not a recurrent preset")
-    rows = {}
-    for name, model in ((cfg.model.recurrent, cfg.model),
-                        ("mlp", dataclasses.replace(cfg.model, recurrent=None))):
-        rows[name] = measure(dataclasses.replace(cfg, model=model), args.rollouts)
-    print(f"{' '.join(args.preset)}: {args.rollouts} rollouts of {cfg.algo.num_steps} x "
-          f"{cfg.env.num_envs} env steps, {cfg.algo.update_epochs} epochs x "
-          f"{cfg.algo.num_minibatches} minibatches, chunk_length={cfg.algo.chunk_length}")
+    per_rollout = cfg.algo.num_steps * cfg.env.num_envs
+    total = (args.steps or cfg.total_timesteps) // per_rollout
+    names = (cfg.model.recurrent, "mlp")
+    runners = {cfg.model.recurrent: Runner(cfg),
+               "mlp": Runner(dataclasses.replace(
+                   cfg, model=dataclasses.replace(cfg.model, recurrent=None)))}
+    for r in runners.values():  # a warm-up rollout each, not counted
+        r.rollouts(1)
+    sums = {n: [0.0, 0.0] for n in names}
+    turns: dict[str, list[float]] = {n: [] for n in names}
+    done = 0
+    while done < total:
+        k = min(args.block, total - done)
+        for n in names:
+            act, upd = runners[n].rollouts(k)
+            sums[n][0] += act
+            sums[n][1] += upd
+            turns[n].append(upd)
+        done += k
+    for r in runners.values():
+        r.envs.close()
+    steps = done * per_rollout
+    layers = layer_seconds(runners[names[0]])
+    print(f"{' '.join(args.preset)}: {done} rollouts of {cfg.algo.num_steps} x "
+          f"{cfg.env.num_envs} env steps per model ({steps} env steps), "
+          f"{cfg.algo.update_epochs} epochs x {cfg.algo.num_minibatches} minibatches, "
+          f"chunk_length={cfg.algo.chunk_length}, turns of {args.block} rollouts")
     print("| model | acting (us / env step) | update (us / env step) |")
     print("|---|---|---|")
-    for name, (act, upd) in rows.items():
-        print(f"| {name} | {act * 1e6:.1f} | {upd * 1e6:.1f} |")
-    rec, mlp = rows[cfg.model.recurrent], rows["mlp"]
-    print(f"recurrent / MLP: update {rec[1] / mlp[1]:.2f}x, acting {rec[0] / mlp[0]:.2f}x")
+    for n in names:
+        print(f"| {n} | {sums[n][0] / steps * 1e6:.1f} | {sums[n][1] / steps * 1e6:.1f} |")
+    rec, mlp = sums[names[0]], sums["mlp"]
+    ratios = [a / b for a, b in zip(turns[names[0]], turns["mlp"], strict=True)]
+    print(f"recurrent / MLP over the run: update {rec[1] / mlp[1]:.2f}x, acting "
+          f"{rec[0] / mlp[0]:.2f}x; update ratio per turn: median "
+          f"{statistics.median(ratios):.2f}x, range {min(ratios):.2f}-{max(ratios):.2f}x")
+    print(f"the recurrent layers' forward and backward alone: {layers / steps * 1e6:.1f} us / "
+          f"env step ({layers / mlp[1]:.2f}x the MLP's whole update), on "
+          f"{statistics.mean(n for _, n in runners[names[0]].shapes):.1f} sequences of "
+          f"{cfg.algo.chunk_length or cfg.algo.num_steps} steps per update on average")
 
 
 if __name__ == "__main__":
