@@ -39,8 +39,7 @@ def team_reward(reward: torch.Tensor, alive: torch.Tensor, mode: str) -> torch.T
 class Pieces:
     """A recurrent policy's rollout ``[T, E, A, ...]`` as sequences: each agent's steps in one
     env copy, cut at every ``length``-th step and where an episode starts, each piece padded
-    to ``length`` rows, laid out time-major (``[length, pieces]`` flattened: step 0 of every
-    piece, then step 1, ...), the recurrent layers' own layout.
+    to ``length`` rows.
 
     No episode starts inside a piece, so that the update runs each network once over all
     pieces (a reset inside a sequence would split the layer's call); a piece starts from the
@@ -59,28 +58,29 @@ class Pieces:
         steps = torch.arange(rows * T, device=starts.device)
         self.begin = steps[cut]  # each piece's first step (of the rows * T)
         pos = steps - self.begin[piece]
-        index = torch.full((length, len(self.begin)), -1, dtype=torch.long,
+        index = torch.full((len(self.begin), length), -1, dtype=torch.long,
                            device=starts.device)
-        index[pos, piece] = steps
+        index[piece, pos] = steps
         self.valid = (index >= 0).reshape(-1)
         self.index = index.clamp(min=0).reshape(-1)
         self.length = length
         self.reset = starts[self.begin]  # the piece begins an episode: from zeros
 
-    @property
-    def count(self) -> int:
-        return len(self.begin)
-
     def rows(self, x: torch.Tensor) -> torch.Tensor:
-        """``x [T, E, A, ...]`` -> ``[length * pieces, ...]``, time-major."""
+        """``x [T, E, A, ...]`` -> ``[pieces * length, ...]``."""
         return x.movedim(0, 2).reshape(-1, *x.shape[3:])[self.index]
 
     def first(self, states: torch.Tensor) -> torch.Tensor:
-        """Stored states ``[T, E, A, k, H]`` -> each piece's state at its first step, zeros
-        where the piece begins an episode, in the layer's layout ``[k, pieces, H]``."""
-        first = states.movedim(0, 2).reshape(-1, *states.shape[3:])[self.begin]
-        first = first * (~self.reset).to(first.dtype)[:, None, None]
-        return first.transpose(0, 1).contiguous()
+        """Stored states ``[T, E, A, k, H]`` -> each piece's state at its first step."""
+        return states.movedim(0, 2).reshape(-1, *states.shape[3:])[self.begin]
+
+    def starts(self) -> torch.Tensor:
+        """``[pieces, length]``: a reset at the first step of the pieces that begin an
+        episode, nowhere else."""
+        out = torch.zeros((len(self.begin), self.length), dtype=torch.bool,
+                          device=self.begin.device)
+        out[:, 0] = self.reset
+        return out
 
 
 class GroupLearner:
@@ -370,9 +370,8 @@ class GroupLearner:
                          flat(self.agent.critic_input(self.obs, self.state)))
             sequences = None
             if pieces is not None:
-                sequences = Sequences(pieces.length, pieces.count,
-                                      pieces.first(self.actor_states),
-                                      pieces.first(self.critic_states))
+                sequences = Sequences(pieces.length, pieces.first(self.actor_states),
+                                      pieces.first(self.critic_states), pieces.starts())
             batch = Batch(
                 actor_in=flat(self.agent.actor_input(self.obs)),
                 critic_in=critic_in,

@@ -234,14 +234,6 @@ class Memory(nn.Module):
         y, h1 = self.rnn(x, h)
         return y, h1.transpose(0, 1)
 
-    def outputs(self, x: torch.Tensor, first: torch.Tensor) -> torch.Tensor:
-        """The outputs ``[L, N, H]`` of ``x [L, N, D]`` from ``first [k, N, H]`` (the layer's
-        own layout), with no episode start inside: what the update's sequences run, in one
-        call of the layer and nothing around it."""
-        if isinstance(self.rnn, nn.LSTM):
-            return self.rnn(x, (first[:1], first[1:]))[0]
-        return self.rnn(x, first)[0]
-
     def forward(self, x: torch.Tensor, state: torch.Tensor, starts: torch.Tensor
                 ) -> tuple[torch.Tensor, torch.Tensor]:
         """``x [L, N, D]`` from ``state [N, k, H]``; ``starts [L, N]`` (bool) resets a row's
@@ -564,21 +556,6 @@ class ActorCritic(nn.Module):
         assert self.critic_memory is not None
         y, last = self._sequence(self.critic[0], self.critic_memory, critic_in, state, starts)
         return self.critic[1](y).squeeze(-1), last
-
-    def dist_from(self, actor_in: torch.Tensor, first: torch.Tensor,
-                  action_mask: torch.Tensor | None = None) -> Distribution | MultiCategorical:
-        """The action distributions of sequences ``actor_in [L, N, D]`` with no episode start
-        inside, from their first states ``first [k, N, H]`` (the update's pieces)."""
-        assert self.actor_memory is not None
-        return self.head(self.actor_memory.outputs(self.actor_body(actor_in), first),
-                         action_mask)
-
-    def value_from(self, critic_in: torch.Tensor, first: torch.Tensor) -> torch.Tensor:
-        """The values ``[L, N]`` of sequences ``critic_in [L, N, C]`` with no episode start
-        inside, from their first states ``first [k, N, H]``."""
-        assert self.critic_memory is not None
-        y = self.critic_memory.outputs(self.critic[0](critic_in), first)
-        return self.critic[1](y).squeeze(-1)
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor, deterministic: bool = False,

@@ -101,31 +101,27 @@ def clip_grad_norm(params: list[nn.Parameter], max_norm: float) -> torch.Tensor:
 
 @dataclass
 class Sequences:
-    """A recurrent policy's batch: ``count`` sequences of ``length`` consecutive rows (one
-    agent's steps in one env copy), laid out time-major (the batch's rows are step 0 of every
-    sequence, then step 1, ...), each run from the states stored at its first step (zeros
-    where an episode starts there; none starts inside one)."""
+    """A recurrent policy's batch: its rows are sequences of ``length`` consecutive rows (one
+    agent's steps in one env copy), each run from the states stored at its first step, and
+    reset where an episode starts inside it."""
 
     length: int
-    count: int
-    actor_state: torch.Tensor  # [k, count, H] at each sequence's first step
-    critic_state: torch.Tensor  # [k, count, H]
+    actor_state: torch.Tensor  # [C, k, H] at each sequence's first step
+    critic_state: torch.Tensor  # [C, k, H]
+    starts: torch.Tensor  # [C, L] bool: the row's episode starts at this step
 
-    def time_major(self, x: torch.Tensor, idx: torch.Tensor | None) -> torch.Tensor:
-        """Rows ``[length * count, ...]`` -> the minibatch's rows ``idx`` (all when None) as
-        ``[length, B, ...]``."""
-        return (x if idx is None else x[idx]).reshape(self.length, -1, *x.shape[1:])
+    def time_major(self, x: torch.Tensor, steps: torch.Tensor | None) -> torch.Tensor:
+        """Rows ``[C * L, ...]`` -> the sequences ``steps`` (all when None), ``[L, B, ...]``."""
+        x = x.reshape(-1, self.length, *x.shape[1:])
+        return (x if steps is None else x[steps]).transpose(0, 1)
 
-    @staticmethod
-    def first(state: torch.Tensor, steps: torch.Tensor | None) -> torch.Tensor:
-        """The first states ``[k, B, H]`` of the sequences ``steps`` (all when None)."""
-        return state if steps is None else state[:, steps]
+    def select(self, x: torch.Tensor, steps: torch.Tensor | None) -> torch.Tensor:
+        return x if steps is None else x[steps]
 
 
-def sequence_rows(seq: Sequences, steps: torch.Tensor) -> torch.Tensor:
-    """The rows of the sequences ``steps``, time-major: step 0 of each, then step 1, ..."""
-    within = torch.arange(seq.length, device=steps.device)
-    return (within[:, None] * seq.count + steps).reshape(-1)
+def row_major(x: torch.Tensor) -> torch.Tensor:
+    """``[L, B]`` outputs -> rows in the batch's order (sequence by sequence)."""
+    return x.transpose(0, 1).reshape(-1)
 
 
 @dataclass
@@ -145,8 +141,8 @@ class Batch:
     # consecutive rows (a global critic without agent ids sees the same input for every agent
     # of a step), so the critic runs once per step; minibatches then hold whole steps
     critic_shared: int = 1
-    # a recurrent policy's sequences (rows time-major, ``sequences.count`` per step);
-    # minibatches then draw whole sequences
+    # a recurrent policy's sequences (rows grouped by ``sequences.length``); minibatches then
+    # draw whole sequences
     sequences: Sequences | None = None
 
     @property
@@ -159,9 +155,10 @@ class Batch:
         rows when None)."""
         seq = self.sequences
         if seq is not None:
-            idx = None if steps is None else sequence_rows(seq, steps)
-            return agent.value_from(seq.time_major(self.critic_in, idx),
-                                    seq.first(seq.critic_state, steps)).reshape(-1)
+            v, _ = agent.value_sequence(seq.time_major(self.critic_in, steps),
+                                        seq.select(seq.critic_state, steps),
+                                        seq.time_major(seq.starts.reshape(-1), steps))
+            return row_major(v)
         v = agent.value(self.critic_in if steps is None else self.critic_in[steps])
         k = self.critic_shared
         return v if k == 1 else v.unsqueeze(-1).expand(-1, k).reshape(-1)
@@ -178,11 +175,13 @@ class Batch:
             legal = None if self.action_mask is None else rows(self.action_mask)
             dist = agent.dist(rows(self.actor_in), legal)
             return dist.log_prob(rows(self.actions)), dist.entropy()
-        legal = None if self.action_mask is None else seq.time_major(self.action_mask, idx)
-        dist = agent.dist_from(seq.time_major(self.actor_in, idx),
-                               seq.first(seq.actor_state, steps), legal)
-        return (dist.log_prob(seq.time_major(self.actions, idx)).reshape(-1),
-                dist.entropy().reshape(-1))
+        legal = (None if self.action_mask is None
+                 else seq.time_major(self.action_mask, steps))
+        dist, _ = agent.dist_sequence(seq.time_major(self.actor_in, steps),
+                                      seq.select(seq.actor_state, steps),
+                                      seq.time_major(seq.starts.reshape(-1), steps), legal)
+        return (row_major(dist.log_prob(seq.time_major(self.actions, steps))),
+                row_major(dist.entropy()))
 
 
 def minibatches(batch: Batch, num_minibatches: int, generator: torch.Generator
@@ -194,12 +193,10 @@ def minibatches(batch: Batch, num_minibatches: int, generator: torch.Generator
     sum but the rounding, and costs a gather of every row per epoch)."""
     if num_minibatches == 1:
         return [(None, None)]
-    k, device, seq = batch.unit, batch.mask.device, batch.sequences
+    k, device = batch.unit, batch.mask.device
     perm = torch.randperm(batch.mask.shape[0] // k, generator=generator).to(device)
     within = torch.arange(k, device=device)
-    return [(steps, steps if k == 1 else
-             sequence_rows(seq, steps) if seq is not None else
-             (steps[:, None] * k + within).reshape(-1))
+    return [(steps, steps if k == 1 else (steps[:, None] * k + within).reshape(-1))
             for steps in torch.tensor_split(perm, num_minibatches)]
 
 

@@ -179,20 +179,13 @@ def test_pieces_cut_each_agents_steps_at_the_chunk_grid_and_at_episode_starts() 
     starts[4, 0, 0] = starts[0, 0, 1] = True
     pieces = Pieces(starts, 3)
     x = torch.arange(6 * 2).reshape(6, 1, 2)  # the value t * 2 + agent
-    # time-major, the layer's layout: step 0 of each piece, then step 1, then step 2
-    rows = pieces.rows(x).reshape(3, -1).T
-    valid = pieces.valid.reshape(3, -1).T
+    rows = pieces.rows(x).reshape(-1, 3)
+    valid = pieces.valid.reshape(-1, 3)
     got = [r[v].tolist() for r, v in zip(rows, valid, strict=True)]
     assert got == [[0, 2, 4], [6], [8, 10], [1, 3, 5], [7, 9, 11]]
-    assert pieces.count == 5
     assert pieces.reset.tolist() == [False, False, True, True, False]
-    # each piece's stored first state ([T, E, A, k=2, H=1]: the value t * 2 + agent, then
-    # its negative), zeros where the piece begins an episode, as [k, pieces, H]
-    value = torch.arange(6 * 2).reshape(6, 1, 2, 1, 1).float() + 1
-    first = pieces.first(torch.cat([value, -value], 3))
-    assert first.shape == (2, 5, 1) and first.is_contiguous()
-    assert first[0].flatten().tolist() == [1, 7, 0, 0, 8]
-    assert first[1].flatten().tolist() == [-1, -7, 0, 0, -8]
+    states = torch.arange(6 * 2).reshape(6, 1, 2, 1, 1).float()
+    assert pieces.first(states).flatten().tolist() == [0, 6, 8, 1, 7]
 
 
 def test_the_truncation_bootstrap_uses_the_state_that_saw_the_episode() -> None:
