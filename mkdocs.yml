@@ -56,6 +56,11 @@ nav:
           - Recurrent PPO, CartPole without velocities: seeds/cartpole_novel.md
           - Recurrent PPO (GRU), CartPole without velocities: seeds/cartpole_novel_gru.md
           - MLP PPO, CartPole without velocities: seeds/cartpole_novel_mlp.md
+          - Recurrent PPO, CartPole without velocities, gamma 0.98: seeds/cartpole_novel_gamma098.md
+          - Recurrent PPO, CartPole without velocities, 5 epochs: seeds/cartpole_novel_e5.md
+          - Recurrent PPO, CartPole without velocities, PyTorch's initialisation: seeds/cartpole_novel_ortho_off.md
+          - Recurrent PPO, CartPole without velocities, the zoo's initialisation and clipping: seeds/cartpole_novel_zoo.md
+          - Recurrent PPO, CartPole without velocities, an LSTM of 32: seeds/cartpole_novel_lstm32.md
           - PPO, MiniGrid DoorKey: seeds/minigrid_doorkey.md
           - PPO with the CNN, MiniGrid DoorKey: seeds/minigrid_doorkey_cnn.md
           - PPO with a CNN, MinAtar Breakout: seeds/minatar_breakout.md
