@@ -17,8 +17,8 @@
 # (final greedy evaluation, 100 episodes): 489.25 / 482.42 / 294.98 on seeds 0 / 1 / 2 (on
 # seed 2 with lr 5e-4 204.73, with target_kl 0.02 422.46, without observation and reward
 # normalization 332.47; with a GRU 209.42 on seed 0 and 500.0 on seed 2). A GRU also trains
-# at half the speed on the CPU. Seed tables: docs/seeds/cartpole_novel.md,
-# cartpole_novel_gru.md.
+# at half the speed on the CPU; with gamma 0.995 it ends at 499.13-500.00 on seeds 0-4.
+# Seed tables: docs/seeds/cartpole_novel.md, cartpole_novel_gru.md.
 env:
   num_envs: 8
 algo:
