@@ -14,13 +14,14 @@ microseconds per env step of the rollout's acting and of the update, the ratio o
 recurrent update's time to the MLP's over the run, and the spread of that ratio over the
 turns (each turn's ratio against the MLP's neighbouring turn), and the recurrent layers'
 own share: their forward and backward alone (``torch.nn.LSTM`` / ``GRU`` on the sequences'
-shapes that each update drew, times the epochs and minibatches), the part of the update that
-no rearrangement of the rest can remove.
+shapes that each update drew, times the epochs: each epoch runs every sequence once), the part
+of the update that no rearrangement of the rest can remove.
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
 import dataclasses
 import statistics
 import time
@@ -49,7 +50,9 @@ class Runner:
         for g in self.learners:
             g.receive(obs, state, alive, envs.action_mask)
         self.generator = torch.Generator().manual_seed(cfg.seed)
-        self.shapes: list[tuple[int, int]] = []  # (length, sequences) of each update's batch
+        # per learner, how many updates drew each (length, sequences) batch shape
+        self.shapes: list[collections.Counter[tuple[int, int]]] = [
+            collections.Counter() for _ in self.learners]
 
     def rollouts(self, n: int) -> tuple[float, float]:
         """(acting, update) seconds of ``n`` rollouts, each followed by its update."""
@@ -77,10 +80,10 @@ class Runner:
                     if trunc[t][:, g.sel].any():
                         g.bootstrap(t, step.final_obs, step.final_state)
                     g.receive(step.obs, step.state, step.alive, envs.action_mask, ended)
-            for g in self.learners:
+            for g, shapes in zip(self.learners, self.shapes, strict=True):
                 if g.recurrent:
                     length = cfg.algo.chunk_length or T
-                    self.shapes.append((length, len(Pieces(g.starts, length).begin)))
+                    shapes[(length, len(Pieces(g.starts, length).begin))] += 1
             start = time.perf_counter()
             for g in self.learners:
                 g.update(rew, term, trunc, done, cfg.algo.lr, cfg.algo.clip_coef,
@@ -91,17 +94,13 @@ class Runner:
 
 def layer_seconds(runner: Runner, repeats: int = 5) -> float:
     """Seconds that the recurrent layers' forward and backward alone take over the run's
-    updates: each distinct ``(length, sequences)`` shape timed ``repeats`` times on random
-    inputs, weighted by how often updates drew it."""
-    algo = runner.cfg.algo
-    passes = algo.update_epochs  # each epoch runs every sequence once, whatever the split
+    updates: each learner's layers on each distinct ``(length, sequences)`` shape that its
+    updates drew, timed ``repeats`` times on random inputs, weighted by how often it was
+    drawn, times the epochs."""
     total = 0.0
-    for g in runner.learners:
+    for g, shapes in zip(runner.learners, runner.shapes, strict=True):
         layers = [m.rnn for m in (g.agent.actor_memory, g.agent.critic_memory) if m is not None]
-        counts: dict[tuple[int, int], int] = {}
-        for shape in runner.shapes:
-            counts[shape] = counts.get(shape, 0) + 1
-        for (length, n), times in counts.items():
+        for (length, n), times in shapes.items():
             per = []
             for _ in range(repeats):
                 start = time.perf_counter()
@@ -110,8 +109,14 @@ def layer_seconds(runner: Runner, repeats: int = 5) -> float:
                     y, _ = rnn(x)
                     y.sum().backward()
                 per.append(time.perf_counter() - start)
-            total += statistics.median(per) * times * passes
-    return total / len(runner.learners)
+            total += statistics.median(per) * times * runner.cfg.algo.update_epochs
+    return total
+
+
+def mean_sequences(runner: Runner) -> float:
+    """Sequences per update, on average over the learners' updates."""
+    drawn = sum(runner.shapes, collections.Counter())
+    return sum(n * times for (_, n), times in drawn.items()) / max(sum(drawn.values()), 1)
 
 
 def main() -> None:
@@ -134,6 +139,8 @@ def main() -> None:
                    cfg, model=dataclasses.replace(cfg.model, recurrent=None)))}
     for r in runners.values():  # a warm-up rollout each, not counted
         r.rollouts(1)
+        for shapes in r.shapes:
+            shapes.clear()
     sums = {n: [0.0, 0.0] for n in names}
     turns: dict[str, list[float]] = {n: [] for n in names}
     done = 0
@@ -164,7 +171,7 @@ def main() -> None:
           f"{statistics.median(ratios):.2f}x, range {min(ratios):.2f}-{max(ratios):.2f}x")
     print(f"the recurrent layers' forward and backward alone: {layers / steps * 1e6:.1f} us / "
           f"env step ({layers / mlp[1]:.2f}x the MLP's whole update), on "
-          f"{statistics.mean(n for _, n in runners[names[0]].shapes):.1f} sequences of "
+          f"{mean_sequences(runners[names[0]]):.1f} sequences of "
           f"{cfg.algo.chunk_length or cfg.algo.num_steps} steps per update on average")
 
 
