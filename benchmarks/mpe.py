@@ -93,7 +93,8 @@ TRANSFER_PINNED = ["algo.bootstrap_truncated=true", "algo.gae_lambda=0.95",
                    "env.time_feature=false"]
 VARIANTS = {"copy": [], "head_fresh": ["transfer.head=fresh"],
             "head_fresh_critic_fresh": ["transfer.head=fresh", "transfer.critic=fresh"],
-            "first_layer": ["transfer.layers=first"]}
+            "first_layer": ["transfer.layers=first"],
+            "first_layer_critic_fresh": ["transfer.layers=first", "transfer.critic=fresh"]}
 
 
 def transfer_table(tmp: Path, seeds: list[int], agents: list[int], variants: list[str],
