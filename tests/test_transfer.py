@@ -128,6 +128,20 @@ def test_layers_first_copies_the_first_layers_alone(simple_run: Path) -> None:
         assert f"agent/{key}" in report["fresh"]
 
 
+def test_the_recommended_transfer_copies_the_actors_first_layer_alone(simple_run: Path) -> None:
+    """docs/transfer.md's command: layers=first with a fresh critic maps the actor's first
+    layer and leaves every other tensor, the critic's first layer included, as initialised."""
+    fresh, got, src, report, _ = transferred(simple_run, *MAPS[:2], "transfer.layers=first",
+                                             "transfer.critic=fresh")
+    assert torch.equal(got["actor_body.0.weight"][:, 4:6], src["actor_body.0.weight"][:, 2:4])
+    assert torch.equal(got["actor_body.0.bias"], src["actor_body.0.bias"])
+    rest = [k for k in got if k not in ("actor_body.0.weight", "actor_body.0.bias")]
+    assert "critic.0.0.weight" in rest and "head.logits.weight" in rest
+    for key in rest:
+        assert torch.equal(got[key], fresh[key]), key
+        assert f"agent/{key}" in report["fresh"]
+
+
 @pytest.mark.slow
 def test_summary_records_the_transfer(simple_run: Path, tmp_path: Path) -> None:
     """train() given a config with init_from (and no init of its own) transfers, as the CLI
