@@ -53,6 +53,7 @@ nav:
           - PPO, MountainCar: seeds/mountaincar.md
           - PPO, MountainCar with reward scaling: seeds/mountaincar_reward_scaling.md
           - PPO with gSDE, MountainCarContinuous: seeds/mountaincar_continuous.md
+          - PPO with gSDE, MountainCarContinuous, orthogonal initialisation: seeds/mountaincar_continuous_ortho.md
           - Recurrent PPO, CartPole without velocities: seeds/cartpole_novel.md
           - Recurrent PPO (GRU), CartPole without velocities: seeds/cartpole_novel_gru.md
           - MLP PPO, CartPole without velocities: seeds/cartpole_novel_mlp.md

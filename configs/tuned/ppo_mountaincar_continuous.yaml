@@ -2,7 +2,9 @@
 # PPO on MountainCarContinuous-v0, from rl-baselines3-zoo's hyperparams/ppo.yml: one env,
 # 8-step rollouts, 10 epochs, gamma 0.9999, lambda 0.9, lr 7.77e-5, clip 0.1, entropy bonus
 # 0.00429, value coefficient 0.19, gradient norm 5, observation normalization and reward
-# scaling; gSDE exploration with log_std_init -3.29.
+# scaling; gSDE exploration with log_std_init -3.29; PyTorch's own initialisation (the zoo's
+# ortho_init=False; the orthogonal one starts the mean force near zero, and with it 3 of 5
+# seeds ended at 88 or more, against 4 of 5; docs/benchmarks.md).
 env:
   num_envs: 1
 algo:
@@ -21,6 +23,7 @@ algo:
   norm_reward: true
 model:
   sde: true
+  ortho_init: false
   log_std_init: -3.29
 total_timesteps: 50000
 eval:
