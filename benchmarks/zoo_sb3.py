@@ -29,17 +29,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from seeds import parse_seeds  # noqa: E402
 
-# rl-baselines3-zoo hyperparams/ppo.yml; n_timesteps is the zoo's budget
+# rl-baselines3-zoo hyperparams/ppo.yml; steps is the budget of the env's seeds page
+# (docs/seeds/), which may exceed the zoo's n_timesteps
 ZOO: dict[str, dict[str, Any]] = {
     "mountaincar_continuous": {
-        "id": "MountainCarContinuous-v0", "n_envs": 1, "n_timesteps": 20_000,
+        "id": "MountainCarContinuous-v0", "n_envs": 1, "steps": 50_000,
         "ppo": dict(batch_size=256, n_steps=8, gamma=0.9999, learning_rate=7.77e-5,
                     ent_coef=0.00429, clip_range=0.1, n_epochs=10, gae_lambda=0.9,
                     max_grad_norm=5, vf_coef=0.19, use_sde=True,
                     policy_kwargs=dict(log_std_init=-3.29, ortho_init=False)),
     },
     "mountaincar": {
-        "id": "MountainCar-v0", "n_envs": 16, "n_timesteps": 1_000_000,
+        "id": "MountainCar-v0", "n_envs": 16, "steps": 1_000_000,
         "ppo": dict(n_steps=16, gae_lambda=0.98, gamma=0.99, n_epochs=4, ent_coef=0.0),
     },
 }
@@ -89,13 +90,11 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("name", choices=list(ZOO))
     p.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0-4"))
     p.add_argument("--steps", type=int, default=None,
-                   help="env steps per run (default: the seeds page's budget, 50k for "
-                        "mountaincar_continuous, else the zoo's)")
+                   help="env steps per run (default: the budget of the env's seeds page)")
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--no-norm-reward", action="store_true")
     args = p.parse_args(argv)
-    steps = args.steps or (50_000 if args.name == "mountaincar_continuous"
-                           else ZOO[args.name]["n_timesteps"])
+    steps = args.steps or ZOO[args.name]["steps"]
     print(f"SB3 PPO, rl-baselines3-zoo's values for {ZOO[args.name]['id']}, {steps} env steps, "
           f"reward normalization {'off' if args.no_norm_reward else 'on'}\n")
     print("| seed | last greedy | wall time (s) | env steps/s |\n|---|---|---|---|")
