@@ -272,6 +272,10 @@ class SelfPlayConfig:
     opponent_prob: float = 0.5
     # the chance that an episode faces the uniformly random legal policy instead
     random_prob: float = 0.0
+    # each episode opens with a number of moves drawn uniformly from 0 to this, played by the
+    # uniformly random legal policy at every seat and not trained on: the learner then plays
+    # on from positions its own lines of play would never reach (0 = off)
+    random_opening: int = 0
     # the fixed earlier snapshot that the final evaluation (and ppo-eval opponent=reference)
     # plays against: the policy when this share of the iterations is done, kept in
     # checkpoints/reference.pt
@@ -475,7 +479,7 @@ def _check_selfplay(cfg: TrainConfig) -> None:
     if sp.opponent_prob + sp.random_prob > 1.0:
         raise ConfigError(f"selfplay.opponent_prob={sp.opponent_prob} + selfplay.random_prob="
                           f"{sp.random_prob}: the chances of an opponent add up to more than 1")
-    for key in ("snapshot_every", "pool_size"):
+    for key in ("snapshot_every", "pool_size", "random_opening"):
         if getattr(sp, key) < 0:
             raise ConfigError(f"selfplay.{key}={getattr(sp, key)!r}: must be non-negative")
 

@@ -42,6 +42,8 @@ class SelfPlay:
         self.next_id = 0
         self.opponent = np.full(E, NONE, dtype=np.int64)
         self.seat = np.zeros(E, dtype=np.int64)
+        self.opening = np.zeros(E, dtype=np.int64)  # random moves each copy's episode opens with
+        self.moves = np.zeros(E, dtype=np.int64)  # moves played in each copy's episode
         self.reference: tuple[int, list[GroupPolicy]] | None = None
 
     # -- snapshots --------------------------------------------------------------------------
@@ -100,29 +102,44 @@ class SelfPlay:
             else:
                 self.opponent[e] = NONE
             self.seat[e] = int(self.rng.integers(self.num_agents))
+            self.moves[e] = 0
+            if cfg.random_opening:
+                self.opening[e] = int(self.rng.integers(cfg.random_opening + 1))
 
     def play(self, t: int, actions: list[Any], obs: np.ndarray, mask: np.ndarray | None
              ) -> None:
-        """Step ``t``'s actions: the opponents' seats get their opponent's move (in place),
-        and those rows are left out of the learners' training."""
+        """Step ``t``'s actions: the opponents' seats get their opponent's move, and the
+        episodes still in their random opening get random moves at every seat (in place);
+        those rows are left out of the learners' training."""
+        opening = self.moves < self.opening
+        self.moves += 1
         faced = self.opponent != NONE
-        if not faced.any():
-            return
         for who in np.unique(self.opponent[faced]):
-            rows = np.flatnonzero(self.opponent == who)
             policy = (self.random if who == RANDOM else
                       joint_policy(self.snapshots[int(who)][1], self.num_agents, False))
-            moves = policy(obs[rows], None if mask is None else mask[rows])
-            seats = self.seat[rows]
-            for s in np.unique(seats):
-                mine = seats == s
-                actions[s][torch.as_tensor(rows[mine])] = torch.as_tensor(
-                    np.asarray(moves[s])[mine]).to(actions[s].dtype)
+            rows = np.flatnonzero(self.opponent == who)
+            self._override(actions, policy(obs[rows], None if mask is None else mask[rows]),
+                           rows, self.seat[rows])
+        if opening.any():
+            rows = np.flatnonzero(opening)
+            moves = self.random(obs[rows], None if mask is None else mask[rows])
+            for s in range(self.num_agents):
+                self._override(actions, moves, rows, np.full(rows.size, s))
         for learner in self.run.learners:
             for j, i in enumerate(learner.group.indices):
-                out = faced & (self.seat == i)
+                out = (faced & (self.seat == i)) | opening
                 if out.any():
                     learner.alive[t, torch.as_tensor(out), j] = 0.0
+
+    @staticmethod
+    def _override(actions: list[Any], moves: Any, rows: np.ndarray, seats: np.ndarray
+                  ) -> None:
+        """``moves`` (one policy's, for the env copies ``rows``) in place of the actions of
+        copy ``rows[k]``'s seat ``seats[k]``."""
+        for s in np.unique(seats):
+            mine = seats == s
+            actions[s][torch.as_tensor(rows[mine])] = torch.as_tensor(
+                np.asarray(moves[s])[mine]).to(actions[s].dtype)
 
     # -- checkpoints ----------------------------------------------------------------------------
 
@@ -139,6 +156,7 @@ class SelfPlay:
             "reference": (None if self.reference is None else
                           (self.reference[0], self._weights(self.reference[1]))),
             "opponent": self.opponent.copy(), "seat": self.seat.copy(),
+            "opening": self.opening.copy(), "moves": self.moves.copy(),
             "rng": self.rng.bit_generator.state,
         }
 
@@ -155,4 +173,6 @@ class SelfPlay:
         ref = data["reference"]
         self.reference = None if ref is None else (ref[0], self._policies(ref[1]))
         self.opponent, self.seat = data["opponent"].copy(), data["seat"].copy()
+        if "opening" in data:  # checkpoints from before random openings have none
+            self.opening, self.moves = data["opening"].copy(), data["moves"].copy()
         self.rng.bit_generator.state = data["rng"]

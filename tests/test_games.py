@@ -170,8 +170,8 @@ def test_selfplay_seats_a_snapshot_and_leaves_its_moves_out_of_training(
     from ppo_cli.session import Run
 
     cfg = tiny_game(**{"selfplay.opponent_prob": 0.5, "selfplay.random_prob": 0.5,
-                       "selfplay.snapshot_every": 1, "env.num_envs": 8,
-                       "algo.num_steps": 16})
+                       "selfplay.snapshot_every": 1, "selfplay.random_opening": 0,
+                       "env.num_envs": 8, "algo.num_steps": 16})
     with Run(cfg, tmp_path / "run") as run:
         sp = run.selfplay
         sp.iteration_end(1)  # one snapshot in the pool
@@ -205,6 +205,49 @@ def test_selfplay_seats_a_snapshot_and_leaves_its_moves_out_of_training(
         a = run.learners[0].policy.agent.state_dict()
         b = sp.snapshots[0][1][0].agent.state_dict()
         assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+@pytest.mark.slow
+def test_random_openings_are_random_moves_at_every_seat_left_out_of_training(
+        tmp_path: Path) -> None:
+    from ppo_cli.rollout import Rollout
+    from ppo_cli.session import Run
+
+    cfg = tiny_game(**{"selfplay.opponent_prob": 0.0, "selfplay.random_prob": 0.0,
+                       "selfplay.random_opening": 3, "env.num_envs": 8})
+    with Run(cfg, tmp_path / "run") as run:
+        sp, learner = run.selfplay, run.learners[0]
+        rollout = Rollout(run)
+        rollout.reset()  # each copy's opening drawn from 0..3
+        assert set(sp.opening.tolist()) <= {0, 1, 2, 3} and not sp.moves.any()
+        sp.opening[:] = [0, 1, 2, 3, 0, 1, 2, 3]
+        for t in range(4):
+            before = rollout.alive.copy()
+            learner.act(t)
+            actions = [torch.full((8,), -1, dtype=torch.long) for _ in range(2)]
+            sp.play(t, actions, rollout.obs, run.envs.action_mask)
+            alive = learner.alive[t].numpy()
+            for e in range(8):
+                mover = int(before[e].argmax())
+                if t < sp.opening[e]:  # a random legal move, neither seat trained on
+                    move = int(actions[mover][e])
+                    assert move >= 0 and run.envs.action_mask[e, mover, move]
+                    assert not alive[e].any()
+                else:  # the learner's own move, trained on as before
+                    assert int(actions[mover][e]) == -1
+                    assert alive[e].tolist() == before[e].tolist()
+            for e in range(8):  # the learner's moves: the lowest legal square
+                mover = int(before[e].argmax())
+                if int(actions[mover][e]) == -1:
+                    actions[mover][e] = int(run.envs.action_mask[e, mover].argmax())
+            rollout._store(t, run.envs.step(actions))
+        assert sp.moves.tolist() == [4] * 8  # no game of tictactoe ends within 4 moves
+        state = copy.deepcopy(sp.state_dict())
+        sp.draw(range(8))  # new episodes: the move count starts again
+        assert not sp.moves.any()
+        sp.load_state_dict(state)
+        assert sp.opening.tolist() == [0, 1, 2, 3, 0, 1, 2, 3]
+        assert sp.moves.tolist() == [4] * 8
 
 
 @pytest.mark.slow
@@ -259,6 +302,8 @@ def test_ppo_eval_refuses_an_opponent_outside_games(tmp_path: Path) -> None:
     (["env=tictactoe", "selfplay.opponent_prob=0.7", "selfplay.random_prob=0.5"],
      "selfplay.opponent_prob=0.7 + selfplay.random_prob=0.5: the chances of an opponent add "
      "up to more than 1"),
+    (["env=tictactoe", "selfplay.random_opening=-1"],
+     "selfplay.random_opening=-1: must be non-negative"),
     (["env=tictactoe", "selfplay.reference_at=2"], "selfplay.reference_at=2.0: must be in "
      "[0, 1]"),
     (["env=aec"], "env.id: required with env=aec; give a PettingZoo turn-based env module"),

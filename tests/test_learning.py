@@ -175,9 +175,9 @@ def test_tictactoe_self_play_beats_the_random_policy(tmp_path: Path) -> None:
     first = summary["games"]["vs_random"]["player_1"]
     # measured on these 200 games per seat (seeds 1 / 2 / 3): random against random -0.05 /
     # 0.10 / 0.03 (its mean return over the seats; as first it wins about 58%); trained
-    # 0.51 / 0.51 / 0.57, as first won 85% / 90% / 80.5% (at 20k moves 0.48 / 0.56 / 0.45 and
-    # 79.5% / 87.5% / 87.5%). Bars: 0.3 (0.2 above random's best, 0.21 below the worst
-    # trained) and 70% as first
+    # 0.51 / 0.47 / 0.585, as first won 85% / 87% / 86% (the preset before its random
+    # openings and 10 epochs: 0.51 / 0.51 / 0.57 and 85% / 90% / 80.5%). Bars: 0.3 (0.2
+    # above random's best, 0.17 below the worst trained) and 70% as first
     assert rand["return_mean"] < 0.2
     assert final["return_mean"] > 0.3, (final, rand)
     assert first["won"] > 0.7, first
