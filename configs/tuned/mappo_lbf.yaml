@@ -1,16 +1,7 @@
 # @package _global_
-# MAPPO on Level-Based Foraging, from EPyMARL's MAPPO values (lr 3e-4, hidden size 128, agent
-# ids in the input, 10 env copies) on the team reward (LBF's rewards summed over agents);
-# one 50-step episode per env copy per rollout; MAPPO's own 10 epochs on one minibatch
-# (configs/algo/mappo.yaml). Measured: docs/benchmarks.md, "Level-Based Foraging".
-env:
-  num_envs: 10
-algo:
-  lr: 3.0e-4
-  num_steps: 50
-  reward: sum
-  agent_id: true
-model:
-  actor_hidden: [128, 128]
-  critic_hidden: [128, 128]
+# MAPPO on Level-Based Foraging: EPyMARL's values (_epymarl.yaml), 600k env steps.
+# Measured: docs/benchmarks.md, "Level-Based Foraging", and docs/seeds/lbf_mappo.md.
+defaults:
+  - _epymarl
+  - _self_
 total_timesteps: 600000
