@@ -70,6 +70,7 @@ nav:
           - MAPPO with CNNs, pistonball with 4 pistons: seeds/pistonball_4.md
           - MAPPO with CNNs, pistonball with 10 pistons: seeds/pistonball_10.md
           - MAPPO, Level-Based Foraging: seeds/lbf_mappo.md
+          - MAPPO and IPPO, three LBF and two RWARE tasks: seeds/epymarl_tasks.md
           - PPO self-play, tictactoe: seeds/tictactoe.md
           - PPO self-play, connect four: seeds/connect_four.md
           - PPO self-play, Leduc hold'em: seeds/leduc_holdem.md
