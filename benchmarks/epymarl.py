@@ -1,6 +1,6 @@
 """EPyMARL's benchmark tasks: MAPPO and IPPO over seeds on LBF and RWARE tasks, one table.
 
-    python benchmarks/epymarl.py [--seeds 0-2] [--steps 150000] [--algos mappo ippo]
+    python benchmarks/epymarl.py [--seeds 0-2] [--steps 200000] [--algos mappo ippo]
                                  [--tasks lbf8 lbf10 lbf15 rware_tiny rware_small]
                                  [--out outputs/epymarl] [--docs docs/seeds] [--reuse]
 
@@ -84,7 +84,7 @@ def table(runs: dict[tuple[str, str], list[dict[str, Any]]], steps: int) -> str:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", default="0-2")
-    p.add_argument("--steps", type=int, default=150_000)
+    p.add_argument("--steps", type=int, default=200_000)
     p.add_argument("--algos", nargs="+", default=["mappo", "ippo"])
     p.add_argument("--tasks", nargs="+", default=list(TASKS), choices=list(TASKS))
     p.add_argument("--out", type=Path, default=Path("outputs/epymarl"))
