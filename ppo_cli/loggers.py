@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -288,6 +289,25 @@ def hparams_summaries(hparams: HParams) -> list[Any]:
     return [exp, start, end]
 
 
+_EVENTS_SECOND = re.compile(r"events\.out\.tfevents\.(\d+)\.")
+
+
+def _wait_past_events(run_dir: Path) -> None:
+    """Sleep until the clock's second is past that of every events file in ``run_dir``.
+
+    TensorBoard reads a directory's events files in the order of their names,
+    ``events.out.tfevents.<second>.<host>.<pid>...``: a resumed run's file opened in the same
+    second as the killed run's would sort by pid, and may be read first, so that the killed
+    run's events would supersede the resume's. At most a second's wait, and only on a resume.
+    """
+    seconds = [int(m.group(1)) for p in run_dir.glob("events.out.tfevents.*")
+               if (m := _EVENTS_SECOND.match(p.name))]
+    if not seconds:
+        return
+    while time.time() < max(seconds) + 1:
+        time.sleep(0.02)
+
+
 class TensorBoardLogger:
     """Scalars and text into the run dir's TensorBoard events, and at the end the run's
     hyperparameters and final figures for the HParams tab, in the same events (no sub-run).
@@ -298,6 +318,8 @@ class TensorBoardLogger:
                  hparams: HParams | None = None):
         from torch.utils.tensorboard import SummaryWriter
 
+        if purge_step is not None:
+            _wait_past_events(run_dir)
         self.writer = SummaryWriter(str(run_dir), purge_step=purge_step)
         self.hparams = hparams
 

@@ -326,6 +326,24 @@ def test_hparams_of_a_run_stopped_on_a_signal_wait_for_its_resume(tmp_path: Path
     assert set(read_scalars(tmp_path)) == {"perf/sps"}
 
 
+def test_a_resume_in_the_same_second_supersedes_the_killed_runs_events(tmp_path: Path) -> None:
+    # TensorBoard reads events files in name order (<second>.<host>.<pid>): the killed run's
+    # file, renamed here to a pid that sorts after the resume's, opened in the same second
+    killed = TensorBoardLogger(tmp_path)
+    for step in (256, 512, 768):
+        killed.log({"perf/sps": -1.0}, step)
+    killed.close()
+    (old,) = tmp_path.glob("events.out.tfevents.*")
+    second, host = old.name.split(".")[3:5]
+    old.rename(tmp_path / f"events.out.tfevents.{second}.{host}.99999999.0")
+    resumed = TensorBoardLogger(tmp_path, purge_step=513)
+    for step in (768, 1024):  # resumed from the checkpoint at 512
+        resumed.log({"perf/sps": float(step)}, step)
+    resumed.close()
+    assert read_scalars(tmp_path)["perf/sps"] == [(256, -1.0), (512, -1.0), (768, 768.0),
+                                                  (1024, 1024.0)]
+
+
 def test_sweep_json_lists_the_swept_keys_and_the_sweepers_params(tmp_path: Path) -> None:
     from omegaconf import OmegaConf
 
