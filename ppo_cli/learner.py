@@ -22,7 +22,14 @@ from ppo_cli.groups import Group
 from ppo_cli.networks import MultiCategorical, SDEHead, StateDependentNormal
 from ppo_cli.normalization import RunningMeanStd
 from ppo_cli.policy import Array, GroupPolicy, as_tensor
-from ppo_cli.update import Batch, Sequences, explained_variance, ppo_update
+from ppo_cli.update import (
+    Batch,
+    Sequences,
+    compiled_loss,
+    explained_variance,
+    minibatch_loss,
+    ppo_update,
+)
 
 
 def team_reward(reward: torch.Tensor, alive: torch.Tensor, mode: str) -> torch.Tensor:
@@ -109,6 +116,8 @@ class GroupLearner:
         # fused Adam: one kernel for all parameters (CPU and CUDA, torch >= 2.4)
         self.optimizer = torch.optim.Adam(self.agent.parameters(), lr=a.lr, eps=a.adam_eps,
                                           fused=True)
+        # the minibatch step's forward passes and loss, compiled where algo.compile asks
+        self.loss_fn = compiled_loss(device) if a.compile else minibatch_loss
         self.value_norm = RunningMeanStd() if a.value_norm else None
         discrete = isinstance(action_space, gym.spaces.Discrete)
         self.n_actions = self.policy.n_actions
@@ -386,7 +395,7 @@ class GroupLearner:
                 sequences=sequences,
             )
         stats = ppo_update(self.agent, self.optimizer, batch, a, clip_coef, generator, check,
-                           self.world)
+                           self.world, self.loss_fn)
         stats["explained_variance"] = ev
         return stats
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import shutil
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -10,6 +12,7 @@ from torch import nn
 
 from ppo_cli.config import AlgoConfig
 from ppo_cli.distributed import World
+from ppo_cli.errors import ConfigError
 from ppo_cli.networks import ActorCritic
 
 
@@ -226,6 +229,55 @@ def ranks_step(adv: torch.Tensor, mask: torch.Tensor, moments: torch.Tensor, nor
     return ((adv.to(torch.float64) - mean) / (var.sqrt() + 1e-8)).to(adv.dtype), share
 
 
+def minibatch_loss(
+    agent: ActorCritic,
+    batch: Batch,
+    steps: torch.Tensor | None,
+    idx: torch.Tensor | None,
+    adv: torch.Tensor,
+    mask: torch.Tensor,
+    clip_coef: float | torch.Tensor | None,
+    vclip: float | torch.Tensor | None,
+    delta: float | None,
+    ent_coef: float,
+    vf_coef: float,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """One minibatch step's loss and its statistics ``[policy_loss, value_loss, entropy,
+    approx_kl, clipfrac]``: the rows ``idx`` (the units ``steps``; all rows when None), their
+    advantages ``adv`` (normalized as the step wants) and ``mask``. The forward passes and the
+    loss terms, and nothing else, so that ``torch.compile`` can take the whole of it
+    (``algo.compile``)."""
+
+    def rows(x: torch.Tensor) -> torch.Tensor:
+        return x if idx is None else x[idx]
+
+    new_logprob, entropies = batch.policy_of(agent, steps, idx)
+    pg_loss, approx_kl, clipfrac = policy_loss(
+        new_logprob, rows(batch.logprobs), adv, clip_coef, mask)  # type: ignore[arg-type]
+    v_loss = value_loss(batch.values_of(agent, steps), rows(batch.values), rows(batch.returns),
+                        vclip, mask, delta)  # type: ignore[arg-type]
+    entropy = masked_mean(entropies, mask)
+    loss = pg_loss - ent_coef * entropy + vf_coef * v_loss
+    return loss, torch.stack([pg_loss, v_loss, entropy, approx_kl, clipfrac])
+
+
+LossFn = Callable[..., tuple[torch.Tensor, torch.Tensor]]
+
+
+def compiled_loss(device: torch.device) -> LossFn:
+    """:func:`minibatch_loss` through ``torch.compile`` (inductor): its forward passes, loss
+    terms and their backward as a few fused kernels. Compiled on the first step (seconds to
+    a minute on the CPU) and again for each new minibatch shape or learner. On the CPU,
+    inductor builds C++: a :class:`ConfigError` where no compiler is on PATH."""
+    if device.type == "cpu":
+        compilers = [c for c in (os.environ.get("CXX"), "g++", "clang++") if c]
+        if not any(shutil.which(c) for c in compilers):
+            raise ConfigError("algo.compile=true: torch.compile builds C++ on the CPU and "
+                              f"finds no compiler ({', '.join(compilers)}) on PATH; install "
+                              "one, or set algo.compile=false")
+    return torch.compile(minibatch_loss)
+
+
 def ppo_update(
     agent: ActorCritic,
     optimizer: torch.optim.Optimizer,
@@ -235,17 +287,23 @@ def ppo_update(
     generator: torch.Generator,
     check: Callable[[], None] | None = None,
     world: World | None = None,
+    loss_fn: LossFn = minibatch_loss,
 ) -> dict[str, float]:
     """``algo.update_epochs`` passes of shuffled minibatches; ``check()`` before each step
     (it raises to abandon the update: a stop asked). ``world``: the ranks of a data-parallel
     run (:mod:`ppo_cli.distributed`), each with its own rows: every step is the step of the
     ranks' minibatches together (:func:`ranks_step`); the statistics returned are this
-    rank's.
+    rank's. ``loss_fn``: :func:`minibatch_loss`, or its compiled form (:func:`compiled_loss`),
+    which takes the clipping ranges as tensors so that an annealed range compiles once.
 
     Returns the means over all minibatch steps taken, ``epochs`` (full passes completed) and
     ``early_stop`` (1 when ``target_kl`` ended the update).
     """
     vclip = clip_coef if algo.clip_vloss else None
+    clips: tuple[float | torch.Tensor | None, float | torch.Tensor | None] = (clip_coef, vclip)
+    if loss_fn is not minibatch_loss:
+        clips = tuple(None if c is None else torch.tensor(c, device=batch.mask.device)
+                      for c in clips)  # type: ignore[assignment]
     names = ("policy_loss", "value_loss", "entropy", "approx_kl", "clipfrac")
     stats: list[torch.Tensor] = []  # one row of the five per step; read back once at the end
     delta = algo.huber_delta if algo.value_loss == "huber" else None
@@ -263,31 +321,22 @@ def ppo_update(
         for m, (steps, idx) in enumerate(parts):
             if check is not None:
                 check()
-
-            def rows(x: torch.Tensor, idx: torch.Tensor | None = idx) -> torch.Tensor:
-                return x if idx is None else x[idx]
-
-            mask = rows(batch.mask)
-            new_logprob, entropies = batch.policy_of(agent, steps, idx)
-            adv = rows(batch.advantages)
+            mask = batch.mask if idx is None else batch.mask[idx]
+            adv = batch.advantages if idx is None else batch.advantages[idx]
             share = None  # this rank's part of the ranks' rows
             if moments is not None:
                 adv, share = ranks_step(adv, mask, moments[m], algo.norm_adv)
             elif algo.norm_adv:
                 adv = normalize(adv, mask)
-            pg_loss, approx_kl, clipfrac = policy_loss(
-                new_logprob, rows(batch.logprobs), adv, clip_coef, mask)
+            loss, terms = loss_fn(agent, batch, steps, idx, adv, mask, *clips, delta,
+                                  algo.ent_coef, algo.vf_coef)
             if algo.target_kl is not None:
                 # a data-parallel run decides on the KL over every rank's rows
-                kl = (ranks.sum(approx_kl * share) if ranks is not None and share is not None
-                      else approx_kl)
+                kl = (ranks.sum(terms[3] * share) if ranks is not None and share is not None
+                      else terms[3])
                 if kl.item() > algo.target_kl:
                     stop = True  # the policy moved far enough: skip this and later steps
                     break
-            v_loss = value_loss(batch.values_of(agent, steps), rows(batch.values),
-                                rows(batch.returns), vclip, mask, delta)
-            entropy = masked_mean(entropies, mask)
-            loss = pg_loss - algo.ent_coef * entropy + algo.vf_coef * v_loss
             optimizer.zero_grad()
             (loss if share is None else loss * share).backward()
             if ranks is not None:
@@ -295,7 +344,7 @@ def ppo_update(
             for part in clip_groups:
                 clip_grad_norm(part, algo.max_grad_norm)
             optimizer.step()
-            stats.append(torch.stack([pg_loss, v_loss, entropy, approx_kl, clipfrac]).detach())
+            stats.append(terms.detach())
         if stop:
             break
         epochs += 1

@@ -16,6 +16,7 @@ from ppo_cli.groups import Group
 from ppo_cli.learner import GroupLearner
 from ppo_cli.networks import ActorCritic
 from ppo_cli.update import Batch, explained_variance, ppo_update
+from tests.conftest import run_cli
 
 
 def reference_update(agent, opt, b: Batch, algo: AlgoConfig, clip: float, generator):
@@ -95,6 +96,45 @@ def test_update_equals_the_reference_epochs(separate: bool, loss: str) -> None:
     untouched, _ = _batch(64, 0)
     assert any(not torch.allclose(p, q) for p, q in zip(agent.parameters(),
                                                         untouched.parameters(), strict=True))
+
+
+@pytest.mark.slow
+def test_the_compiled_update_equals_the_reference_and_compiles_once_for_an_annealed_clip(
+) -> None:
+    # algo.compile: the same epochs through torch.compile; the clipping range changes at every
+    # update where it is annealed, which must not compile the step again
+    from torch._dynamo.utils import counters
+
+    from ppo_cli.update import compiled_loss
+
+    algo = AlgoConfig(update_epochs=2, num_minibatches=2, clip_vloss=True, ent_coef=0.05,
+                      vf_coef=0.7, max_grad_norm=0.3, lr=3e-3, separate_grad_clip=True)
+    agent, batch = _batch(64, 0)
+    ref = copy.deepcopy(agent)
+    opt = torch.optim.Adam(agent.parameters(), lr=algo.lr, eps=1e-5)
+    ref_opt = torch.optim.Adam(ref.parameters(), lr=algo.lr, eps=1e-5)
+    loss_fn = compiled_loss(torch.device("cpu"))
+    counters.clear()
+    for clip in (0.1, 0.08):
+        stats = ppo_update(agent, opt, batch, algo, clip, torch.Generator().manual_seed(7),
+                           loss_fn=loss_fn)
+        reference_update(ref, ref_opt, batch, algo, clip, torch.Generator().manual_seed(7))
+        for (name, p), q in zip(agent.named_parameters(), ref.parameters(), strict=True):
+            torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-5, msg=name)
+        assert stats["clipfrac"] > 0.1  # the clip was active
+    assert counters["stats"]["unique_graphs"] == 1, counters["stats"]
+
+
+def test_compile_without_a_cpu_compiler_is_one_line(tmp_path, monkeypatch) -> None:
+    import ppo_cli.update
+
+    monkeypatch.setattr(ppo_cli.update.shutil, "which", lambda name: None)
+    p = run_cli(["algo.compile=true", "total_timesteps=256", "env.num_envs=4",
+                 "algo.num_steps=64", f"hydra.run.dir={tmp_path / 'run'}"], tmp_path)
+    assert p.returncode == 2, p.stderr
+    assert p.stderr.strip() == ("ppo-train: error: algo.compile=true: torch.compile builds C++ "
+                                "on the CPU and finds no compiler (g++, clang++) on PATH; "
+                                "install one, or set algo.compile=false")
 
 
 def test_separate_clipping_keeps_the_actors_step_whatever_the_critics_gradient() -> None:
