@@ -25,10 +25,11 @@ def policy_loss(
     new_logprob: torch.Tensor,
     old_logprob: torch.Tensor,
     advantages: torch.Tensor,
-    clip_coef: float | None,
+    clip_coef: float | torch.Tensor | None,
     mask: torch.Tensor,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Clipped surrogate ``-min(r A, clip(r, 1-eps, 1+eps) A)``; ``clip_coef=None``: ``-r A``.
+    """Clipped surrogate ``-min(r A, clip(r, 1-eps, 1+eps) A)``; ``clip_coef=None``: ``-r A``
+    (``clip_coef`` a float, or a 0-dim tensor).
 
     Returns ``(loss, approx_kl, clipfrac)``; ``approx_kl`` is the ``(r - 1) - log r``
     estimator, ``clipfrac`` the share of rows whose ratio left ``[1-eps, 1+eps]``.
@@ -37,7 +38,7 @@ def policy_loss(
     ratio = log_ratio.exp()
     surrogate = -advantages * ratio
     if clip_coef is not None:
-        clipped = -advantages * ratio.clamp(1.0 - clip_coef, 1.0 + clip_coef)
+        clipped = -advantages * ratio.clamp(1.0 - clip_coef, 1.0 + clip_coef)  # type: ignore[arg-type]
         surrogate = torch.max(surrogate, clipped)
         clipfrac = masked_mean(((ratio - 1.0).abs() > clip_coef).float(), mask)
     else:
@@ -57,7 +58,7 @@ def value_loss(
     new_values: torch.Tensor,
     old_values: torch.Tensor,
     returns: torch.Tensor,
-    clip_coef: float | None,
+    clip_coef: float | torch.Tensor | None,
     mask: torch.Tensor,
     huber_delta: float | None = None,
 ) -> torch.Tensor:
@@ -69,7 +70,7 @@ def value_loss(
 
     loss = loss_of(new_values)
     if clip_coef is not None:
-        clipped = old_values + (new_values - old_values).clamp(-clip_coef, clip_coef)
+        clipped = old_values + (new_values - old_values).clamp(-clip_coef, clip_coef)  # type: ignore[arg-type]
         loss = torch.max(loss, loss_of(clipped))
     return masked_mean(loss, mask)
 
@@ -253,9 +254,9 @@ def minibatch_loss(
 
     new_logprob, entropies = batch.policy_of(agent, steps, idx)
     pg_loss, approx_kl, clipfrac = policy_loss(
-        new_logprob, rows(batch.logprobs), adv, clip_coef, mask)  # type: ignore[arg-type]
+        new_logprob, rows(batch.logprobs), adv, clip_coef, mask)
     v_loss = value_loss(batch.values_of(agent, steps), rows(batch.values), rows(batch.returns),
-                        vclip, mask, delta)  # type: ignore[arg-type]
+                        vclip, mask, delta)
     entropy = masked_mean(entropies, mask)
     loss = pg_loss - ent_coef * entropy + vf_coef * v_loss
     return loss, torch.stack([pg_loss, v_loss, entropy, approx_kl, clipfrac])
@@ -300,10 +301,10 @@ def ppo_update(
     ``early_stop`` (1 when ``target_kl`` ended the update).
     """
     vclip = clip_coef if algo.clip_vloss else None
-    clips: tuple[float | torch.Tensor | None, float | torch.Tensor | None] = (clip_coef, vclip)
+    clips: list[float | torch.Tensor | None] = [clip_coef, vclip]
     if loss_fn is not minibatch_loss:
-        clips = tuple(None if c is None else torch.tensor(c, device=batch.mask.device)
-                      for c in clips)  # type: ignore[assignment]
+        clips = [None if c is None else torch.tensor(c, device=batch.mask.device)
+                 for c in clips]
     names = ("policy_loss", "value_loss", "entropy", "approx_kl", "clipfrac")
     stats: list[torch.Tensor] = []  # one row of the five per step; read back once at the end
     delta = algo.huber_delta if algo.value_loss == "huber" else None
