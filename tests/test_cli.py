@@ -451,7 +451,7 @@ def test_lr_and_clip_annealing(tmp_path: Path, tiny, monkeypatch) -> None:
     original = learner_module.ppo_update
 
     def ppo_update(agent, optimizer, batch, algo, clip_coef, generator, check=None,
-                   world=None):
+                   world=None, loss_fn=None):
         used.append((optimizer.param_groups[0]["lr"], clip_coef))
         return original(agent, optimizer, batch, algo, clip_coef, generator)
 

@@ -104,7 +104,7 @@ def test_training_with_leaving_agents_runs_and_masks(tmp_path: Path, tiny,
     original = learner_module.ppo_update
 
     def ppo_update(agent, optimizer, batch, algo, clip_coef, generator, check=None,
-                   world=None):
+                   world=None, loss_fn=None):
         if not seen:  # the state before the first update, to replay it below (the batch's
             # tensors are views of the rollout storage, which later rollouts overwrite)
             seen.append((copy.deepcopy(agent), copy.deepcopy(optimizer), copy.deepcopy(batch)))

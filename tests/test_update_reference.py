@@ -348,7 +348,8 @@ def test_the_learner_shares_the_state_rows_only_where_minibatches_hold_whole_ste
     learner = _global_learner(agents, **algo)
     seen = {}
 
-    def capture(agent, optimizer, batch, algo_cfg, clip, generator, check=None, world=None):
+    def capture(agent, optimizer, batch, algo_cfg, clip, generator, check=None, world=None,
+                loss_fn=None):
         seen["batch"] = batch
         return {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0, "approx_kl": 0.0,
                 "clipfrac": 0.0, "epochs": 1.0, "early_stop": 0.0}
