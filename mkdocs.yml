@@ -50,6 +50,7 @@ nav:
           - PPO with gSDE, Pendulum: seeds/pendulum.md
           - PPO, LunarLander: seeds/lunarlander.md
           - PPO, LunarLanderContinuous: seeds/lunarlander_continuous.md
+          - PPO, BipedalWalker: seeds/bipedalwalker.md
           - PPO, MountainCar: seeds/mountaincar.md
           - PPO, MountainCar with reward scaling: seeds/mountaincar_reward_scaling.md
           - PPO with gSDE, MountainCarContinuous: seeds/mountaincar_continuous.md

@@ -129,9 +129,9 @@ class AlgoConfig:
     target_kl: float | None = None
     # run each minibatch step's forward passes and loss (and their backward) through
     # torch.compile (inductor; on the CPU it needs a C++ compiler): fewer, fused kernels per
-    # step, for a one-time compile of about 15-60 s at the first update. Pays on long runs with
-    # many minibatch steps, not on short ones (docs/benchmarks.md); the figures differ from
-    # the uncompiled run's by rounding, and so do the runs that follow from them
+    # step, for a one-time compile at the first update (6-10 s on a 2-core CPU). Pays on long
+    # runs with many minibatch steps, not on short ones (docs/benchmarks.md); the figures
+    # differ from the uncompiled run's by rounding, and so do the runs that follow from them
     compile: bool = False
     # what the critic reads: "local" (each agent's observation: PPO, IPPO) or "global"
     # (the global state: MAPPO)

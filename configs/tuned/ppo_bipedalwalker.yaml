@@ -1,8 +1,9 @@
 # @package _global_
 # PPO on BipedalWalker-v3: rl-baselines3-zoo's hyperparams/ppo.yml values as they are (32 envs
 # x 2048 steps, gamma 0.999, lambda 0.95, 10 epochs of 64-row minibatches, lr 3e-4, clip
-# 0.18, observation normalization and reward scaling, 5M env steps), not yet measured to the
-# end with ppo_cli (docs/benchmarks.md).
+# 0.18, observation normalization and reward scaling, 5M env steps). Seeds 0-2: 288.82 /
+# 269.22 / 281.91 greedy, a mean of 279.98 against the zoo's single run of 287.9
+# (docs/seeds/bipedalwalker.md; about 22 minutes a seed on a 2-core CPU).
 env:
   num_envs: 32
 algo:
