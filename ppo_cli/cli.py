@@ -217,7 +217,7 @@ def _resume_config(data: dict[str, Any], overrides: dict[str, str], run_dir: Pat
 
     saved = OmegaConf.create(data["config"])
     for key, value in overrides.items():
-        saved[key] = value  # a string; the schema converts it or names the key
+        OmegaConf.update(saved, key, value)  # a string; the schema converts it or names the key
     saved.resume = str(run_dir)
     cfg = from_omegaconf(saved)
     if cfg.num_iterations < data["iteration"] + (0 if finish else 1):

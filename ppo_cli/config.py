@@ -418,10 +418,11 @@ POSITIVE: tuple[str, ...] = (
 # tell configurations apart by them.
 # Where metrics go (``logger`` and its sections) is one of them.
 LOGGER_KEYS = ("logger", "wandb", "mlflow")
-EXECUTION_KEYS = ("resume", "progress", "device", "torch_threads", *LOGGER_KEYS)
+EXECUTION_KEYS = ("resume", "progress", "device", "torch_threads", "algo.compile",
+                  *LOGGER_KEYS)
 # what a resume may change: the budget, and how the run is executed; not the loggers (a
 # resumed run goes on logging where it logged: the same CSV, W&B run and MLflow run)
-RESUME_CHANGEABLE = ("total_timesteps", "progress", "device", "torch_threads")
+RESUME_CHANGEABLE = ("total_timesteps", "progress", "device", "torch_threads", "algo.compile")
 # left out of a sweep job's dir name (Hydra's override_dirname): paths, and what does not
 # change the job (Hydra matches whole keys: each logger key by name)
 JOB_NAME_EXCLUDED = ("resume", "progress", "hparams_search", "init_from", "logger",

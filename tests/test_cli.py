@@ -319,6 +319,25 @@ def test_existing_run_dir_is_not_overwritten_and_finished_run_needs_more_steps(
     assert json.loads((run / "summary.json").read_text())["total_timesteps"] == 2048
 
 
+def test_a_resume_may_turn_compile_on_or_off_and_nothing_else_of_the_algo(tmp_path: Path
+                                                                           ) -> None:
+    # algo.compile is how the update runs, not what it computes: a resume may change it, as
+    # it may change the device (a dotted key, set inside the saved config's algo section)
+    from ppo_cli.cli import _resume_config, resume_changes
+    from ppo_cli.config import TrainConfig
+    from ppo_cli.errors import ConfigError
+
+    data = {"config": TrainConfig().to_dict(), "iteration": 0, "global_step": 0}
+    changes = resume_changes("r", ["resume=r", "algo.compile=true"])
+    assert changes == {"algo.compile": "true"}
+    cfg = _resume_config(data, changes, tmp_path)
+    assert cfg.algo.compile is True and cfg.algo.lr == TrainConfig().algo.lr
+    with pytest.raises(ConfigError, match="algo.compile"):
+        _resume_config(data, {"algo.compile": "maybe"}, tmp_path)
+    with pytest.raises(ConfigError, match="'algo.lr'"):
+        resume_changes("r", ["resume=r", "algo.lr=0.1"])
+
+
 # -- in-process: checkpoints, resume, the update's schedule and early stop, target_return ----
 
 def test_checkpoint_save_is_atomic_when_writing_fails(tmp_path: Path, monkeypatch) -> None:
