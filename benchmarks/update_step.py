@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
 
 import gymnasium as gym
 import torch
@@ -31,7 +32,7 @@ def mlp_macs(sizes: list[int]) -> int:
     return sum(a * b for a, b in zip(sizes[:-1], sizes[1:], strict=True))
 
 
-def per_call_ms(fn, repeats: int) -> float:  # type: ignore[no-untyped-def]
+def per_call_ms(fn: Callable[[], object], repeats: int) -> float:
     fn()  # warm-up
     t0 = time.perf_counter()
     for _ in range(repeats):

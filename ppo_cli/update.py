@@ -103,6 +103,11 @@ def clip_grad_norm(params: list[nn.Parameter], max_norm: float) -> torch.Tensor:
     return total
 
 
+def take(x: torch.Tensor, idx: torch.Tensor | None) -> torch.Tensor:
+    """The rows ``idx`` of ``x`` (all of them, in their order, when None)."""
+    return x if idx is None else x[idx]
+
+
 @dataclass
 class Sequences:
     """A recurrent policy's batch: its rows are sequences of ``length`` consecutive rows (one
@@ -173,12 +178,9 @@ class Batch:
         the rows ``idx`` (the units ``steps``; all rows when None)."""
         seq = self.sequences
         if seq is None:
-            def rows(x: torch.Tensor) -> torch.Tensor:
-                return x if idx is None else x[idx]
-
-            legal = None if self.action_mask is None else rows(self.action_mask)
-            dist = agent.dist(rows(self.actor_in), legal)
-            return dist.log_prob(rows(self.actions)), dist.entropy()
+            legal = None if self.action_mask is None else take(self.action_mask, idx)
+            dist = agent.dist(take(self.actor_in, idx), legal)
+            return dist.log_prob(take(self.actions, idx)), dist.entropy()
         legal = (None if self.action_mask is None
                  else seq.time_major(self.action_mask, steps))
         dist, _ = agent.dist_sequence(seq.time_major(self.actor_in, steps),
@@ -249,14 +251,11 @@ def minibatch_loss(
     loss terms, and nothing else, so that ``torch.compile`` can take the whole of it
     (``algo.compile``)."""
 
-    def rows(x: torch.Tensor) -> torch.Tensor:
-        return x if idx is None else x[idx]
-
     new_logprob, entropies = batch.policy_of(agent, steps, idx)
     pg_loss, approx_kl, clipfrac = policy_loss(
-        new_logprob, rows(batch.logprobs), adv, clip_coef, mask)
-    v_loss = value_loss(batch.values_of(agent, steps), rows(batch.values), rows(batch.returns),
-                        vclip, mask, delta)
+        new_logprob, take(batch.logprobs, idx), adv, clip_coef, mask)
+    v_loss = value_loss(batch.values_of(agent, steps), take(batch.values, idx),
+                        take(batch.returns, idx), vclip, mask, delta)
     entropy = masked_mean(entropies, mask)
     loss = pg_loss - ent_coef * entropy + vf_coef * v_loss
     return loss, torch.stack([pg_loss, v_loss, entropy, approx_kl, clipfrac])
@@ -316,14 +315,13 @@ def ppo_update(
     stop = False
     for _ in range(algo.update_epochs):
         parts = minibatches(batch, algo.num_minibatches, generator)
-        moments = (rank_moments(ranks, [(batch.advantages, batch.mask) if i is None else
-                                        (batch.advantages[i], batch.mask[i]) for _, i in parts])
+        moments = (rank_moments(ranks, [(take(batch.advantages, i), take(batch.mask, i))
+                                        for _, i in parts])
                    if ranks is not None else None)
         for m, (steps, idx) in enumerate(parts):
             if check is not None:
                 check()
-            mask = batch.mask if idx is None else batch.mask[idx]
-            adv = batch.advantages if idx is None else batch.advantages[idx]
+            mask, adv = take(batch.mask, idx), take(batch.advantages, idx)
             share = None  # this rank's part of the ranks' rows
             if moments is not None:
                 adv, share = ranks_step(adv, mask, moments[m], algo.norm_adv)
