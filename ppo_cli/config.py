@@ -214,6 +214,12 @@ class EvalConfig:
     deterministic: bool = True
     # env copies stepped side by side during evaluation
     num_envs: int = 10
+    # an evaluation episode that reaches this many steps is cut there (not terminated): an env
+    # without a step limit of its own (gymnasium's CliffWalking-v1, with env.max_episode_steps
+    # null) would otherwise evaluate forever once a policy never ends its episodes. 27,000 is
+    # ALE's limit of 108,000 frames at 4 frames a step; an env's own limit ends its episodes
+    # before it
+    max_episode_steps: int = 27000
     # episode j of an evaluation (and of the random baseline) is reset with seed + j
     seed: int = 0
     # return (summed over agents) that counts as solved; summary.json's "reached" is the first
@@ -408,6 +414,7 @@ POSITIVE: tuple[str, ...] = (
     "eval.final_episodes",
     "eval.best_episodes",
     "eval.num_envs",
+    "eval.max_episode_steps",
     "total_timesteps",
     "torch_threads",
 )

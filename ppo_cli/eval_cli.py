@@ -196,7 +196,7 @@ def evaluate_into(args: EvalArgs, cfg: Any, data: dict[str, Any] | None,
     if args.opponent is not None and not is_turn_based(env_cfg):
         raise ConfigError(f"opponent={args.opponent}: for turn-based games (env.family=aec) "
                           f"only, not env.family={env_cfg.family}")
-    ev = make_evaluator(env_cfg, min(10, args.episodes))
+    ev = make_evaluator(env_cfg, min(10, args.episodes), max_steps=cfg.eval.max_episode_steps)
     games: dict[str, Any] | None = None
     ev.check = stops.check
     try:

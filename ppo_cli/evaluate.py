@@ -52,14 +52,16 @@ class EvalResult:
     # per episode: it ended at a terminal state (for VMAS: the scenario's done(), which in
     # navigation, transport or dispersion is the task's success) rather than being cut off
     terminated: list[bool] = field(default_factory=list)
+    # episodes that the evaluation cut at eval.max_episode_steps, the env having not ended them
+    cut: int = 0
 
     @classmethod
-    def of(cls, returns: np.ndarray, lengths: np.ndarray, terminated: np.ndarray
+    def of(cls, returns: np.ndarray, lengths: np.ndarray, terminated: np.ndarray, cut: int = 0
            ) -> EvalResult:
         """From per-episode, per-agent returns ``[N, A]``, lengths and terminal flags ``[N]``."""
         return cls(return_sum=returns.sum(axis=1).tolist(),
                    return_mean=returns.mean(axis=1).tolist(), length=lengths.tolist(),
-                   agent_returns=returns.tolist(), terminated=terminated.tolist())
+                   agent_returns=returns.tolist(), terminated=terminated.tolist(), cut=cut)
 
     @property
     def mean(self) -> float:
@@ -70,7 +72,7 @@ class EvalResult:
         """This evaluation's episodes followed by ``other``'s."""
         return EvalResult(self.return_sum + other.return_sum, self.return_mean + other.return_mean,
                           self.length + other.length, self.agent_returns + other.agent_returns,
-                          self.terminated + other.terminated)
+                          self.terminated + other.terminated, self.cut + other.cut)
 
     def group_returns(self, group: Group) -> dict[str, float]:
         return group_returns(np.asarray(self.agent_returns), group)
@@ -98,6 +100,8 @@ class EvalResult:
             # navigation: every agent on its goal)
             "terminated_rate": float(np.mean(self.terminated)) if self.terminated else None,
         })
+        if self.cut:  # the env ended none of these: they stopped at eval.max_episode_steps
+            out["episodes_cut"] = self.cut
         if groups:
             per_agent = np.asarray(self.agent_returns)
             out["groups"] = {g.name: {**self.group_returns(g), "episode_return_sum": stats(
@@ -106,9 +110,11 @@ class EvalResult:
 
 
 def evaluate(policy: Policy, envs: Sequence[AgentEnv], episodes: int, seed: int,
-             check: Callable[[], None] | None = None) -> EvalResult:
+             check: Callable[[], None] | None = None, max_steps: int | None = None
+             ) -> EvalResult:
     """Run ``episodes`` episodes, episode ``j`` reset with ``seed + j``, on the given copies
-    (``check()`` before each step: a stop asked raises there).
+    (``check()`` before each step: a stop asked raises there); an episode still running after
+    ``max_steps`` steps is cut there (counted in :attr:`EvalResult.cut`).
 
     Copies step side by side (copy ``k`` plays episodes ``k, k + P, ...``) so that the policy
     sees one batch per step; the result lists episodes in order of ``j``.
@@ -119,6 +125,7 @@ def evaluate(policy: Policy, envs: Sequence[AgentEnv], episodes: int, seed: int,
     lengths = np.zeros(episodes, dtype=np.int64)
     terminated = np.zeros(episodes, dtype=bool)
     current: dict[int, int] = {}
+    cut = 0
     obs = np.zeros((P, len(envs[0].agents), envs[0].obs_dim), dtype=np.float32)
     memory = memory_of(policy)
     if memory is not None:
@@ -141,8 +148,10 @@ def evaluate(policy: Policy, envs: Sequence[AgentEnv], episodes: int, seed: int,
             j = current[k]
             returns[j] += s.reward
             lengths[j] += 1
-            if s.done:
+            capped = not s.done and max_steps is not None and lengths[j] >= max_steps
+            if s.done or capped:
                 terminated[j] = bool(np.any(s.terminated))
+                cut += int(capped)
                 if queues[k]:
                     current[k] = queues[k].pop(0)
                     obs[k] = envs[k].reset(seed=seed + current[k])[0]
@@ -152,7 +161,7 @@ def evaluate(policy: Policy, envs: Sequence[AgentEnv], episodes: int, seed: int,
                     del current[k]
             else:
                 obs[k] = s.obs
-    return EvalResult.of(returns, lengths, terminated)
+    return EvalResult.of(returns, lengths, terminated, cut)
 
 
 def evaluate_batch(policy: Policy, venv: Any, episodes: int, seed: int, first: int = 0,
@@ -196,9 +205,12 @@ EVAL_BLOCK = 100
 class Evaluator:
     """Seeded evaluation episodes of one env config: ``copies`` env copies stepping side by side
     (:func:`evaluate`, episode ``j`` reset with ``seed + j``), or, for a batched family (VMAS),
-    one batch of ``EVAL_BLOCK`` copies on ``device`` (:func:`evaluate_batch`)."""
+    one batch of ``EVAL_BLOCK`` copies on ``device`` (:func:`evaluate_batch`, whose env
+    requires a step limit of its own). ``max_steps``: where :func:`evaluate` cuts an episode
+    that the env has not ended (``eval.max_episode_steps``)."""
 
-    def __init__(self, env_cfg: Any, copies: int, device: Any = "cpu"):
+    def __init__(self, env_cfg: Any, copies: int, device: Any = "cpu",
+                 max_steps: int | None = None):
         from ppo_cli.envs import is_batched, make_env, make_vector_env
 
         self.batch = (make_vector_env(env_cfg, EVAL_BLOCK, device) if is_batched(env_cfg)
@@ -210,12 +222,13 @@ class Evaluator:
         self.observation_spaces = first.observation_spaces
         self.action_spaces = first.action_spaces
         self.check: Callable[[], None] | None = None  # before each step (a stop asked raises)
+        self.max_steps = max_steps
 
     def __call__(self, policy: Policy, episodes: int, seed: int, first: int = 0) -> EvalResult:
         """Episodes ``first .. first + episodes - 1`` of the evaluation seeded with ``seed``."""
         if self.batch is not None:
             return evaluate_batch(policy, self.batch, episodes, seed, first, self.check)
-        return evaluate(policy, self.copies, episodes, seed + first, self.check)
+        return evaluate(policy, self.copies, episodes, seed + first, self.check, self.max_steps)
 
     def close(self) -> None:
         for env in [self.batch] if self.batch is not None else self.copies:

@@ -38,8 +38,9 @@ class GameEvaluator(Evaluator):
     """A turn-based game's evaluation episodes: the evaluated policy at seat ``j % seats`` of
     episode ``j`` against the random legal policy (or ``opponent``), its return the seat's."""
 
-    def __init__(self, env_cfg: Any, copies: int, device: Any = "cpu"):
-        super().__init__(env_cfg, copies, device)
+    def __init__(self, env_cfg: Any, copies: int, device: Any = "cpu",
+                 max_steps: int | None = None):
+        super().__init__(env_cfg, copies, device, max_steps)
         self.seats = len(self.agents)
 
     def random_opponent(self, seed: int) -> Policy:
@@ -52,7 +53,8 @@ class GameEvaluator(Evaluator):
         ``seat``: the seat's return in each."""
         if games <= 0:
             return np.zeros(0)
-        result = evaluate(seated(policy, opponent, seat), self.copies, games, seed, self.check)
+        result = evaluate(seated(policy, opponent, seat), self.copies, games, seed, self.check,
+                          self.max_steps)
         return np.asarray(result.agent_returns)[:, seat]
 
     def __call__(self, policy: Policy, episodes: int, seed: int, first: int = 0,
@@ -64,18 +66,19 @@ class GameEvaluator(Evaluator):
         lengths = np.zeros(episodes, dtype=np.int64)
         terminated = np.zeros(episodes, dtype=bool)
         opp = opponent if opponent is not None else self.random_opponent(seed + first)
-        row = 0
+        row = cut = 0
         for seat in range(self.seats):
             games = int(np.sum(seats == seat))
             if not games:
                 continue
             result = evaluate(seated(policy, opp, seat), self.copies, games,
-                              seed + first + seat * episodes, self.check)
+                              seed + first + seat * episodes, self.check, self.max_steps)
+            cut += result.cut
             returns[row:row + games, seat] = np.asarray(result.agent_returns)[:, seat]
             lengths[row:row + games] = result.length
             terminated[row:row + games] = result.terminated
             row += games
-        return EvalResult.of(returns, lengths, terminated)
+        return EvalResult.of(returns, lengths, terminated, cut)
 
 
 def outcome_rates(returns: np.ndarray) -> dict[str, float]:
@@ -106,12 +109,13 @@ def matches_line(records: dict[str, dict[str, Any]], against: str) -> str:
     return f"against {against}: " + "; ".join(parts)
 
 
-def make_evaluator(env_cfg: Any, copies: int, device: Any = "cpu") -> Evaluator:
+def make_evaluator(env_cfg: Any, copies: int, device: Any = "cpu",
+                   max_steps: int | None = None) -> Evaluator:
     """The evaluator of an env config: a game's (:class:`GameEvaluator`) for a turn-based
-    env, else the plain one."""
+    env, else the plain one; ``max_steps``: ``eval.max_episode_steps``."""
     if is_turn_based(env_cfg):
-        return GameEvaluator(env_cfg, copies, device)
-    return Evaluator(env_cfg, copies, device)
+        return GameEvaluator(env_cfg, copies, device, max_steps)
+    return Evaluator(env_cfg, copies, device, max_steps)
 
 
 def games_lines(games: dict[str, Any], random_label: str) -> list[str]:

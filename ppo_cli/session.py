@@ -154,7 +154,8 @@ class Run:
         most = max(ev.episodes, ev.final_episodes, ev.best_episodes)
         self.evaluator: Any = None  # the main rank's
         if self.world.main:
-            self.evaluator = make_evaluator(cfg.env, min(ev.num_envs, most), self.device)
+            self.evaluator = make_evaluator(cfg.env, min(ev.num_envs, most), self.device,
+                                            ev.max_episode_steps)
             self.evaluator.check = self.interrupts.check
             self._owned.append(self.evaluator)
         a = cfg.algo

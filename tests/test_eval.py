@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import signal
 from pathlib import Path
 
 import numpy as np
@@ -213,7 +214,7 @@ def test_best_policy_is_chosen_by_its_longer_score(tmp_path: Path, monkeypatch) 
     extensions = iter([2.0, 0.0, 9.0])  # episodes 2-3 of the candidates (evaluations 1, 2, 4)
     calls = []
 
-    def scripted(policy, envs, episodes, seed, check=None):
+    def scripted(policy, envs, episodes, seed, check=None, max_steps=None):
         kind = {0: "screen", 2: "extension"}.get(seed, "other") if episodes == 2 else "other"
         calls.append(kind)
         value = {"screen": lambda: next(screens), "extension": lambda: next(extensions),
@@ -235,3 +236,44 @@ def test_best_policy_is_chosen_by_its_longer_score(tmp_path: Path, monkeypatch) 
     assert summary["best_eval"]["step"] == steps[3]
     assert summary["best_eval"]["return_mean"] == 9.0 and summary["best_eval"]["episodes"] == 4
     assert load(tmp_path / "checkpoints" / "best.pt")["global_step"] == steps[3]
+
+
+def test_episodes_an_env_never_ends_are_cut_at_eval_max_episode_steps(tmp_path: Path) -> None:
+    """An env without a step limit of its own (a chain of 50 cells, 5 steps to walk: no
+    policy reaches its end) evaluates to eval.max_episode_steps and says so, rather than
+    forever; an episode the env ends in time is not cut."""
+    from ppo_cli.cli import final_line
+    from ppo_cli.envs import make_env
+    from ppo_cli.evaluate import evaluate
+
+    cfg = compose_cfg(["env=gym", "env.id=tests.envs_for_tests:ChainEnv", "+env.kwargs.length=50",
+                       "total_timesteps=256", "env.num_envs=2", "algo.num_steps=64",
+                       "progress=false", "eval.every=1", "eval.episodes=2",
+                       "eval.final_episodes=3", "eval.max_episode_steps=5"])
+    def hung(*_: object) -> None:
+        raise TimeoutError("an evaluation ran on past eval.max_episode_steps")
+
+    before = signal.signal(signal.SIGALRM, hung)
+    signal.alarm(60)  # the run takes about a second; without the cut it would never end
+    try:
+        summary = train(cfg, tmp_path / "run")
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, before)
+    for key in ("final_eval_greedy", "final_eval_sampled", "random_policy", "best_final_eval"):
+        e = summary[key]
+        assert e["episodes_cut"] == 3 and e["episode_length_mean"] == 5, (key, e)
+        assert e["terminated_rate"] == 0.0
+    assert "3 of its episodes cut at eval.max_episode_steps" in final_line(summary, tmp_path)
+
+    short = compose_cfg(["env=gym", "env.id=tests.envs_for_tests:ChainEnv"]).env
+    envs = [make_env(short)]
+
+    def right(obs: np.ndarray, masks: np.ndarray | None) -> list[np.ndarray]:
+        return [np.ones(len(obs), dtype=np.int64)]
+
+    done = evaluate(right, envs, 2, 0, max_steps=3)  # 3 steps to the end of 4 cells
+    assert done.cut == 0 and done.length == [3, 3] and done.terminated == [True, True]
+    assert "episodes_cut" not in done.summary()
+    cut = evaluate(right, envs, 2, 0, max_steps=2)
+    assert cut.cut == 2 and cut.length == [2, 2] and cut.terminated == [False, False]
