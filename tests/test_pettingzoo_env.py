@@ -61,6 +61,11 @@ def test_global_state_sources() -> None:
     assert not leaving.has_env_state and np.array_equal(state, obs.reshape(-1))
     with pytest.raises(ConfigError, match="env.state='env'"):
         make_env(EnvConfig(**{**LEAVING.__dict__, "state": "env"}))
+    # classic's rps_v2 keeps its game state in a dict attribute named state, which hides the
+    # method: auto takes the concatenation there too, rather than failing to build the env
+    rps = make_env(EnvConfig(family="pettingzoo", id="pettingzoo.classic.rps_v2"))
+    obs, state, _ = rps.reset(seed=0)
+    assert not rps.has_env_state and np.array_equal(state, obs.reshape(-1))
 
 
 def test_agents_that_leave_are_masked() -> None:

@@ -225,7 +225,9 @@ class PettingZooEnv:
         _, self._infos = self.env.reset(seed=0)
         try:
             np.asarray(self.env.state(), dtype=np.float32)
-        except (NotImplementedError, AttributeError):
+        # no state(), or no array from it: classic's rps_v2 keeps its game state in a dict
+        # attribute named state, which hides the method (TypeError: not callable)
+        except (NotImplementedError, AttributeError, TypeError, ValueError):
             return False
         return True
 
