@@ -135,9 +135,18 @@ def test_renamed_env_versions_name_what_is_installed() -> None:
         make_env(EnvConfig(id="CartPole-v2"))
     assert str(e.value) == (f"env.id='CartPole-v2': gymnasium {version('gymnasium')} has "
                             "CartPole-v0, CartPole-v1, not v2")
-    with pytest.raises(ConfigError) as e:  # nothing like it: the import error itself
+    with pytest.raises(ConfigError) as e:  # gone from the installed package: what it has
+        make_env(EnvConfig(family="pettingzoo", id="pettingzoo.sisl.waterworld_v4"))
+    assert str(e.value) == (f"env.id='pettingzoo.sisl.waterworld_v4': pettingzoo "
+                            f"{version('pettingzoo')} has no pettingzoo.sisl.waterworld_v4 "
+                            "(pettingzoo.sisl has multiwalker_v10, pursuit_v6)")
+    with pytest.raises(ConfigError) as e:  # nothing like it in mpe2: its scenarios
         make_env(EnvConfig(family="pettingzoo", id="mpe2.no_such_scenario_v1"))
-    assert "cannot import module" in str(e.value)
+    assert f"mpe2 {version('mpe2')} has no mpe2.no_such_scenario_v1 (mpe2 has " in str(e.value)
+    assert "simple_spread_v4" in str(e.value)
+    with pytest.raises(ConfigError) as e:  # no such package: the import error itself
+        make_env(EnvConfig(family="pettingzoo", id="no_such_package.scenario_v1"))
+    assert "cannot import module (No module named 'no_such_package')" in str(e.value)
 
 
 def needs_box2d(**kwargs: object) -> None:

@@ -25,7 +25,7 @@ def load_module(name: str, key: str, value: str, hint: str = "") -> ModuleType:
     try:
         return importlib.import_module(name)
     except ImportError as e:
-        other = sibling_modules(name)
+        other = sibling_modules(name) or absent_module(name, e)
         if other:
             raise ConfigError(f"{key}={value!r}: {other}") from None
         which = "" if value == name else f" {name!r}"
@@ -86,6 +86,25 @@ def sibling_modules(module_path: str) -> str | None:
     if not found:
         return None
     return f"{package_version(parent)} has {', '.join(found)}, not v{m[2]}"
+
+
+def absent_module(module_path: str, error: ImportError) -> str | None:
+    """For ``pkg.sub.name`` that the installed package lacks (``pkg.sub`` imports; not a
+    dependency of the module that is missing, which an extra installs): ``"pettingzoo 1.28.0
+    has no pettingzoo.sisl.waterworld_v4 (pettingzoo.sisl has multiwalker_v10,
+    pursuit_v6)"``; else None."""
+    parent, _, leaf = module_path.rpartition(".")
+    if not parent or not isinstance(error, ModuleNotFoundError) or error.name != module_path:
+        return None
+    try:
+        package = importlib.import_module(parent)
+    except ImportError:
+        return None
+    names = [n for _, n, _ in pkgutil.iter_modules(getattr(package, "__path__", []))
+             if not n.startswith("_")]
+    versioned = sorted(n for n in names if re.fullmatch(r"\w+_v\d+", n))
+    has = ", ".join(versioned or sorted(names)) or "no modules"
+    return f"{package_version(parent)} has no {module_path} ({parent} has {has})"
 
 
 def sibling_ids(env_id: str) -> str | None:
