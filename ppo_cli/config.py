@@ -559,6 +559,11 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         value = _get(cfg, key)
         if not value > 0:
             raise ConfigError(f"{key}={value!r}: must be positive")
+    for key in ("seed", "eval.seed"):
+        # env copy i (episode j) is reset with the seed + i (+ j); numpy takes 0 to 2**32 - 1
+        value = _get(cfg, key)
+        if not 0 <= value < 2**31:
+            raise ConfigError(f"{key}={value!r}: must be in [0, 2**31 - 1]")
     a = cfg.algo
     for key in ("gamma", "gae_lambda"):
         value = getattr(a, key)

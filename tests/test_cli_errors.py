@@ -233,8 +233,8 @@ NUMBER_LISTS = sorted(k for k in LISTS if str(TYPES[k]) != "list[str]")
 MUST_BE_POSITIVE = ("env.num_envs", "algo.lr", "algo.num_steps", "algo.num_minibatches",
                     "algo.update_epochs", "algo.adam_eps", "algo.max_grad_norm",
                     "algo.clip_obs", "algo.clip_reward", "eval.episodes", "eval.final_episodes",
-                    "eval.num_envs", "total_timesteps", "torch_threads", "algo.clip_coef",
-                    "algo.target_kl")
+                    "eval.num_envs", "eval.max_episode_steps", "total_timesteps",
+                    "torch_threads", "algo.clip_coef", "algo.target_kl")
 words = st.text("abcdefghijklmnopqrstuvwxyz", min_size=1, max_size=8)
 
 
@@ -291,6 +291,7 @@ def _every_bad_value() -> list[str]:
     bad += [f"algo.{k}={v}" for k in ("gamma", "gae_lambda") for v in ("1.5", "-0.1")]
     bad += [f"{k}=-1" for k in ("eval.every", "checkpoint.every", "env.num_workers",
                                 "env.max_episode_steps")]
+    bad += ["seed=-1", "eval.seed=-1", "seed=2147483648"]  # numpy seeds from 0 to 2**32 - 1
     return bad
 
 

@@ -53,7 +53,9 @@ def make_gymnasium(env_id: str, kwargs: dict[str, Any], max_episode_steps: int |
         other = sibling_ids(env_id)
         if other:
             raise ConfigError(f"env.id={env_id!r}: {other}") from None
-        raise ConfigError(f"env.id={env_id!r}: not a registered Gymnasium env ({e})") from None
+        raise ConfigError(f"env.id={env_id!r}: not a registered Gymnasium env ({e}); an env "
+                          "that its package registers when imported takes the package first, "
+                          "as env.id=minigrid:MiniGrid-Empty-5x5-v0") from None
     except ModuleNotFoundError as e:
         raise ConfigError(f"env.id={env_id!r}: cannot import its module ({e})") from None
     except Exception as e:
