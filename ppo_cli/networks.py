@@ -3,6 +3,8 @@ local observation or the global state)."""
 
 from __future__ import annotations
 
+import functools
+import logging
 from typing import Any
 
 import gymnasium as gym
@@ -13,6 +15,11 @@ from torch.distributions import Categorical, Distribution, Independent, Normal
 
 from ppo_cli.config import ModelConfig
 from ppo_cli.errors import ConfigError
+
+log = logging.getLogger(__name__)
+
+# multiply-adds of the Nature CNN's convolutions on one 84x84 frame of 4 channels (Atari's)
+ATARI_FRAME_MACS = 7_737_344
 
 ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": nn.Tanh, "relu": nn.ReLU}
 
@@ -81,6 +88,9 @@ class ImageEncoder(nn.Module):
         self.convs = nn.Sequential(*layers, nn.Flatten())
         with torch.no_grad():
             self.out_dim = int(self.convs(torch.zeros(1, C, H, W)).shape[1])
+        macs = conv_macs(self.convs, (C, H, W))
+        if macs > 4 * ATARI_FRAME_MACS:
+            warn_large_image((C, H, W), macs / ATARI_FRAME_MACS)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         C, H, W = self.shape
@@ -88,6 +98,30 @@ class ImageEncoder(nn.Module):
         img = x.reshape(-1, H, W, C).permute(0, 3, 1, 2) if self.channels_last else (
             x.reshape(-1, C, H, W))
         return self.convs(img * self.scale).reshape(*lead, self.out_dim)
+
+
+def conv_macs(convs: nn.Sequential, shape: tuple[int, int, int]) -> int:
+    """Multiply-adds of ``convs``' convolutions on one image of ``shape`` ``(C, H, W)``."""
+    total, x = 0, torch.zeros(1, *shape)
+    with torch.no_grad():
+        for layer in convs:
+            y = layer(x)
+            if isinstance(layer, nn.Conv2d):
+                kh, kw = layer.kernel_size
+                total += y.numel() * layer.in_channels * kh * kw
+            x = y
+    return total
+
+
+@functools.cache
+def warn_large_image(shape: tuple[int, int, int], atari_frames: float) -> None:
+    """Once per image shape: frames this large make every step slow (a Butterfly env's full
+    screen, without the resize that configs/env/pistonball.yaml does)."""
+    C, H, W = shape
+    log.warning(f"ppo-train: the CNN on {H}x{W} images ({C} channels) costs {atari_frames:.0f} "
+                "times an 84x84 Atari frame per observation, so training will be slow; "
+                "shrink them with env.wrappers (SuperSuit's resize_v1, as "
+                "configs/env/pistonball.yaml does)")
 
 
 # parts of a flattened observation, in flatten order: (size, image layout or None)

@@ -70,6 +70,26 @@ def test_the_encoder_is_chosen_for_images_and_refused_where_it_cannot_serve() ->
     assert ids.dist(ids.actor_input(obs)).probs.shape == (4, 2, 2)
 
 
+def test_images_far_larger_than_atari_frames_get_one_warning(caplog) -> None:
+    """A full Butterfly screen (cooperative_pong's 280x480 colour frames) makes each step of
+    the CNN 23 times an Atari frame's: one warning line, with the resize that fixes it; an
+    Atari-sized frame and pistonball's resized ones get none."""
+    from ppo_cli.networks import ATARI_FRAME_MACS, conv_macs, warn_large_image
+
+    warn_large_image.cache_clear()
+    atari = ImageEncoder((4, 84, 84), False, 1.0)
+    assert conv_macs(atari.convs, (4, 84, 84)) == ATARI_FRAME_MACS
+    with caplog.at_level("WARNING", logger="ppo_cli.networks"):
+        ImageEncoder((3, 40, 40), True, 1.0)
+        assert not caplog.records
+        ImageEncoder((3, 280, 480), True, 1 / 255)
+        ImageEncoder((3, 280, 480), True, 1 / 255)  # the critic's: not said again
+    assert len(caplog.records) == 1
+    line = caplog.records[0].getMessage()
+    assert "280x480 images (3 channels) costs 23 times an 84x84 Atari frame" in line
+    assert "resize_v1" in line
+
+
 def test_a_centralised_critic_encodes_each_agents_image_with_one_cnn_and_concatenates() -> None:
     """MAPPO over image observations: the state of every agent's image, concatenated, goes
     through one CNN per image layout (shared by the agents' views, one call for all of them),
