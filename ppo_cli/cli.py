@@ -392,8 +392,8 @@ def final_line(summary: dict[str, Any], run_dir: Path) -> str:
 
         best_part += "".join(f"; {line}" for line in games_lines(summary["games"], "random"))
     cut = final.get("episodes_cut", 0)
-    cut_part = (f"; {cut} of its episodes cut at eval.max_episode_steps, the env having not "
-                f"ended them" if cut else "")
+    cut_part = (f"; {cut} of its episodes cut at eval.max_episode_steps before the env ended "
+                "them" if cut else "")
     return (f"final evaluation over {final['episodes']} episodes: return {fig(final)} "
             f"({final['mode']}; {fig(alt)} {other}){cut_part}{best_part}; random policy "
             f"{fig(rand)}; run dir: {run_dir}")

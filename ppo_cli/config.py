@@ -560,7 +560,8 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         if not value > 0:
             raise ConfigError(f"{key}={value!r}: must be positive")
     for key in ("seed", "eval.seed"):
-        # env copy i (episode j) is reset with the seed + i (+ j); numpy takes 0 to 2**32 - 1
+        # numpy takes seeds from 0 to 2**32 - 1; the half above 2**31 is left for the offsets:
+        # env copy i (evaluation episode j) is reset with the seed + i (+ j)
         value = _get(cfg, key)
         if not 0 <= value < 2**31:
             raise ConfigError(f"{key}={value!r}: must be in [0, 2**31 - 1]")

@@ -87,6 +87,8 @@ def parse(argv: list[str]) -> EvalArgs:
     for key in ("episodes", "video_episodes", "video_fps"):
         if getattr(args, key) < 1:
             raise ConfigError(f"{key.replace('_', '.')}={getattr(args, key)}: must be positive")
+    if not 0 <= args.seed < 2**31:
+        raise ConfigError(f"seed={args.seed}: must be in [0, 2**31 - 1]")
     if args.policy == "trained" and args.run_dir is None:
         raise ConfigError(f"a run dir is required with policy=trained ({USAGE})")
     return args
@@ -323,6 +325,10 @@ def print_report(report: dict[str, Any]) -> None:
             for g, figures in part["groups"].items():
                 rows[f"{label} {g} (sum)"] = figures["episode_return_sum"]
     print("\n".join(table(rows)))
+    for label, part in (("trained", res), ("random", rnd)) if trained else (("random", rnd),):
+        if part.get("episodes_cut"):
+            print(f"{label}: {part['episodes_cut']} of {part['episodes']} episodes cut at "
+                  "eval.max_episode_steps before the env ended them")
     if report.get("games"):
         from ppo_cli.games import games_lines
 

@@ -150,7 +150,7 @@ def evaluate(policy: Policy, envs: Sequence[AgentEnv], episodes: int, seed: int,
             lengths[j] += 1
             capped = not s.done and max_steps is not None and lengths[j] >= max_steps
             if s.done or capped:
-                terminated[j] = bool(np.any(s.terminated))
+                terminated[j] = s.done and bool(np.any(s.terminated))
                 cut += int(capped)
                 if queues[k]:
                     current[k] = queues[k].pop(0)

@@ -118,10 +118,10 @@ def warn_large_image(shape: tuple[int, int, int], atari_frames: float) -> None:
     """Once per image shape: frames this large make every step slow (a Butterfly env's full
     screen, without the resize that configs/env/pistonball.yaml does)."""
     C, H, W = shape
-    log.warning(f"ppo-train: the CNN on {H}x{W} images ({C} channels) costs {atari_frames:.0f} "
-                "times an 84x84 Atari frame per observation, so training will be slow; "
-                "shrink them with env.wrappers (SuperSuit's resize_v1, as "
-                "configs/env/pistonball.yaml does)")
+    log.warning(f"the CNN on {H}x{W} images ({C} channels) costs {atari_frames:.0f} times an "
+                "84x84 Atari frame per row, so its updates will be slow: shrink the observations "
+                "with env.wrappers (SuperSuit's resize_v1), and where the image is env.state()'s "
+                "screen, give the critic env.state=concat (both as configs/env/pistonball.yaml)")
 
 
 # parts of a flattened observation, in flatten order: (size, image layout or None)

@@ -264,7 +264,15 @@ def test_episodes_an_env_never_ends_are_cut_at_eval_max_episode_steps(tmp_path: 
         e = summary[key]
         assert e["episodes_cut"] == 3 and e["episode_length_mean"] == 5, (key, e)
         assert e["terminated_rate"] == 0.0
-    assert "3 of its episodes cut at eval.max_episode_steps" in final_line(summary, tmp_path)
+    assert "3 of its episodes cut at eval.max_episode_steps before the env ended them" in (
+        final_line(summary, tmp_path))
+
+    out = run_tool("ppo-eval", [str(tmp_path / "run"), "episodes=2"], tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert "trained: 2 of 2 episodes cut at eval.max_episode_steps before the env" in out.stdout
+    assert "random: 2 of 2 episodes cut" in out.stdout
+    report = json.loads(next((tmp_path / "run" / "evals").glob("*.json")).read_text())
+    assert report["result"]["episodes_cut"] == 2
 
     short = compose_cfg(["env=gym", "env.id=tests.envs_for_tests:ChainEnv"]).env
     envs = [make_env(short)]

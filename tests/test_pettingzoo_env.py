@@ -66,6 +66,9 @@ def test_global_state_sources() -> None:
     rps = make_env(EnvConfig(family="pettingzoo", id="pettingzoo.classic.rps_v2"))
     obs, state, _ = rps.reset(seed=0)
     assert not rps.has_env_state and np.array_equal(state, obs.reshape(-1))
+    with pytest.raises(ConfigError) as e:  # env.state=env says why
+        make_env(EnvConfig(family="pettingzoo", id="pettingzoo.classic.rps_v2", state="env"))
+    assert "has no state() (TypeError: 'dict' object is not callable)" in str(e.value)
 
 
 def test_agents_that_leave_are_masked() -> None:

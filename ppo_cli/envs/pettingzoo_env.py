@@ -8,6 +8,7 @@ Agents are ``env.possible_agents`` in a fixed order. An agent that is not in ``e
 from __future__ import annotations
 
 import functools
+import logging
 from collections import defaultdict
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
@@ -27,6 +28,8 @@ from ppo_cli.envs.spaces import (
 from ppo_cli.envs.types import Step
 from ppo_cli.envs.wrappers import resolve, wrapper_specs
 from ppo_cli.errors import ConfigError
+
+log = logging.getLogger(__name__)
 
 
 def make_parallel(env_id: str, kwargs: dict[str, Any], wrappers: Sequence[Any] = (),
@@ -170,6 +173,13 @@ def _aec_as_parallel_class() -> type:
     return AecAsParallel
 
 
+@functools.cache
+def note_no_state(env_id: str, why: str) -> None:
+    """Once per env: ``env.state=auto`` took the concatenation because ``state()`` failed."""
+    log.info(f"env.state=auto: {env_id} has no state() that gives an array{why}; the global "
+             "state is the concatenation of all agents' observations")
+
+
 class PettingZooEnv:
     """One PettingZoo env copy. Agents may have different spaces: observation rows are padded
     to the widest agent's, and the trainer gives each group of agents its own networks."""
@@ -190,14 +200,16 @@ class PettingZooEnv:
         self.has_action_mask = False
         self._n_actions = 1
         try:
-            self.has_env_state = self._probe_state()
+            self.has_env_state, why = self._probe_state()
         except Exception as e:
             raise construction_error(env_id, kwargs, e) from None
         if state == "env" and not self.has_env_state:
             raise ConfigError(
-                f"env.state='env': {env_id} has no state(); use env.state=concat (the "
+                f"env.state='env': {env_id} has no state(){why}; use env.state=concat (the "
                 "concatenation of all agents' observations) or auto"
             )
+        if state == "auto" and why:
+            note_no_state(env_id, why)
         self._use_env_state = self.has_env_state and state != "concat"
         self._env_id, self._state_key = env_id, state
         # the state's space where it is env.state() (an image is encoded by a CNN)
@@ -221,15 +233,19 @@ class PettingZooEnv:
             self._n_actions = max(int(sp.n) for sp in self.action_spaces.values()
                                   if isinstance(sp, gym.spaces.Discrete))
 
-    def _probe_state(self) -> bool:
+    def _probe_state(self) -> tuple[bool, str]:
+        """Whether ``state()`` gives an array after a reset; where it gives none but exists,
+        why (`` (TypeError: ...)``), else ``""``."""
         _, self._infos = self.env.reset(seed=0)
         try:
             np.asarray(self.env.state(), dtype=np.float32)
-        # no state(), or no array from it: classic's rps_v2 keeps its game state in a dict
-        # attribute named state, which hides the method (TypeError: not callable)
-        except (NotImplementedError, AttributeError, TypeError, ValueError):
-            return False
-        return True
+        except (NotImplementedError, AttributeError):  # no state()
+            return False, ""
+        # no array from it: classic's rps_v2 keeps its game state in a dict attribute named
+        # state, which hides the method (TypeError: not callable)
+        except (TypeError, ValueError) as e:
+            return False, f" ({type(e).__name__}: {e})"
+        return True, ""
 
     def _arrays(
         self, raw: dict[str, Any], keep: frozenset[str] = frozenset()
