@@ -4,7 +4,10 @@
 # normalization without reward scaling, as the zoo's trained MountainCar-v0 agent on the
 # Hugging Face hub (sb3/ppo-MountainCar-v0) was normalized. Over seeds 0-4 the mean is the
 # same either way (-113.06 without, -113.83 with reward scaling: the seeds trade places);
-# docs/benchmarks.md.
+# docs/benchmarks.md. Unlike the zoo, the advantages are not normalized (every reward is -1
+# until the flag, so a minibatch's advantages are mostly the critic's noise, which
+# normalizing scales up to full-size steps): -110.18 over seeds 0-4, against -113.06 with
+# them normalized (docs/seeds/mountaincar_norm_adv.md).
 env:
   num_envs: 16
 algo:
@@ -17,6 +20,7 @@ algo:
   gae_lambda: 0.98
   norm_obs: true
   norm_reward: false
+  norm_adv: false
 total_timesteps: 1000000
 eval:
   # every 100 iterations of 256 env steps (every 10 would spend about half the run's env

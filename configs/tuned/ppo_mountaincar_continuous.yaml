@@ -4,7 +4,10 @@
 # 0.00429, value coefficient 0.19, gradient norm 5, observation normalization and reward
 # scaling; gSDE exploration with log_std_init -3.29; PyTorch's own initialisation (the zoo's
 # ortho_init=False; the orthogonal one starts the mean force near zero, and with it 3 of 5
-# seeds ended at 88 or more, against 4 of 5; docs/benchmarks.md).
+# seeds ended at 88 or more, against 4 of 5; docs/benchmarks.md). Unlike the zoo, the
+# advantages are not normalized: over a rollout's 8 rows, normalizing them makes every update
+# as large when they hold only noise as when they hold the goal, and with it one seed of 5
+# lost the goal for good (72.00 mean over seeds 0-4, against 85.22 without; docs/benchmarks.md).
 env:
   num_envs: 1
 algo:
@@ -19,6 +22,7 @@ algo:
   ent_coef: 0.00429
   vf_coef: 0.19
   max_grad_norm: 5.0
+  norm_adv: false
   norm_obs: true
   norm_reward: true
 model:
