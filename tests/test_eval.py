@@ -181,6 +181,7 @@ def test_bad_input_one_line(tmp_path: Path, cartpole_run: Path) -> None:
         ([str(cartpole_run), "checkpoint=/nope.pt"], "checkpoint='/nope.pt': no such file"),
         ([str(cartpole_run), "video=true", "video.fps=x"], "video.fps='x': expected an integer"),
         ([], "a run dir is required with policy=trained"),
+        ([str(cartpole_run), "seed=-1"], "seed=-1: must be in [0, 2**31 - 1]"),
     ]
     for args, needle in cases:
         before = sorted(p.name for p in cartpole_run.rglob("*"))
