@@ -546,6 +546,13 @@ def _check_time_feature(env: EnvConfig) -> None:
                           "env.max_episode_steps (or the env's env.kwargs.max_cycles)")
 
 
+def check_seed(key: str, value: int) -> None:
+    """A seed in [0, 2**31 - 1]: numpy takes 0 to 2**32 - 1, and the half above 2**31 is left
+    for the offsets (env copy i, evaluation episode j is reset with the seed + i, + j)."""
+    if not 0 <= value < 2**31:
+        raise ConfigError(f"{key}={value!r}: must be in [0, 2**31 - 1]")
+
+
 def validate(cfg: TrainConfig) -> TrainConfig:
     """Raise :class:`ConfigError` naming the first bad key and value."""
     for key, value in _floats(cfg):
@@ -560,11 +567,7 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         if not value > 0:
             raise ConfigError(f"{key}={value!r}: must be positive")
     for key in ("seed", "eval.seed"):
-        # numpy takes seeds from 0 to 2**32 - 1; the half above 2**31 is left for the offsets:
-        # env copy i (evaluation episode j) is reset with the seed + i (+ j)
-        value = _get(cfg, key)
-        if not 0 <= value < 2**31:
-            raise ConfigError(f"{key}={value!r}: must be in [0, 2**31 - 1]")
+        check_seed(key, _get(cfg, key))
     a = cfg.algo
     for key in ("gamma", "gae_lambda"):
         value = getattr(a, key)

@@ -87,8 +87,9 @@ def parse(argv: list[str]) -> EvalArgs:
     for key in ("episodes", "video_episodes", "video_fps"):
         if getattr(args, key) < 1:
             raise ConfigError(f"{key.replace('_', '.')}={getattr(args, key)}: must be positive")
-    if not 0 <= args.seed < 2**31:
-        raise ConfigError(f"seed={args.seed}: must be in [0, 2**31 - 1]")
+    from ppo_cli.config import check_seed
+
+    check_seed("seed", args.seed)
     if args.policy == "trained" and args.run_dir is None:
         raise ConfigError(f"a run dir is required with policy=trained ({USAGE})")
     return args
@@ -317,18 +318,18 @@ def print_report(report: dict[str, Any]) -> None:
     res, rnd = report["result"], report["random_policy"]
     trained = report["checkpoint"] is not None
     rows: dict[str, dict[str, float]] = {}
+    cuts = []
     for label, part in (("trained", res), ("random", rnd)) if trained else (("random", rnd),):
+        if part.get("episodes_cut"):
+            cuts.append(f"{label}: {part['episodes_cut']} of {part['episodes']} episodes cut "
+                        "at eval.max_episode_steps before the env ended them")
         rows[f"{label} return (sum)"] = part["episode_return_sum"]
         if len(report["agents"]) > 1:
             rows[f"{label} return (mean/agent)"] = part["episode_return_mean"]
         if len(part["groups"]) > 1:
             for g, figures in part["groups"].items():
                 rows[f"{label} {g} (sum)"] = figures["episode_return_sum"]
-    print("\n".join(table(rows)))
-    for label, part in (("trained", res), ("random", rnd)) if trained else (("random", rnd),):
-        if part.get("episodes_cut"):
-            print(f"{label}: {part['episodes_cut']} of {part['episodes']} episodes cut at "
-                  "eval.max_episode_steps before the env ended them")
+    print("\n".join([*table(rows), *cuts]))
     if report.get("games"):
         from ppo_cli.games import games_lines
 

@@ -86,9 +86,7 @@ class ImageEncoder(nn.Module):
                 assert layer.bias is not None
                 nn.init.constant_(layer.bias, 0.0)
         self.convs = nn.Sequential(*layers, nn.Flatten())
-        with torch.no_grad():
-            self.out_dim = int(self.convs(torch.zeros(1, C, H, W)).shape[1])
-        macs = conv_macs(self.convs, (C, H, W))
+        self.out_dim, macs = trace_convs(self.convs, (C, H, W))
         if macs > 4 * ATARI_FRAME_MACS:
             warn_large_image((C, H, W), macs / ATARI_FRAME_MACS)
 
@@ -100,8 +98,9 @@ class ImageEncoder(nn.Module):
         return self.convs(img * self.scale).reshape(*lead, self.out_dim)
 
 
-def conv_macs(convs: nn.Sequential, shape: tuple[int, int, int]) -> int:
-    """Multiply-adds of ``convs``' convolutions on one image of ``shape`` ``(C, H, W)``."""
+def trace_convs(convs: nn.Sequential, shape: tuple[int, int, int]) -> tuple[int, int]:
+    """One image of ``shape`` ``(C, H, W)`` through ``convs``: the features out, and the
+    multiply-adds of its convolutions."""
     total, x = 0, torch.zeros(1, *shape)
     with torch.no_grad():
         for layer in convs:
@@ -110,7 +109,7 @@ def conv_macs(convs: nn.Sequential, shape: tuple[int, int, int]) -> int:
                 kh, kw = layer.kernel_size
                 total += y.numel() * layer.in_channels * kh * kw
             x = y
-    return total
+    return int(x.shape[1]), total
 
 
 @functools.cache

@@ -74,11 +74,11 @@ def test_images_far_larger_than_atari_frames_get_one_warning(caplog) -> None:
     """A full Butterfly screen (cooperative_pong's 280x480 colour frames) makes each step of
     the CNN 23 times an Atari frame's: one warning line, with the resize that fixes it; an
     Atari-sized frame and pistonball's resized ones get none."""
-    from ppo_cli.networks import ATARI_FRAME_MACS, conv_macs, warn_large_image
+    from ppo_cli.networks import ATARI_FRAME_MACS, trace_convs, warn_large_image
 
     warn_large_image.cache_clear()
     atari = ImageEncoder((4, 84, 84), False, 1.0)
-    assert conv_macs(atari.convs, (4, 84, 84)) == ATARI_FRAME_MACS
+    assert trace_convs(atari.convs, (4, 84, 84)) == (atari.out_dim, ATARI_FRAME_MACS)
     with caplog.at_level("WARNING", logger="ppo_cli.networks"):
         ImageEncoder((3, 40, 40), True, 1.0)
         assert not caplog.records

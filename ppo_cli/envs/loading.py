@@ -69,20 +69,25 @@ def package_version(module_name: str) -> str:
         return top
 
 
+def submodules(package_path: str) -> list[str] | None:
+    """The names of the modules in package ``package_path``; None where it does not import."""
+    try:
+        package = importlib.import_module(package_path)
+    except ImportError:
+        return None
+    return [n for _, n, _ in pkgutil.iter_modules(getattr(package, "__path__", []))]
+
+
 def sibling_modules(module_path: str) -> str | None:
     """For ``pkg.name_vN`` that does not exist: ``"pkg 1.2.0 has name_v4, not v3"`` where the
     package has other versions of ``name``; else None."""
     parent, _, leaf = module_path.rpartition(".")
     m = re.fullmatch(r"(\w+)_v(\d+)", leaf)
-    if not parent or not m:
+    names = submodules(parent) if parent and m else None
+    if names is None or m is None:
         return None
-    try:
-        package = importlib.import_module(parent)
-    except ImportError:
-        return None
-    found = sorted((n for _, n, _ in pkgutil.iter_modules(getattr(package, "__path__", []))
-                    if re.fullmatch(rf"{re.escape(m[1])}_v\d+", n) and n != leaf),
-                   key=lambda n: int(n.rsplit("_v", 1)[1]))
+    found = sorted((n for n in names if re.fullmatch(rf"{re.escape(m[1])}_v\d+", n)
+                    and n != leaf), key=lambda n: int(n.rsplit("_v", 1)[1]))
     if not found:
         return None
     return f"{package_version(parent)} has {', '.join(found)}, not v{m[2]}"
@@ -93,15 +98,13 @@ def absent_module(module_path: str, error: ImportError) -> str | None:
     dependency of the module that is missing, which an extra installs): ``"pettingzoo 1.28.0
     has no pettingzoo.sisl.waterworld_v4 (pettingzoo.sisl has multiwalker_v10,
     pursuit_v6)"``; else None."""
-    parent, _, leaf = module_path.rpartition(".")
+    parent = module_path.rpartition(".")[0]
     if not parent or not isinstance(error, ModuleNotFoundError) or error.name != module_path:
         return None
-    try:
-        package = importlib.import_module(parent)
-    except ImportError:
+    names = submodules(parent)
+    if names is None:
         return None
-    names = [n for _, n, _ in pkgutil.iter_modules(getattr(package, "__path__", []))
-             if not n.startswith("_")]
+    names = [n for n in names if not n.startswith("_")]
     versioned = sorted(n for n in names if re.fullmatch(r"\w+_v\d+", n))
     has = ", ".join(versioned or sorted(names)) or "no modules"
     return f"{package_version(parent)} has no {module_path} ({parent} has {has})"
