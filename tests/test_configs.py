@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import importlib.util
+import importlib.metadata
 import json
 import os
 import shutil
@@ -131,8 +131,14 @@ def test_command_line_overrides_win_over_tuned_values() -> None:
 def test_configs_found_after_a_non_editable_install(tmp_path: Path) -> None:
     """Slow-ish (about 10-20 s: builds and installs a wheel). The configs ship inside the
     package: a wheel installed into a plain folder finds its presets from any directory."""
-    for needed in ("pip", "setuptools"):  # setuptools: the build backend, no build isolation
-        if importlib.util.find_spec(needed) is None:  # (found, not imported: distutils hack)
+    # setuptools: the build backend, no build isolation. Looked up by their installed metadata:
+    # importlib.util.find_spec("pip") would run setuptools' distutils hack's pip hook, which
+    # turns the hack off for the rest of the process, and a later torch.compile in the same
+    # process then fails on importing setuptools (AssertionError: .../distutils/core.py).
+    for needed in ("pip", "setuptools"):
+        try:
+            importlib.metadata.version(needed)
+        except importlib.metadata.PackageNotFoundError:
             pytest.skip(f"{needed} is not installed")
     src = tmp_path / "src"
     src.mkdir()
