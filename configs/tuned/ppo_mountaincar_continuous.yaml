@@ -8,15 +8,11 @@
 # advantages are not normalized: over a rollout's 8 rows, normalizing them makes every update
 # as large when they hold only noise as when they hold the goal, and with it one seed of 5
 # lost the goal for good (72.00 mean over seeds 0-4, against 85.22 without; docs/benchmarks.md).
-# Unlike the zoo's constant rate, the learning rate decays linearly to 0 over the 50k env
-# steps: with it held, the last policy still swung between keeping and losing the goal late
-# in the run (3 of 5 seeds at 88, mean 85.22); decayed, every seed of 0-4 ends at 93 or more
-# (docs/benchmarks.md).
 env:
   num_envs: 1
 algo:
   lr: 7.77e-5
-  anneal_lr: true
+  anneal_lr: false
   num_steps: 8
   num_minibatches: 1
   update_epochs: 10
