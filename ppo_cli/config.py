@@ -115,6 +115,10 @@ class AlgoConfig:
     ent_coef: float = 0.0
     # value loss coefficient
     vf_coef: float = 0.5
+    # a continuous (Box) policy's bounds loss (rl_games' bounds_loss_coef): this coefficient
+    # times the squared distance of the Gaussian's mean outside the action bounds, so that a
+    # mean past a bound, where the clipped action no longer changes, is pulled back; 0 = off
+    bounds_coef: float = 0.0
     # gradient-norm clipping
     max_grad_norm: float = 0.5
     # clip the actor's and the critic's gradients each to max_grad_norm on its own (as the
@@ -577,7 +581,7 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         value = getattr(a, key)
         if value is not None and not value > 0:
             raise ConfigError(f"algo.{key}={value!r}: must be positive or null")
-    for key in ("ent_coef", "vf_coef"):
+    for key in ("ent_coef", "vf_coef", "bounds_coef"):
         value = getattr(a, key)
         if value < 0:
             raise ConfigError(f"algo.{key}={value!r}: must be non-negative")

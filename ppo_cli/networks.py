@@ -318,7 +318,29 @@ class CategoricalHead(nn.Module):
         return dist.probs.argmax(-1)
 
 
-class GaussianHead(nn.Module):
+class BoxHead(nn.Module):
+    """A Gaussian head's action bounds (``low``, ``high``: the Box's, infinite where it has
+    none; not saved in checkpoints) and the squared distance of a mean beyond them."""
+
+    low: torch.Tensor
+    high: torch.Tensor
+
+    def __init__(self, act_dim: int, low: Any = None, high: Any = None):
+        super().__init__()
+        for name, bound, sign in (("low", low, -1.0), ("high", high, 1.0)):
+            value = (torch.full((act_dim,), sign * float("inf")) if bound is None
+                     else torch.as_tensor(np.asarray(bound, dtype=np.float32)).reshape(act_dim))
+            self.register_buffer(name, value, persistent=False)
+
+    def bounds_excess(self, dist: Distribution) -> torch.Tensor:
+        """Per row, the squared distance of the mean outside ``[low, high]``, summed over the
+        action dimensions (0 inside them): rl_games' bounds loss, without its soft margin."""
+        mean = dist.mean
+        return (torch.relu(mean - self.high).square()
+                + torch.relu(self.low - mean).square()).sum(-1)
+
+
+class GaussianHead(BoxHead):
     """A diagonal Gaussian over a 1-D Box: state-dependent mean, state-independent log-std
     (``log_std_init`` at the start).
 
@@ -326,8 +348,9 @@ class GaussianHead(nn.Module):
     is what the log-probability refers to; the env adapters clip it to the bounds.
     """
 
-    def __init__(self, in_dim: int, act_dim: int, log_std_init: float = 0.0):
-        super().__init__()
+    def __init__(self, in_dim: int, act_dim: int, log_std_init: float = 0.0,
+                 low: Any = None, high: Any = None):
+        super().__init__(act_dim, low, high)
         self.mean = layer_init(nn.Linear(in_dim, act_dim), gain=0.01)
         self.log_std = nn.Parameter(torch.full((act_dim,), float(log_std_init)))
 
@@ -361,15 +384,16 @@ class StateDependentNormal(Independent):
         return self.mean + (self.latent.unsqueeze(-2) @ noise).squeeze(-2)
 
 
-class SDEHead(nn.Module):
+class SDEHead(BoxHead):
     """Generalized state-dependent exploration (Raffin et al. 2022; Stable-Baselines3's
     ``use_sde`` with ``full_std``): the mean as in :class:`GaussianHead`; a log-std per
     (feature, action dimension), the std of the noise matrix's entries; the features that
     the noise multiplies are the actor's last hidden layer, detached, so that exploration
     does not train the body (SB3's ``learn_features=False``)."""
 
-    def __init__(self, in_dim: int, act_dim: int, log_std_init: float = 0.0):
-        super().__init__()
+    def __init__(self, in_dim: int, act_dim: int, log_std_init: float = 0.0,
+                 low: Any = None, high: Any = None):
+        super().__init__(act_dim, low, high)
         self.mean = layer_init(nn.Linear(in_dim, act_dim), gain=0.01)
         self.log_std = nn.Parameter(torch.full((in_dim, act_dim), float(log_std_init)))
 
@@ -444,7 +468,8 @@ def make_head(action_space: gym.Space[Any], in_dim: int,
     model = model or ModelConfig()
     if isinstance(action_space, gym.spaces.Box) and len(action_space.shape) == 1:
         head = SDEHead if model.sde else GaussianHead
-        return head(in_dim, int(action_space.shape[0]), model.log_std_init)
+        return head(in_dim, int(action_space.shape[0]), model.log_std_init,
+                    action_space.low, action_space.high)
     if model.sde:
         raise ConfigError(f"model.sde=true: needs a continuous (1-D Box) action space, not "
                           f"{action_space}; set model.sde=false")

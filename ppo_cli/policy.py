@@ -53,6 +53,10 @@ class GroupPolicy:
         self.agent = ActorCritic(obs_dim, state_dim, len(self.rows), action_space, cfg.model,
                                  critic=a.critic, agent_id=a.agent_id,
                                  obs_space=obs_space, state_space=state_space).to(device)
+        if a.bounds_coef > 0 and not isinstance(action_space, gym.spaces.Box):
+            raise ConfigError(f"algo.bounds_coef={a.bounds_coef}: penalizes a Gaussian mean "
+                              f"outside continuous (Box) action bounds; group "
+                              f"{group.name!r} acts in {action_space}; set algo.bounds_coef=0")
         if a.norm_obs and (self.agent.image is not None or self.agent.critic_image is not None):
             raise ConfigError("algo.norm_obs=true with a CNN on image observations (or on an "
                               "image state): pixels "

@@ -9,11 +9,12 @@ from dataclasses import dataclass
 
 import torch
 from torch import nn
+from torch.distributions import Distribution
 
 from ppo_cli.config import AlgoConfig
 from ppo_cli.distributed import World
 from ppo_cli.errors import ConfigError
-from ppo_cli.networks import ActorCritic
+from ppo_cli.networks import ActorCritic, BoxHead
 
 
 def masked_mean(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -108,6 +109,15 @@ def take(x: torch.Tensor, idx: torch.Tensor | None) -> torch.Tensor:
     return x if idx is None else x[idx]
 
 
+def bounds_excess(agent: ActorCritic, dist: object) -> torch.Tensor | None:
+    """The means' squared distances outside the action bounds, where the actor's head is a
+    Gaussian's (:class:`~ppo_cli.networks.BoxHead`); None for a discrete head."""
+    head = agent.head
+    if isinstance(head, BoxHead) and isinstance(dist, Distribution):
+        return head.bounds_excess(dist)
+    return None
+
+
 @dataclass
 class Sequences:
     """A recurrent policy's batch: its rows are sequences of ``length`` consecutive rows (one
@@ -173,21 +183,27 @@ class Batch:
         return v if k == 1 else v.unsqueeze(-1).expand(-1, k).reshape(-1)
 
     def policy_of(self, agent: ActorCritic, steps: torch.Tensor | None,
-                  idx: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+                  idx: torch.Tensor | None, bounds: bool = False
+                  ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
         """The current policy's log-probabilities of the stored actions and its entropies, of
-        the rows ``idx`` (the units ``steps``; all rows when None)."""
+        the rows ``idx`` (the units ``steps``; all rows when None); with ``bounds``, also its
+        means' squared distances outside the action bounds (a Gaussian head's
+        ``bounds_excess``), else None."""
         seq = self.sequences
         if seq is None:
             legal = None if self.action_mask is None else take(self.action_mask, idx)
             dist = agent.dist(take(self.actor_in, idx), legal)
-            return dist.log_prob(take(self.actions, idx)), dist.entropy()
+            excess = bounds_excess(agent, dist) if bounds else None
+            return dist.log_prob(take(self.actions, idx)), dist.entropy(), excess
         legal = (None if self.action_mask is None
                  else seq.time_major(self.action_mask, steps))
         dist, _ = agent.dist_sequence(seq.time_major(self.actor_in, steps),
                                       seq.select(seq.actor_state, steps),
                                       seq.time_major(seq.starts.reshape(-1), steps), legal)
+        excess = bounds_excess(agent, dist) if bounds else None
+        excess = None if excess is None else row_major(excess)
         return (row_major(dist.log_prob(seq.time_major(self.actions, steps))),
-                row_major(dist.entropy()))
+                row_major(dist.entropy()), excess)
 
 
 def minibatches(batch: Batch, num_minibatches: int, generator: torch.Generator
@@ -244,6 +260,7 @@ def minibatch_loss(
     delta: float | None,
     ent_coef: float,
     vf_coef: float,
+    bounds_coef: float = 0.0,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """One minibatch step's loss and its statistics ``[policy_loss, value_loss, entropy,
     approx_kl, clipfrac]``: the rows ``idx`` (the units ``steps``; all rows when None), their
@@ -251,13 +268,15 @@ def minibatch_loss(
     loss terms, and nothing else, so that ``torch.compile`` can take the whole of it
     (``algo.compile``)."""
 
-    new_logprob, entropies = batch.policy_of(agent, steps, idx)
+    new_logprob, entropies, excess = batch.policy_of(agent, steps, idx, bounds_coef > 0)
     pg_loss, approx_kl, clipfrac = policy_loss(
         new_logprob, take(batch.logprobs, idx), adv, clip_coef, mask)
     v_loss = value_loss(batch.values_of(agent, steps), take(batch.values, idx),
                         take(batch.returns, idx), vclip, mask, delta)
     entropy = masked_mean(entropies, mask)
     loss = pg_loss - ent_coef * entropy + vf_coef * v_loss
+    if excess is not None:
+        loss = loss + bounds_coef * masked_mean(excess, mask)
     return loss, torch.stack([pg_loss, v_loss, entropy, approx_kl, clipfrac])
 
 
@@ -328,7 +347,7 @@ def ppo_update(
             elif algo.norm_adv:
                 adv = normalize(adv, mask)
             loss, terms = loss_fn(agent, batch, steps, idx, adv, mask, *clips, delta,
-                                  algo.ent_coef, algo.vf_coef)
+                                  algo.ent_coef, algo.vf_coef, algo.bounds_coef)
             if algo.target_kl is not None:
                 # a data-parallel run decides on the KL over every rank's rows
                 kl = (ranks.sum(terms[3] * share) if ranks is not None and share is not None

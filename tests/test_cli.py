@@ -229,6 +229,8 @@ BAD = [
     (["env=gym", "env.id=tests.envs_for_tests:PixelChainEnv", "model.encoder=cnn",
       "+env.kwargs.length=2"], "too small for a convolution"),
     (["env.vectorization=native", "env=gym", "env.id=Acrobot-v1"], "env.vectorization"),
+    (["algo.bounds_coef=-1"], "algo.bounds_coef=-1"),
+    (["algo.bounds_coef=0.1"], "algo.bounds_coef=0.1: penalizes a Gaussian mean"),
 ]
 
 

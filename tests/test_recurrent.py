@@ -146,10 +146,11 @@ def test_the_update_replays_the_rollouts_policy_and_values_from_the_stored_state
         real = Batch.policy_of
 
         def spy(batch: Batch, agent: ActorCritic, steps: torch.Tensor | None,
-                idx: torch.Tensor | None, _seen: list[tuple[torch.Tensor, ...]] = seen,
+                idx: torch.Tensor | None, bounds: bool = False,
+                _seen: list[tuple[torch.Tensor, ...]] = seen,
                 calls: int = 2 if chunk else 1, _real: Any = real
-                ) -> tuple[torch.Tensor, torch.Tensor]:
-            out = _real(batch, agent, steps, idx)
+                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+            out = _real(batch, agent, steps, idx, bounds)
             if len(_seen) < calls:  # the first epoch, before any step
                 rows = slice(None) if idx is None else idx
                 real_rows = batch.mask[rows] > 0  # not the padding of the pieces
@@ -393,7 +394,8 @@ def test_actor_critic_without_memory_has_no_recurrent_parameters() -> None:
 def test_recurrent_runs_on_each_family_and_records_a_video(tmp_path: Path) -> None:
     """A few iterations of each family with a recurrent policy: Gymnasium (env=cartpole_novel,
     then ppo-eval with a video), PettingZoo (algo=rmappo on simple_spread, agents with their
-    own states), VMAS (batched copies on torch tensors)."""
+    own states), VMAS (batched copies on torch tensors, continuous actions with the bounds
+    loss)."""
     from tests.test_eval import assert_real_video
 
     runs = {
@@ -402,7 +404,8 @@ def test_recurrent_runs_on_each_family_and_records_a_video(tmp_path: Path) -> No
                 "algo.num_steps=40", "algo.num_minibatches=2"],
         "vmas": ["algo=mappo", "env=vmas", "env.id=navigation", "env.max_episode_steps=20",
                  "env.num_envs=8", "algo.num_steps=20", "total_timesteps=480",
-                 "model=lstm", "algo.minibatch_by_step=false", "+env.kwargs.n_agents=2"],
+                 "model=lstm", "algo.minibatch_by_step=false", "+env.kwargs.n_agents=2",
+                 "env.kwargs.continuous_actions=true", "algo.bounds_coef=0.01"],
     }
     for name, args in runs.items():
         run = tmp_path / name

@@ -50,6 +50,10 @@ def reference_update(agent, opt, b: Batch, algo: AlgoConfig, clip: float, genera
                 vl = 0.5 * torch.max((v - b.returns[i]) ** 2, (v_clipped - b.returns[i]) ** 2)
             ent = dist.entropy()
             loss = ((pg - algo.ent_coef * ent + algo.vf_coef * vl) * m).sum() / k
+            if algo.bounds_coef > 0:  # the mean's squared distance outside [low, high]
+                mu, low, high = dist.mean, agent.head.low, agent.head.high
+                out = torch.where(mu > high, mu - high, torch.where(mu < low, low - mu, 0.0))
+                loss = loss + algo.bounds_coef * ((out ** 2).sum(-1) * m).sum() / k
             opt.zero_grad()
             loss.backward()
             if algo.separate_grad_clip:
@@ -76,6 +80,52 @@ def _batch(n: int, seed: int) -> tuple[ActorCritic, Batch]:
                   advantages=torch.randn(n) * 3 + 1, returns=torch.randn(n) * 2,
                   values=values + 0.5 * torch.randn(n), mask=mask)
     return agent, batch
+
+
+@pytest.mark.parametrize("sde", [False, True], ids=["gaussian", "gsde"])
+def test_the_bounds_loss_equals_the_reference_and_pulls_a_mean_back_inside(sde: bool) -> None:
+    # a 2-D Box in [-1, 1] x [0, 2] whose means start past the bounds (the head's bias at 3
+    # and -2), and advantages of 0, so that the policy loss moves nothing: the update with
+    # the bounds loss is the written-out one, it moves every mean back toward the bounds, and
+    # without it the means stay where they were
+    space = spaces.Box(np.array([-1.0, 0.0], np.float32), np.array([1.0, 2.0], np.float32))
+    torch.manual_seed(0)
+    agent = ActorCritic(4, 4, 1, space, ModelConfig(sde=sde), critic="local")
+    with torch.no_grad():
+        agent.head.mean.bias.copy_(torch.tensor([3.0, -2.0]))
+    n = 64
+    obs = torch.randn(n, 4)
+    with torch.no_grad():
+        dist = agent.dist(obs)
+        actions = dist.sample()
+        logprobs = dist.log_prob(actions)
+        values = agent.value(obs)
+    batch = Batch(actor_in=obs, critic_in=obs, actions=actions, logprobs=logprobs,
+                  advantages=torch.zeros(n), returns=torch.randn(n), values=values,
+                  mask=(torch.rand(n) < 0.8).float())
+
+    def means(a: ActorCritic) -> torch.Tensor:
+        with torch.no_grad():
+            return a.dist(obs).mean
+
+    start = means(agent)
+    runs = {}
+    for coef in (0.0, 1.0):
+        algo = AlgoConfig(update_epochs=2, num_minibatches=2, lr=1e-2, clip_vloss=True,
+                          bounds_coef=coef)
+        a, ref = copy.deepcopy(agent), copy.deepcopy(agent)
+        opt = torch.optim.Adam(a.parameters(), lr=algo.lr, eps=1e-5)
+        ref_opt = torch.optim.Adam(ref.parameters(), lr=algo.lr, eps=1e-5)
+        ppo_update(a, opt, batch, algo, 0.2, torch.Generator().manual_seed(3))
+        reference_update(ref, ref_opt, batch, algo, 0.2, torch.Generator().manual_seed(3))
+        for (name, p), q in zip(a.named_parameters(), ref.parameters(), strict=True):
+            torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-5, msg=name)
+        runs[coef] = means(a)
+    def past(m: torch.Tensor) -> torch.Tensor:  # per dimension, the mean distance outside
+        return torch.stack([(m[:, 0] - 1.0).clamp(min=0).mean(), (-m[:, 1]).clamp(min=0).mean()])
+
+    assert (past(start) > 1.5).all() and (past(runs[1.0]) < past(start) - 0.02).all()
+    torch.testing.assert_close(runs[0.0], start)
 
 
 @pytest.mark.parametrize("separate,loss", [(False, "mse"), (True, "mse"), (False, "huber")])
