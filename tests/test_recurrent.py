@@ -473,3 +473,46 @@ def test_the_recurrent_layer_takes_the_last_hidden_layers_width() -> None:
     dist, _ = net.dist_sequence(torch.randn(4, 2, 3), net.actor_memory.initial(2),
                                 torch.zeros(4, 2, dtype=torch.bool))
     assert dist.sample().shape == (4, 2)
+
+
+def test_the_bounds_loss_on_sequences_reads_each_rows_own_mean() -> None:
+    """A recurrent Gaussian policy on Pendulum (actions in [-2, 2]) with 5-step episodes, so
+    that chunks of 8 cut them, its means pushed past the upper bound and a std of e^-12, so
+    that each stored action is its row's mean: the bounds loss's per-row excess from the
+    update's sequences equals the one computed from the row's own stored action."""
+    from ppo_cli.update import Batch
+
+    learner, cfg = learner_on("Pendulum-v1", **{"algo.chunk_length": 8, "algo.num_steps": 16,
+                                                "env.max_episode_steps": 5,
+                                                "model.log_std_init": -12.0,
+                                                "algo.bounds_coef": 1.0})
+    head = learner.policy.agent.head
+    with torch.no_grad():
+        head.mean.bias.fill_(3.0)
+    roll(learner, cfg)
+    seen: list[tuple[torch.Tensor, torch.Tensor]] = []
+    real = Batch.policy_of
+
+    def spy(batch: Batch, agent: ActorCritic, steps: torch.Tensor | None,
+            idx: torch.Tensor | None, bounds: bool = False, _real: Any = real
+            ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        out = _real(batch, agent, steps, idx, bounds)
+        if not seen:
+            rows = slice(None) if idx is None else idx
+            real_rows = batch.mask[rows] > 0
+            mine = (batch.actions[rows] - 2.0).clamp(min=0).square().sum(-1)
+            assert out[2] is not None
+            seen.append((out[2].detach()[real_rows], mine[real_rows]))
+        return out
+
+    Batch.policy_of = spy  # type: ignore[method-assign]
+    try:
+        rew, term, trunc, done = (torch.zeros(16, 2, 1), torch.zeros(16, 2, 1, dtype=bool),
+                                  torch.zeros(16, 2, 1, dtype=bool),
+                                  torch.zeros(16, 2, dtype=bool))
+        learner.update(rew, term, trunc, done, 0.0, 0.2, torch.Generator().manual_seed(0))
+    finally:
+        Batch.policy_of = real  # type: ignore[method-assign]
+    ((excess, mine),) = seen
+    assert excess.numel() > 0 and (mine > 0.5).all()  # every mean past the bound
+    torch.testing.assert_close(excess, mine, rtol=1e-3, atol=1e-3)

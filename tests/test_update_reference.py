@@ -19,10 +19,12 @@ from ppo_cli.update import Batch, explained_variance, ppo_update
 from tests.conftest import run_cli
 
 
-def reference_update(agent, opt, b: Batch, algo: AlgoConfig, clip: float, generator):
+def reference_update(agent, opt, b: Batch, algo: AlgoConfig, clip: float, generator,
+                     bounds: tuple[np.ndarray, np.ndarray] | None = None):
     """The PPO epochs written out: shuffled minibatches, normalized advantages, clipped
     surrogate, clipped value loss (squared, or torch's Huber loss), entropy bonus, one clip of
-    the global gradient norm (or one per network)."""
+    the global gradient norm (or one per network); with ``bounds`` (a Box's low and high),
+    the bounds loss of ``algo.bounds_coef``."""
     n = b.mask.shape[0]
     size = n // algo.num_minibatches
     for _ in range(algo.update_epochs):
@@ -50,8 +52,9 @@ def reference_update(agent, opt, b: Batch, algo: AlgoConfig, clip: float, genera
                 vl = 0.5 * torch.max((v - b.returns[i]) ** 2, (v_clipped - b.returns[i]) ** 2)
             ent = dist.entropy()
             loss = ((pg - algo.ent_coef * ent + algo.vf_coef * vl) * m).sum() / k
-            if algo.bounds_coef > 0:  # the mean's squared distance outside [low, high]
-                mu, low, high = dist.mean, agent.head.low, agent.head.high
+            if bounds is not None:  # the mean's squared distance outside [low, high]
+                mu = dist.mean
+                low, high = (torch.as_tensor(x) for x in bounds)
                 out = torch.where(mu > high, mu - high, torch.where(mu < low, low - mu, 0.0))
                 loss = loss + algo.bounds_coef * ((out ** 2).sum(-1) * m).sum() / k
             opt.zero_grad()
@@ -117,7 +120,8 @@ def test_the_bounds_loss_equals_the_reference_and_pulls_a_mean_back_inside(sde: 
         opt = torch.optim.Adam(a.parameters(), lr=algo.lr, eps=1e-5)
         ref_opt = torch.optim.Adam(ref.parameters(), lr=algo.lr, eps=1e-5)
         ppo_update(a, opt, batch, algo, 0.2, torch.Generator().manual_seed(3))
-        reference_update(ref, ref_opt, batch, algo, 0.2, torch.Generator().manual_seed(3))
+        reference_update(ref, ref_opt, batch, algo, 0.2, torch.Generator().manual_seed(3),
+                         bounds=(space.low, space.high) if coef > 0 else None)
         for (name, p), q in zip(a.named_parameters(), ref.parameters(), strict=True):
             torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-5, msg=name)
         runs[coef] = means(a)
@@ -126,6 +130,19 @@ def test_the_bounds_loss_equals_the_reference_and_pulls_a_mean_back_inside(sde: 
 
     assert (past(start) > 1.5).all() and (past(runs[1.0]) < past(start) - 0.02).all()
     torch.testing.assert_close(runs[0.0], start)
+
+
+def test_the_bounds_loss_is_zero_with_a_zero_gradient_where_a_dimension_has_no_bounds(
+) -> None:
+    # a Box unbounded in its first dimension and bounded in its second: the first adds
+    # nothing, however far its mean lies, and gets no gradient (no inf or NaN)
+    space = spaces.Box(np.array([-np.inf, 0.0], np.float32), np.array([np.inf, 1.0], np.float32))
+    agent = ActorCritic(4, 4, 1, space, ModelConfig(), critic="local")
+    mean = torch.tensor([[1e30, 3.0], [-1e30, -2.0]], requires_grad=True)
+    excess = agent.head.bounds_excess(torch.distributions.Normal(mean, torch.ones(2, 2)))
+    excess.sum().backward()
+    torch.testing.assert_close(excess.detach(), torch.tensor([4.0, 4.0]))
+    torch.testing.assert_close(mean.grad, torch.tensor([[0.0, 4.0], [0.0, -4.0]]))
 
 
 @pytest.mark.parametrize("separate,loss", [(False, "mse"), (True, "mse"), (False, "huber")])
