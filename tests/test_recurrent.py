@@ -7,8 +7,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import signal
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -126,6 +126,31 @@ def test_the_state_starts_anew_after_each_episode_end() -> None:
     assert learner.actor_states[1:4].abs().sum() > 0
 
 
+def update_watching(learner: GroupLearner, watch: Callable[..., None]) -> None:
+    """One update of ``learner``'s 16 x 2 rollout at lr 0 (the weights stay the rollout's),
+    zero rewards, with ``watch(batch, agent, steps, idx, out)`` called on each
+    ``Batch.policy_of`` and its output."""
+    from ppo_cli.update import Batch
+
+    real = Batch.policy_of
+
+    def spy(batch: Batch, agent: ActorCritic, steps: torch.Tensor | None,
+            idx: torch.Tensor | None, bounds: bool = False
+            ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        out = real(batch, agent, steps, idx, bounds)
+        watch(batch, agent, steps, idx, out)
+        return out
+
+    Batch.policy_of = spy  # type: ignore[method-assign]
+    try:
+        rew, term, trunc, done = (torch.zeros(16, 2, 1), torch.zeros(16, 2, 1, dtype=bool),
+                                  torch.zeros(16, 2, 1, dtype=bool),
+                                  torch.zeros(16, 2, dtype=bool))
+        learner.update(rew, term, trunc, done, 0.0, 0.2, torch.Generator().manual_seed(0))
+    finally:
+        Batch.policy_of = real  # type: ignore[method-assign]
+
+
 @pytest.mark.parametrize(("kind", "critic"), [("gru", "local"), ("lstm", "global")])
 def test_the_update_replays_the_rollouts_policy_and_values_from_the_stored_states(
         kind: str, critic: str) -> None:
@@ -143,31 +168,19 @@ def test_the_update_replays_the_rollouts_policy_and_values_from_the_stored_state
                                           "env.kwargs": {"length": 5}})
         roll(learner, cfg)
         seen: list[tuple[torch.Tensor, ...]] = []
-        real = Batch.policy_of
 
-        def spy(batch: Batch, agent: ActorCritic, steps: torch.Tensor | None,
-                idx: torch.Tensor | None, bounds: bool = False,
-                _seen: list[tuple[torch.Tensor, ...]] = seen,
-                calls: int = 2 if chunk else 1, _real: Any = real
-                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
-            out = _real(batch, agent, steps, idx, bounds)
+        def watch(batch: Batch, agent: ActorCritic, steps: torch.Tensor | None,
+                  idx: torch.Tensor | None, out: tuple[torch.Tensor, ...],
+                  _seen: list[tuple[torch.Tensor, ...]] = seen,
+                  calls: int = 2 if chunk else 1) -> None:
             if len(_seen) < calls:  # the first epoch, before any step
                 rows = slice(None) if idx is None else idx
                 real_rows = batch.mask[rows] > 0  # not the padding of the pieces
                 _seen.append((out[0].detach()[real_rows], batch.logprobs[rows][real_rows],
                               batch.values_of(agent, steps).detach()[real_rows],
                               batch.values[rows][real_rows]))
-            return out
 
-        Batch.policy_of = spy  # type: ignore[method-assign]
-        try:
-            rew, term, trunc, done = (torch.zeros(16, 2, 1), torch.zeros(16, 2, 1, dtype=bool),
-                                      torch.zeros(16, 2, 1, dtype=bool),
-                                      torch.zeros(16, 2, dtype=bool))
-            # lr 0: the weights stay those of the rollout through the first epoch
-            learner.update(rew, term, trunc, done, 0.0, 0.2, torch.Generator().manual_seed(0))
-        finally:
-            Batch.policy_of = real  # type: ignore[method-assign]
+        update_watching(learner, watch)
         for logprob, old, values, old_values in seen:
             torch.testing.assert_close(logprob, old)
             torch.testing.assert_close(values, old_values)
@@ -491,28 +504,17 @@ def test_the_bounds_loss_on_sequences_reads_each_rows_own_mean() -> None:
         head.mean.bias.fill_(3.0)
     roll(learner, cfg)
     seen: list[tuple[torch.Tensor, torch.Tensor]] = []
-    real = Batch.policy_of
 
-    def spy(batch: Batch, agent: ActorCritic, steps: torch.Tensor | None,
-            idx: torch.Tensor | None, bounds: bool = False, _real: Any = real
-            ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
-        out = _real(batch, agent, steps, idx, bounds)
+    def watch(batch: Batch, agent: ActorCritic, steps: torch.Tensor | None,
+              idx: torch.Tensor | None, out: tuple[torch.Tensor, ...]) -> None:
         if not seen:
             rows = slice(None) if idx is None else idx
             real_rows = batch.mask[rows] > 0
             mine = (batch.actions[rows] - 2.0).clamp(min=0).square().sum(-1)
             assert out[2] is not None
             seen.append((out[2].detach()[real_rows], mine[real_rows]))
-        return out
 
-    Batch.policy_of = spy  # type: ignore[method-assign]
-    try:
-        rew, term, trunc, done = (torch.zeros(16, 2, 1), torch.zeros(16, 2, 1, dtype=bool),
-                                  torch.zeros(16, 2, 1, dtype=bool),
-                                  torch.zeros(16, 2, dtype=bool))
-        learner.update(rew, term, trunc, done, 0.0, 0.2, torch.Generator().manual_seed(0))
-    finally:
-        Batch.policy_of = real  # type: ignore[method-assign]
+    update_watching(learner, watch)
     ((excess, mine),) = seen
     assert excess.numel() > 0 and (mine > 0.5).all()  # every mean past the bound
     torch.testing.assert_close(excess, mine, rtol=1e-3, atol=1e-3)
