@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -141,9 +142,18 @@ def eval_metrics(record: Mapping[str, Any], grouped: bool) -> dict[str, float]:
     return out
 
 
+def prune_iterations(ckpt_dir: Path, keep: int) -> None:
+    """Delete all but the newest ``keep`` ``iter_<N>.pt`` of ``ckpt_dir`` (by N)."""
+    numbered = sorted((int(p.stem[len("iter_"):]), p) for p in ckpt_dir.glob("iter_*.pt")
+                      if p.stem[len("iter_"):].isdigit())
+    for _, old in numbered[:-keep]:
+        old.unlink(missing_ok=True)
+
+
 class Checkpoints(Callback):
-    """Every ``checkpoint.every`` iterations: ``iter_<N>.pt`` and last.pt (one payload); and
-    last.pt at the first iteration end ``checkpoint.every_minutes`` after the last one."""
+    """Every ``checkpoint.every`` iterations: ``iter_<N>.pt`` and last.pt (one payload), the
+    newest ``checkpoint.keep`` of the ``iter_<N>.pt`` kept; and last.pt at the first
+    iteration end ``checkpoint.every_minutes`` after the last one."""
 
     def on_start(self, run: Run) -> None:
         self.saved_at = time.monotonic()
@@ -152,6 +162,8 @@ class Checkpoints(Callback):
         ck = run.cfg.checkpoint
         if ck.every and run.iteration % ck.every == 0:
             run.save(f"iter_{run.iteration:06d}", "last")
+            if ck.keep is not None and run.world.main:
+                prune_iterations(run.ckpt_dir, ck.keep)
             self.saved_at = time.monotonic()
         elif ck.every_minutes and time.monotonic() - self.saved_at >= 60 * ck.every_minutes:
             run.save("last")

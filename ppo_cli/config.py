@@ -235,6 +235,9 @@ class EvalConfig:
 class CheckpointConfig:
     # write checkpoints/iter_<n>.pt every this many iterations (0 = only last and best)
     every: int = 50
+    # keep only the newest this many iter_<n>.pt, deleting older ones as new ones are written
+    # (null = keep them all); last.pt and best.pt are always kept
+    keep: int | None = None
     # also write last.pt at the first iteration end this many minutes after the last one was
     # written, so that a kill -9 or a power cut loses at most about this much training
     # (0 = off)
@@ -612,6 +615,9 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     for key in ("eval.every", "checkpoint.every", "checkpoint.every_minutes"):
         if _get(cfg, key) < 0:
             raise ConfigError(f"{key}={_get(cfg, key)!r}: must be non-negative")
+    if cfg.checkpoint.keep is not None and cfg.checkpoint.keep < 1:
+        raise ConfigError(f"checkpoint.keep={cfg.checkpoint.keep!r}: must be positive, or null "
+                          "to keep every iter_<n>.pt")
     if cfg.env.num_workers is not None and cfg.env.num_workers < 1:
         raise ConfigError(f"env.num_workers={cfg.env.num_workers!r}: must be positive or null")
     if cfg.env.max_episode_steps is not None and cfg.env.max_episode_steps < 1:

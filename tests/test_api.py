@@ -212,3 +212,29 @@ def test_the_api_under_torchrun_points_to_the_command(tmp_path: Path,
                                           r"processes; a data-parallel run is launched with"):
         ppo_cli.run(["env=cartpole"], tmp_path / "run")
     assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.slow
+def test_checkpoint_keep_leaves_the_newest_iteration_checkpoints_across_a_resume(
+        tmp_path: Path) -> None:
+    # 4 iterations, a checkpoint after each, the newest 2 kept; a resume to 6 iterations
+    # keeps pruning what the first process wrote
+    run = tmp_path / "run"
+    ppo_cli.run([*TINY, "checkpoint.every=1", "checkpoint.keep=2"], run_dir=run)
+    names = {p.name for p in (run / "checkpoints").iterdir()}
+    assert names == {"last.pt", "best.pt", "iter_000003.pt", "iter_000004.pt"}
+    ppo_cli.run([f"resume={run}", "total_timesteps=1536"], run_dir=run)
+    names = {p.name for p in (run / "checkpoints").iterdir()}
+    assert names == {"last.pt", "best.pt", "iter_000005.pt", "iter_000006.pt"}
+    assert checkpoint.load(run / "checkpoints" / "iter_000006.pt")["iteration"] == 6
+
+
+def test_pruning_orders_iteration_checkpoints_by_number(tmp_path: Path) -> None:
+    from ppo_cli.callbacks import prune_iterations
+
+    for name in ("iter_999999.pt", "iter_1000000.pt", "iter_000050.pt", "last.pt",
+                 "iter_notes.pt"):
+        (tmp_path / name).write_bytes(b"")
+    prune_iterations(tmp_path, 1)
+    assert {p.name for p in tmp_path.iterdir()} == {"iter_1000000.pt", "last.pt",
+                                                    "iter_notes.pt"}

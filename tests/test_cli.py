@@ -230,6 +230,7 @@ BAD = [
       "+env.kwargs.length=2"], "too small for a convolution"),
     (["env.vectorization=native", "env=gym", "env.id=Acrobot-v1"], "env.vectorization"),
     (["algo.bounds_coef=-1"], "algo.bounds_coef=-1"),
+    (["checkpoint.keep=0"], "checkpoint.keep=0: must be positive"),
     (["algo.bounds_coef=0.1"], "algo.bounds_coef=0.1: penalizes a Gaussian mean"),
 ]
 
