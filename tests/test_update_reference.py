@@ -85,15 +85,12 @@ def _batch(n: int, seed: int) -> tuple[ActorCritic, Batch]:
     return agent, batch
 
 
-@pytest.mark.parametrize("sde", [False, True], ids=["gaussian", "gsde"])
-def test_the_bounds_loss_equals_the_reference_and_pulls_a_mean_back_inside(sde: bool) -> None:
-    # a 2-D Box in [-1, 1] x [0, 2] whose means start past the bounds (the head's bias at 3
-    # and -2), and advantages of 0, so that the policy loss moves nothing: the update with
-    # the bounds loss is the written-out one, it moves every mean back toward the bounds, and
-    # without it the means stay where they were
+def _box_batch(model: ModelConfig) -> tuple[ActorCritic, Batch, spaces.Box]:
+    """A 2-D Box in [-1, 1] x [0, 2] whose means start past the bounds (the head's bias at 3
+    and -2), and a batch of 64 rows with advantages of 0."""
     space = spaces.Box(np.array([-1.0, 0.0], np.float32), np.array([1.0, 2.0], np.float32))
     torch.manual_seed(0)
-    agent = ActorCritic(4, 4, 1, space, ModelConfig(sde=sde), critic="local")
+    agent = ActorCritic(4, 4, 1, space, model, critic="local")
     with torch.no_grad():
         agent.head.mean.bias.copy_(torch.tensor([3.0, -2.0]))
     n = 64
@@ -106,6 +103,16 @@ def test_the_bounds_loss_equals_the_reference_and_pulls_a_mean_back_inside(sde: 
     batch = Batch(actor_in=obs, critic_in=obs, actions=actions, logprobs=logprobs,
                   advantages=torch.zeros(n), returns=torch.randn(n), values=values,
                   mask=(torch.rand(n) < 0.8).float())
+    return agent, batch, space
+
+
+@pytest.mark.parametrize("sde", [False, True], ids=["gaussian", "gsde"])
+def test_the_bounds_loss_equals_the_reference_and_pulls_a_mean_back_inside(sde: bool) -> None:
+    # means past the bounds and advantages of 0, so that the policy loss moves nothing: the
+    # update with the bounds loss is the written-out one, it moves the means back toward the
+    # bounds, and without it the means stay where they were
+    agent, batch, space = _box_batch(ModelConfig(sde=sde))
+    obs = batch.actor_in
 
     def means(a: ActorCritic) -> torch.Tensor:
         with torch.no_grad():
@@ -125,6 +132,7 @@ def test_the_bounds_loss_equals_the_reference_and_pulls_a_mean_back_inside(sde: 
         for (name, p), q in zip(a.named_parameters(), ref.parameters(), strict=True):
             torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-5, msg=name)
         runs[coef] = means(a)
+
     def past(m: torch.Tensor) -> torch.Tensor:  # per dimension, the mean distance outside
         return torch.stack([(m[:, 0] - 1.0).clamp(min=0).mean(), (-m[:, 1]).clamp(min=0).mean()])
 
@@ -190,6 +198,27 @@ def test_the_compiled_update_equals_the_reference_and_compiles_once_for_an_annea
             torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-5, msg=name)
         assert stats["clipfrac"] > 0.1  # the clip was active
     assert counters["stats"]["unique_graphs"] == 1, counters["stats"]
+
+
+@pytest.mark.slow
+def test_the_compiled_update_with_the_bounds_loss_equals_the_eager_one() -> None:
+    # advantages of 0: the actor moves by the bounds loss alone, so a compiled step that lost
+    # the coefficient would leave it where the eager one moves it
+    from ppo_cli.update import compiled_loss
+
+    agent, batch, _ = _box_batch(ModelConfig())
+    algo = AlgoConfig(update_epochs=2, num_minibatches=2, lr=1e-2, clip_vloss=True,
+                      bounds_coef=1.0)
+    eager = copy.deepcopy(agent)
+    bias = agent.head.mean.bias.detach().clone()
+    opt = torch.optim.Adam(agent.parameters(), lr=algo.lr, eps=1e-5)
+    eager_opt = torch.optim.Adam(eager.parameters(), lr=algo.lr, eps=1e-5)
+    ppo_update(agent, opt, batch, algo, 0.2, torch.Generator().manual_seed(3),
+               loss_fn=compiled_loss(torch.device("cpu")))
+    ppo_update(eager, eager_opt, batch, algo, 0.2, torch.Generator().manual_seed(3))
+    for (name, p), q in zip(agent.named_parameters(), eager.parameters(), strict=True):
+        torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-5, msg=name)
+    assert (agent.head.mean.bias.detach() - bias).abs().min() > 1e-3
 
 
 def test_compile_without_a_cpu_compiler_is_one_line(tmp_path, monkeypatch) -> None:
