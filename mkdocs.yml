@@ -59,6 +59,7 @@ nav:
           - PPO with gSDE, MountainCarContinuous, advantages normalized (the preset before): seeds/mountaincar_continuous_norm_adv.md
           - PPO with gSDE, MountainCarContinuous, orthogonal initialisation: seeds/mountaincar_continuous_ortho.md
           - Recurrent PPO, CartPole without velocities: seeds/cartpole_novel.md
+          - Recurrent PPO, CartPole without velocities, whole rollouts, the LSTM after the MLP: seeds/cartpole_novel_whole.md
           - Recurrent PPO (GRU), CartPole without velocities: seeds/cartpole_novel_gru.md
           - MLP PPO, CartPole without velocities: seeds/cartpole_novel_mlp.md
           - Recurrent PPO, CartPole without velocities, gamma 0.98: seeds/cartpole_novel_gamma098.md

@@ -181,6 +181,13 @@ class ModelConfig:
     recurrent: str | None = None
     # the recurrent layer's hidden size (the official MAPPO code: 64)
     recurrent_hidden: int = 64
+    # where the recurrent layer sits: false = after the hidden layers, before the output layer
+    # (the official MAPPO code, CleanRL's ppo_atari_lstm); true = on the observation (or the
+    # critic's state) itself, the hidden layers after it (Stable-Baselines3's RecurrentPPO:
+    # the LSTM, then net_arch), which on small observations costs about a quarter less
+    # (docs/benchmarks.md, "Recurrent policies"). Not with a CNN encoder; ignored without
+    # model.recurrent
+    recurrent_first: bool = False
     # continuous (Box) actions: the Gaussian's initial log standard deviation (0: std 1;
     # rl-baselines3-zoo's log_std_init); with model.sde, that of each entry of the noise
     # matrix

@@ -50,8 +50,9 @@ class Pieces:
 
     No episode starts inside a piece, so that the update runs each network once over all
     pieces (a reset inside a sequence would split the layer's call); a piece starts from the
-    state stored at its first step, or from zeros where an episode starts there. Padding
-    rows repeat a real row and are left out of every loss by the mask.
+    state stored at its first step, or from zeros where an episode starts there
+    (:meth:`initial`). Padding rows repeat a real row and are left out of every loss by the
+    mask.
     """
 
     def __init__(self, starts: torch.Tensor, length: int):
@@ -81,13 +82,12 @@ class Pieces:
         """Stored states ``[T, E, A, k, H]`` -> each piece's state at its first step."""
         return states.movedim(0, 2).reshape(-1, *states.shape[3:])[self.begin]
 
-    def starts(self) -> torch.Tensor:
-        """``[pieces, length]``: a reset at the first step of the pieces that begin an
-        episode, nowhere else."""
-        out = torch.zeros((len(self.begin), self.length), dtype=torch.bool,
-                          device=self.begin.device)
-        out[:, 0] = self.reset
-        return out
+    def initial(self, states: torch.Tensor) -> torch.Tensor:
+        """Stored states ``[T, E, A, k, H]`` -> the state each piece runs from: the state at
+        its first step, zeros where an episode starts there (the reset, applied once here
+        rather than at every epoch's forward)."""
+        first = self.first(states)
+        return first * (~self.reset).to(first.dtype)[:, None, None]
 
 
 class GroupLearner:
@@ -379,8 +379,8 @@ class GroupLearner:
                          flat(self.agent.critic_input(self.obs, self.state)))
             sequences = None
             if pieces is not None:
-                sequences = Sequences(pieces.length, pieces.first(self.actor_states),
-                                      pieces.first(self.critic_states), pieces.starts())
+                sequences = Sequences(pieces.length, pieces.initial(self.actor_states),
+                                      pieces.initial(self.critic_states))
             batch = Batch(
                 actor_in=flat(self.agent.actor_input(self.obs)),
                 critic_in=critic_in,

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import functools
 import logging
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -267,16 +268,18 @@ class Memory(nn.Module):
         y, h1 = self.rnn(x, h)
         return y, h1.transpose(0, 1)
 
-    def forward(self, x: torch.Tensor, state: torch.Tensor, starts: torch.Tensor
+    def forward(self, x: torch.Tensor, state: torch.Tensor, starts: torch.Tensor | None
                 ) -> tuple[torch.Tensor, torch.Tensor]:
         """``x [L, N, D]`` from ``state [N, k, H]``; ``starts [L, N]`` (bool) resets a row's
-        state to zeros before step ``l``. Returns the outputs ``[L, N, H]`` and the state after
-        the last step.
+        state to zeros before step ``l`` (None: no reset, the update's sequences). Returns the
+        outputs ``[L, N, H]`` and the state after the last step.
 
         The layer runs over the spans between the steps where some row starts anew (one call
         when no episode starts inside the sequence), which gives what a step-by-step loop
         would.
         """
+        if starts is None:
+            return self._run(x, state)
         keep = (~starts).to(x.dtype)
         if x.shape[0] == 1:  # a rollout's or an evaluation's step
             return self._run(x, state * keep[0, :, None, None])
@@ -518,24 +521,43 @@ class ActorCritic(nn.Module):
             if self.image is not None and state_space is None:
                 raise ValueError("a global critic over image observations needs state_space")
         self.critic_image = critic_image
-        self.actor_body = self._body(obs_dim, extra, model.actor_hidden, model.activation,
-                                     self.image)
-        self.head = make_head(action_space, rnn or model.actor_hidden[-1], model)
         critic_in = state_dim if self.global_critic else obs_dim
+        # model.recurrent_first: the recurrent layer reads the input and each body its outputs
+        # (Stable-Baselines3's RecurrentPPO layout); else each body reads the input and the
+        # recurrent layer its features
+        self.memory_first = rnn is not None and model.recurrent_first
+        if self.memory_first and (self.image is not None or critic_image is not None):
+            raise ConfigError("model.recurrent_first=true: not with a CNN encoder (the "
+                              "recurrent layer would read raw pixels); set it false")
+        # built in this order (actor body, head, critic body, value layer), so that a seed
+        # gives the weights it gave before
+        critic_body: nn.Module
+        self.actor_body: nn.Module
+        if rnn is not None and self.memory_first:
+            self.actor_body = mlp(rnn, model.actor_hidden, model.activation)
+            self.head = make_head(action_space, model.actor_hidden[-1], model)
+            critic_body = mlp(rnn, model.critic_hidden, model.activation)
+            critic_out = model.critic_hidden[-1]
+        else:
+            self.actor_body = self._body(obs_dim, extra, model.actor_hidden, model.activation,
+                                         self.image)
+            self.head = make_head(action_space, rnn or model.actor_hidden[-1], model)
+            critic_body = self._body(critic_in, extra, model.critic_hidden, model.activation,
+                                     critic_image, shared=self.global_critic)
+            critic_out = rnn or model.critic_hidden[-1]
         # the critic: body, then its value layer (critic[0] and critic[1]; with a recurrent
-        # layer, critic_memory runs between the two)
-        self.critic = nn.Sequential(
-            self._body(critic_in, extra, model.critic_hidden, model.activation, critic_image,
-                       shared=self.global_critic),
-            layer_init(nn.Linear(rnn or model.critic_hidden[-1], 1), gain=1.0),
-        )
+        # layer, critic_memory runs between the two, or before both)
+        self.critic = nn.Sequential(critic_body,
+                                    layer_init(nn.Linear(critic_out, 1), gain=1.0))
         # built last, so that an MLP's initial weights from a seed stay what they were
         self.actor_memory = self.critic_memory = None
         if model.recurrent is not None:
-            self.actor_memory = Memory(model.recurrent, model.actor_hidden[-1],
-                                       model.recurrent_hidden)
-            self.critic_memory = Memory(model.recurrent, model.critic_hidden[-1],
-                                        model.recurrent_hidden)
+            self.actor_memory = Memory(
+                model.recurrent, obs_dim + extra if self.memory_first
+                else model.actor_hidden[-1], model.recurrent_hidden)
+            self.critic_memory = Memory(
+                model.recurrent, critic_in + extra if self.memory_first
+                else model.critic_hidden[-1], model.recurrent_hidden)
         self.register_buffer("eye", torch.eye(num_agents), persistent=False)
         if not model.ortho_init:
             default_init(self)
@@ -589,26 +611,28 @@ class ActorCritic(nn.Module):
 
     # -- recurrent: inputs [L, *rows, D], states [*rows, k, H], starts [L, *rows] -------------
 
-    @staticmethod
-    def _sequence(body: nn.Module, memory: Memory, x: torch.Tensor, state: torch.Tensor,
-                  starts: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def _sequence(self, body: nn.Module, memory: Memory, x: torch.Tensor, state: torch.Tensor,
+                  starts: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
         rows = x.shape[1:-1]
-        L, n = x.shape[0], int(np.prod(rows))
-        y, last = memory(body(x).reshape(L, n, -1), state.reshape(n, *state.shape[-2:]),
-                         starts.reshape(L, n))
-        return y.reshape(L, *rows, -1), last.reshape(*rows, *last.shape[-2:])
+        L, n = x.shape[0], math.prod(rows)
+        x = x if self.memory_first else body(x)
+        y, last = memory(x.reshape(L, n, -1), state.reshape(n, *state.shape[-2:]),
+                         None if starts is None else starts.reshape(L, n))
+        y = y.reshape(L, *rows, -1)
+        return body(y) if self.memory_first else y, last.reshape(*rows, *last.shape[-2:])
 
-    def dist_sequence(self, actor_in: torch.Tensor, state: torch.Tensor, starts: torch.Tensor,
+    def dist_sequence(self, actor_in: torch.Tensor, state: torch.Tensor,
+                      starts: torch.Tensor | None,
                       action_mask: torch.Tensor | None = None
                       ) -> tuple[Distribution | MultiCategorical, torch.Tensor]:
         """The action distributions of a sequence ``actor_in [L, *rows, D]`` from ``state``,
-        reset where ``starts``; and the state after it."""
+        reset where ``starts`` (None: nowhere); and the state after it."""
         assert self.actor_memory is not None
         y, last = self._sequence(self.actor_body, self.actor_memory, actor_in, state, starts)
         return self.head(y, action_mask), last
 
-    def value_sequence(self, critic_in: torch.Tensor, state: torch.Tensor, starts: torch.Tensor
-                       ) -> tuple[torch.Tensor, torch.Tensor]:
+    def value_sequence(self, critic_in: torch.Tensor, state: torch.Tensor,
+                       starts: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
         """The values ``[L, *rows]`` of a sequence ``critic_in [L, *rows, C]``, and the state
         after it."""
         assert self.critic_memory is not None

@@ -121,13 +121,13 @@ def bounds_excess(agent: ActorCritic, dist: object) -> torch.Tensor | None:
 @dataclass
 class Sequences:
     """A recurrent policy's batch: its rows are sequences of ``length`` consecutive rows (one
-    agent's steps in one env copy), each run from the states stored at its first step, and
-    reset where an episode starts inside it."""
+    agent's steps in one env copy, no episode starting after the first), each run from the
+    states it starts from: those stored at its first step, zeros where an episode starts
+    there (:class:`ppo_cli.learner.Pieces`)."""
 
     length: int
-    actor_state: torch.Tensor  # [C, k, H] at each sequence's first step
+    actor_state: torch.Tensor  # [C, k, H] each sequence starts from
     critic_state: torch.Tensor  # [C, k, H]
-    starts: torch.Tensor  # [C, L] bool: the row's episode starts at this step
 
     def time_major(self, x: torch.Tensor, steps: torch.Tensor | None) -> torch.Tensor:
         """Rows ``[C * L, ...]`` -> the sequences ``steps`` (all when None), ``[L, B, ...]``."""
@@ -175,8 +175,7 @@ class Batch:
         seq = self.sequences
         if seq is not None:
             v, _ = agent.value_sequence(seq.time_major(self.critic_in, steps),
-                                        seq.select(seq.critic_state, steps),
-                                        seq.time_major(seq.starts.reshape(-1), steps))
+                                        seq.select(seq.critic_state, steps), None)
             return row_major(v)
         v = agent.value(self.critic_in if steps is None else self.critic_in[steps])
         k = self.critic_shared
@@ -198,8 +197,7 @@ class Batch:
         legal = (None if self.action_mask is None
                  else seq.time_major(self.action_mask, steps))
         dist, _ = agent.dist_sequence(seq.time_major(self.actor_in, steps),
-                                      seq.select(seq.actor_state, steps),
-                                      seq.time_major(seq.starts.reshape(-1), steps), legal)
+                                      seq.select(seq.actor_state, steps), None, legal)
         excess = bounds_excess(agent, dist) if bounds else None
         excess = None if excess is None else row_major(excess)
         return (row_major(dist.log_prob(seq.time_major(self.actions, steps))),

@@ -151,19 +151,23 @@ def update_watching(learner: GroupLearner, watch: Callable[..., None]) -> None:
         Batch.policy_of = real  # type: ignore[method-assign]
 
 
-@pytest.mark.parametrize(("kind", "critic"), [("gru", "local"), ("lstm", "global")])
+@pytest.mark.parametrize(("kind", "critic", "first"),
+                         [("gru", "local", False), ("lstm", "global", False),
+                          ("lstm", "local", True), ("gru", "global", True)])
 def test_the_update_replays_the_rollouts_policy_and_values_from_the_stored_states(
-        kind: str, critic: str) -> None:
+        kind: str, critic: str, first: bool) -> None:
     """Before any gradient step, the sequences of the update (chunks of 8 from the stored
     states) give the rollout's own log-probabilities and values: the ratio is 1 and the
     clipped value loss sees the old values. A GRU on the observation, an LSTM (hidden and cell
-    state) with a critic on the global state."""
+    state) with a critic on the global state; each with the recurrent layer after the bodies
+    and before them (model.recurrent_first)."""
     from ppo_cli.update import Batch
 
     for chunk in (8, None):
         # 5-step episodes: the second chunk starts inside one, from its stored state
         learner, cfg = learner_on(CUE, **{"algo.chunk_length": chunk, "algo.num_steps": 16,
                                           "model.recurrent": kind, "algo.critic": critic,
+                                          "model.recurrent_first": first,
                                           "algo.num_minibatches": 2 if chunk else 1,
                                           "env.kwargs": {"length": 5}})
         roll(learner, cfg)
@@ -486,6 +490,51 @@ def test_the_recurrent_layer_takes_the_last_hidden_layers_width() -> None:
     dist, _ = net.dist_sequence(torch.randn(4, 2, 3), net.actor_memory.initial(2),
                                 torch.zeros(4, 2, dtype=torch.bool))
     assert dist.sample().shape == (4, 2)
+
+
+@pytest.mark.parametrize("critic", ["local", "global"])
+def test_a_recurrent_layer_first_reads_the_input_and_the_bodies_read_its_outputs(
+        critic: str) -> None:
+    """model.recurrent_first (Stable-Baselines3's RecurrentPPO layout): the recurrent layer
+    of the actor reads the observation (with the agent ids), the critic's the state, and
+    each body and head read the layer's outputs: a sequence's logits and values equal body
+    and head applied to the step-by-step cell over the inputs, resets included."""
+    torch.manual_seed(0)
+    net = ActorCritic(3, 5, 2, gym.spaces.Discrete(4),
+                      ModelConfig(recurrent="lstm", recurrent_hidden=8, recurrent_first=True,
+                                  actor_hidden=[16, 12], critic_hidden=[10]),
+                      critic=critic, agent_id=True)
+    assert net.actor_memory is not None and net.critic_memory is not None
+    state_in = 5 if critic == "global" else 3
+    assert net.actor_memory.rnn.input_size == 3 + 2
+    assert net.critic_memory.rnn.input_size == state_in + 2
+    L, E = 7, 3
+    obs, state = torch.randn(L, E, 2, 3), torch.randn(L, E, 5)
+    starts = torch.zeros(L, E, 2, dtype=torch.bool)
+    starts[3, 1, 0] = starts[5, 2, 1] = True
+    h0 = torch.randn(E, 2, 2, 8)
+    actor_in, critic_in = net.actor_input(obs), net.critic_input(obs, state)
+    dist, _ = net.dist_sequence(actor_in, h0, starts)
+    values, _ = net.value_sequence(critic_in, h0, starts)
+    flat = (L, E * 2, -1)
+    y = reference(net.actor_memory, actor_in.reshape(flat), h0.reshape(E * 2, 2, 8),
+                  starts.reshape(L, E * 2))
+    want = net.head.logits(net.actor_body(y)).reshape(L, E, 2, 4)
+    torch.testing.assert_close(dist.logits, torch.log_softmax(want, -1))
+    y = reference(net.critic_memory, critic_in.reshape(flat), h0.reshape(E * 2, 2, 8),
+                  starts.reshape(L, E * 2))
+    torch.testing.assert_close(values, net.critic[1](net.critic[0](y)).reshape(L, E, 2))
+    # the bodies read the layer's width, the head and the value layer the bodies' last
+    assert net.actor_body[0].in_features == net.critic[0][0].in_features == 8
+    assert net.head.logits.in_features == 12 and net.critic[1].in_features == 10
+
+
+def test_a_recurrent_layer_first_is_refused_with_a_cnn_in_one_line() -> None:
+    space = gym.spaces.Box(0, 255, (3, 12, 12), np.uint8)
+    with pytest.raises(ConfigError, match=r"^model.recurrent_first=true: not with a CNN"):
+        ActorCritic(space.shape[0] * 144, 1, 1, gym.spaces.Discrete(2),
+                    ModelConfig(recurrent="gru", recurrent_first=True, encoder="cnn"),
+                    obs_space=space)
 
 
 def test_the_bounds_loss_on_sequences_reads_each_rows_own_mean() -> None:

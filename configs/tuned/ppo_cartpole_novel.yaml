@@ -2,9 +2,16 @@
 # Recurrent PPO on CartPole without velocities, from rl-baselines3-zoo's RecurrentPPO values
 # for CartPoleNoVel-v1 (8 env copies x 32 steps, one minibatch, linear lr 1e-3 and clip 0.2
 # schedules, lambda 0.8, observation and reward normalization, ReLU, an LSTM of 64 in actor
-# and critic), whole 32-step rollouts as the sequences, with 10 epochs rather than the zoo's
-# 20, the actor's and critic's gradients clipped each on its own, and gamma 0.995 rather
-# than the zoo's 0.98.
+# and critic, on the observation with the hidden layers after it: the zoo's layout,
+# model.recurrent_first), with 10 epochs rather than the zoo's 20, the actor's and critic's
+# gradients clipped each on its own, gamma 0.995 rather than the zoo's 0.98, and sequences
+# of 8 steps (algo.chunk_length) from the states stored in the rollout.
+# Chunks of 8 and the layer first: 500.00 on each of seeds 0-9, greedy and sampled, at 0.84x
+# the update's time per env step of whole 32-step rollouts with the layer after the hidden
+# layer (the preset before, also 500.00 greedy on seeds 0-9), and 2.83x the MLP's update
+# (docs/benchmarks.md, "Recurrent policies"): padded pieces of 32 steps held 30% more rows
+# than the rollout, and the layer on the 2-wide observation does less work than on 64
+# features.
 # gamma: with 0.98 (a horizon of about 50 steps) every seed balanced for 500 steps within
 # 36k env steps, and then on most seeds the last policy fell back to episodes that end at
 # 160-330 steps (the cart drifting off while the pole stays up; its cost lies beyond the
@@ -26,6 +33,7 @@ algo:
   anneal_lr: true
   anneal_clip: true
   num_steps: 32
+  chunk_length: 8
   num_minibatches: 1
   update_epochs: 10
   gamma: 0.995
@@ -37,6 +45,7 @@ algo:
 model:
   recurrent: lstm
   recurrent_hidden: 64
+  recurrent_first: true
   activation: relu
   actor_hidden: [64]
   critic_hidden: [64]
