@@ -1,6 +1,7 @@
 """MPE (mpe2) benchmarks for the multi-agent path.
 
-    python benchmarks/mpe.py throughput        # env steps/s: raw env, MAPPO sync vs subprocess
+    python benchmarks/mpe.py throughput        # env steps/s: raw env, MAPPO sync vs subprocess,
+                                               # taking turns for --rounds rounds (3)
     python benchmarks/mpe.py paper             # the paper's budgets: simple 25k, spread 150k
     python benchmarks/mpe.py compare           # MAPPO vs IPPO on simple_spread, 3 seeds
     python benchmarks/mpe.py long --steps N    # MAPPO on simple_spread with a larger budget
@@ -152,19 +153,39 @@ def raw_env_sps(steps: int = 20_000, fast: bool = False) -> float:
     return steps / (time.time() - t0)
 
 
-def throughput(tmp: Path, steps: int) -> None:
-    raw = raw_env_sps()
-    print("| what | env steps/s | of the raw parallel_env |\n|---|---|---|")
-    print(f"| raw simple_spread parallel_env(), random actions, one process | {raw:.0f} | 100% |")
-    fast = raw_env_sps(fast=True)
-    print(f"| raw simple_spread, all agents stepped at once (the adapter's path) | {fast:.0f} | "
-          f"{fast / raw:.0%} |")
-    for vec in ("sync", "subprocess"):
-        s = train(config(["env=simple_spread", "algo=mappo", f"env.vectorization={vec}",
-                          f"total_timesteps={steps}", "eval.every=0", "eval.final_episodes=10"]),
-                  tmp / vec)
-        print(f"| MAPPO training, env.vectorization={vec} | {s['sps']:.0f} | "
-              f"{s['sps'] / raw:.0%} |", flush=True)
+def throughput(tmp: Path, steps: int, rounds: int) -> None:
+    """The raw env and MAPPO training, taking turns for ``rounds`` rounds, so that a machine
+    whose speed drifts (these vary by a fifth from one minute to the next) slows both alike;
+    each round's training figure is divided by the same round's raw figure, and the table
+    gives the medians over rounds."""
+    rows: dict[str, list[float]] = {"raw": [], "fast": [], "sync": [], "subprocess": []}
+    for r in range(rounds):
+        rows["raw"].append(raw_env_sps())
+        rows["fast"].append(raw_env_sps(fast=True))
+        for vec in ("sync", "subprocess"):
+            s = train(config(["env=simple_spread", "algo=mappo", f"env.vectorization={vec}",
+                              f"total_timesteps={steps}", "eval.every=0",
+                              "eval.final_episodes=10"]), tmp / f"{vec}{r}")
+            rows[vec].append(s["sps"])
+        print(f"round {r + 1}: " + ", ".join(f"{k} {v[-1]:.0f}" for k, v in rows.items()),
+              flush=True)
+
+    def ratio(name: str) -> str:
+        per = [x / raw for x, raw in zip(rows[name], rows["raw"], strict=True)]
+        return (f"{statistics.median(per):.0%} (rounds: {min(per):.0%}-{max(per):.0%})"
+                if rounds > 1 else f"{per[0]:.0%}")
+
+    names = {
+        "raw": "raw simple_spread parallel_env(), random actions, one process",
+        "fast": "raw simple_spread, all agents stepped at once (the adapter's path)",
+        "sync": "MAPPO training, env.vectorization=sync",
+        "subprocess": "MAPPO training, env.vectorization=subprocess",
+    }
+    print(f"| what | env steps/s (median of {rounds}) | of the raw parallel_env, same round |")
+    print("|---|---|---|")
+    for k, label in names.items():
+        print(f"| {label} | {statistics.median(rows[k]):.0f} | "
+              f"{'100%' if k == 'raw' else ratio(k)} |")
 
 
 def main() -> None:
@@ -177,13 +198,15 @@ def main() -> None:
     p.add_argument("--envs", nargs="+", default=list(ENVS), help="env presets (envs)")
     p.add_argument("--steps", type=int, default=None, help="env steps (throughput, long)")
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    p.add_argument("--rounds", type=int, default=3,
+                   help="throughput: rounds of raw env and training, taking turns")
     p.add_argument("--as-tuned", action="store_true",
                    help="transfer: MAPPO's tuned values as they are, not TRANSFER_PINNED")
     args = p.parse_args()
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         if args.what == "throughput":
-            throughput(tmp, args.steps or 30_000)
+            throughput(tmp, args.steps or 30_000, args.rounds)
         elif args.what == "paper":
             print("PPO on simple, 25k env steps (100 iterations x 10 episodes):")
             simple = [run(["env=simple", "algo=ppo", f"seed={s}"], tmp / f"simple{s}")
