@@ -19,7 +19,7 @@ from ppo_cli.config import TrainConfig, is_turn_based
 from ppo_cli.distributed import World
 from ppo_cli.envs.spaces import action_shape, state_space
 from ppo_cli.groups import Group
-from ppo_cli.networks import MultiCategorical, SDEHead, StateDependentNormal
+from ppo_cli.networks import CategoricalHead, MultiCategorical, SDEHead, StateDependentNormal
 from ppo_cli.normalization import RunningMeanStd
 from ppo_cli.policy import Array, GroupPolicy, as_tensor
 from ppo_cli.update import (
@@ -252,6 +252,12 @@ class GroupLearner:
             self.masks[t] = self.next_mask
         if self.recurrent:
             return self._act_recurrent(t)
+        head = self.agent.head
+        if isinstance(head, CategoricalHead):  # a Discrete action: no distribution built
+            features = self.agent.actor_body(self.agent.actor_input(self.next_obs))
+            action, self.logprobs[t] = head.sample(features, self.next_mask)
+            self.actions[t] = action
+            return action
         dist = self.agent.dist(self.agent.actor_input(self.next_obs), self.next_mask)
         action = self._sample(dist, t)
         self.actions[t] = action

@@ -315,6 +315,19 @@ class CategoricalHead(nn.Module):
         """The most likely legal action, from the logits (no distribution built)."""
         return self.masked_logits(features, mask).argmax(-1)
 
+    def sample(self, features: torch.Tensor, mask: torch.Tensor | None = None
+               ) -> tuple[torch.Tensor, torch.Tensor]:
+        """A rollout step's sampled actions and their log-probabilities: the values, and the
+        draws from torch's generator, of ``Categorical(logits).sample()`` and ``log_prob``,
+        without building the distribution (its checks and lazy attributes cost as much as
+        the step's network on small batches)."""
+        logits = self.masked_logits(features, mask)
+        logits = logits - logits.logsumexp(dim=-1, keepdim=True)  # as Categorical normalizes
+        n = logits.shape[-1]
+        probs = torch.softmax(logits, dim=-1)  # torch.distributions' logits_to_probs
+        action = torch.multinomial(probs.reshape(-1, n), 1, True).T.reshape(logits.shape[:-1])
+        return action, logits.gather(-1, action.unsqueeze(-1)).squeeze(-1)
+
     @staticmethod
     def mode(dist: Distribution) -> torch.Tensor:
         assert isinstance(dist, Categorical)

@@ -107,6 +107,27 @@ def best_on_disk(path: Path, best: dict[str, Any] | None) -> dict[str, Any] | No
     return best
 
 
+def _copied(x: Any) -> Any:
+    """A copy of state dicts as :func:`copy.deepcopy` makes it (tensors and arrays cloned,
+    containers rebuilt), without deepcopy's memo and dispatch for each of the many small
+    entries of a model's and an optimizer's state; anything else is deep-copied."""
+    if isinstance(x, torch.Tensor):
+        return x.detach().clone()
+    if isinstance(x, np.ndarray):
+        return x.copy()
+    if isinstance(x, dict):
+        out = type(x)((k, _copied(v)) for k, v in x.items())
+        meta = getattr(x, "_metadata", None)  # a module's state dict: its layers' versions
+        if meta is not None:
+            out._metadata = copy.deepcopy(meta)  # type: ignore[attr-defined]
+        return out
+    if isinstance(x, (list, tuple)) and type(x) in (list, tuple):
+        return type(x)(_copied(v) for v in x)
+    if x is None or isinstance(x, (bool, int, float, str)):
+        return x
+    return copy.deepcopy(x)
+
+
 class Run:
     """Everything one training run owns, built in a fixed order; a context manager that
     closes it."""
@@ -243,7 +264,7 @@ class Run:
         data = self.payload(self.iteration)
         # the networks' and optimizers' tensors change in place in the next update; the rest
         # of the payload is fresh copies, and evaluation records are never changed
-        data["groups"] = copy.deepcopy(data["groups"])
+        data["groups"] = _copied(data["groups"])
         data["progress"]["evals"] = list(data["progress"]["evals"])
         self.boundary = (self.iteration, data)
         self.logger.flush()  # the iteration is whole: its metrics go out

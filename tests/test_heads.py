@@ -25,6 +25,29 @@ def test_categorical_head_matches_torch() -> None:
     assert torch.equal(head.mode(dist), ref.probs.argmax(-1))
 
 
+@pytest.mark.parametrize("masked", [False, True])
+def test_a_rollouts_categorical_draw_is_the_distributions_to_the_bit(masked: bool) -> None:
+    """CategoricalHead.sample (the rollout's step, no distribution built) draws the actions
+    that ``Categorical(logits).sample()`` draws from the same generator state, for ``[E, A]``
+    rows, and gives their log-probabilities exactly; illegal actions are never drawn."""
+    torch.manual_seed(0)
+    head = CategoricalHead(8, 5)
+    x = torch.randn(6, 3, 8) * 4
+    mask = (torch.rand(6, 3, 5) < 0.5) if masked else None
+    if mask is not None:
+        mask[..., 1] = True
+    for seed in range(5):
+        torch.manual_seed(seed)
+        want = head(x, mask)
+        action = want.sample()
+        torch.manual_seed(seed)
+        got, logprob = head.sample(x, mask)
+        assert torch.equal(got, action)
+        assert torch.equal(logprob, want.log_prob(action))
+        if mask is not None:
+            assert mask.gather(-1, got.unsqueeze(-1)).all()
+
+
 def test_gaussian_head_matches_torch() -> None:
     torch.manual_seed(0)
     head = GaussianHead(8, 3)

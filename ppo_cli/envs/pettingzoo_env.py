@@ -21,9 +21,9 @@ from ppo_cli.envs.mpe2_fast import FastMpe2Env, raw_env_class
 from ppo_cli.envs.spaces import (
     agent_spaces,
     check_mask_space,
+    env_action_of,
     flatten_obs,
     split_obs,
-    to_env_action,
 )
 from ppo_cli.envs.types import Step
 from ppo_cli.envs.wrappers import resolve, wrapper_specs
@@ -192,6 +192,7 @@ class PettingZooEnv:
         self.observation_spaces, self.action_spaces = (spaces.observation_spaces,
                                                        spaces.action_spaces)
         self._inner_spaces, self._mask_in_obs = spaces.inner, spaces.mask_in_obs
+        self._boxes = {a: isinstance(sp, gym.spaces.Box) for a, sp in self._inner_spaces.items()}
         self.obs_dims = spaces.obs_dims
         self.obs_dim = max(self.obs_dims)
         self.num_agents = len(self.agents)
@@ -223,6 +224,9 @@ class PettingZooEnv:
         else:
             self.state_dim = sum(self.obs_dims)
         self._live: list[str] = []
+        # each agent's action as the env takes it (a Discrete index plus the space's start)
+        self._to_env: dict[str, Any] = {a: env_action_of(sp) for a, sp in
+                                        self.action_spaces.items()}
         masked = [a for a in self.agents if self._mask_in_obs[a] or (
             isinstance(self._infos.get(a), dict) and "action_mask" in self._infos[a])]
         self.has_action_mask = bool(masked)
@@ -253,18 +257,29 @@ class PettingZooEnv:
         """Observations of live agents (and of ``keep``, truncated agents that just left)."""
         obs = np.zeros((self.num_agents, self.obs_dim), dtype=np.float32)
         alive = np.zeros(self.num_agents, dtype=bool)
+        index = self._index
         for a in self.env.agents:
-            alive[self._index[a]] = True
-        mask = np.ones((self.num_agents, self._n_actions), dtype=bool)
-        for a, o in raw.items():
-            i = self._index[a]
-            if alive[i] or a in keep:
-                o, m = split_obs(o, self._infos.get(a), self._mask_in_obs[a])
-                obs[i, :self.obs_dims[i]] = flatten_obs(self._inner_spaces[a], o)
-                if m is not None and alive[i]:
-                    mask[i] = False
-                    mask[i, :m.size] = m
-        self.action_mask = mask if self.has_action_mask else None
+            alive[index[a]] = True
+        if self.has_action_mask:
+            mask = np.ones((self.num_agents, self._n_actions), dtype=bool)
+            for a, o in raw.items():
+                i = index[a]
+                if alive[i] or a in keep:
+                    o, m = split_obs(o, self._infos.get(a), self._mask_in_obs[a])
+                    obs[i, :self.obs_dims[i]] = flatten_obs(self._inner_spaces[a], o)
+                    if m is not None and alive[i]:
+                        mask[i] = False
+                        mask[i, :m.size] = m
+            self.action_mask = mask
+        else:  # no masks to split off: each observation is flattened into its row
+            self.action_mask = None
+            boxes, spaces, dims = self._boxes, self._inner_spaces, self.obs_dims
+            for a, o in raw.items():
+                i = index[a]
+                if alive[i] or a in keep:
+                    # a Box's observation as float32 values, as flatten_obs gives them
+                    obs[i, :dims[i]] = (np.asarray(o).reshape(-1) if boxes[a]
+                                        else flatten_obs(spaces[a], o))
         if self._use_env_state:
             state = self._env_state(bootstrap=bool(keep))
         else:  # each agent's own observation, without the padding
@@ -288,9 +303,9 @@ class PettingZooEnv:
 
     def step(self, actions: Sequence[np.ndarray]) -> Step:
         live = self._live
+        to_env, index = self._to_env, self._index
         raw, rew, term, trunc, self._infos = self.env.step(
-            {a: to_env_action(self.action_spaces[a], actions[self._index[a]]) for a in live}
-        )
+            {a: to_env[a](actions[index[a]]) for a in live})
         reward = np.zeros(self.num_agents, dtype=np.float32)
         terminated = np.zeros(self.num_agents, dtype=bool)
         truncated = np.zeros(self.num_agents, dtype=bool)

@@ -4,6 +4,7 @@ an env's own values and the trainer's arrays (flattened observations, 0-based ac
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -67,6 +68,19 @@ def to_env_action(space: gym.Space[Any], action: np.ndarray) -> Any:
         return (np.asarray(action, dtype=np.int64) + space.start).astype(space.dtype)
     assert isinstance(space, gym.spaces.Discrete)
     return int(action) + int(space.start)
+
+
+def _discrete_action(start: int, action: np.ndarray) -> int:
+    return int(action) + start
+
+
+def env_action_of(space: gym.Space[Any]) -> Any:
+    """:func:`to_env_action` for one space, as a function of the action alone (a Discrete
+    space's is ``int(action) + start``, without the checks of the space's type at each step);
+    it pickles, as the env copies that hold it must."""
+    if isinstance(space, gym.spaces.Discrete):
+        return functools.partial(_discrete_action, int(space.start))
+    return functools.partial(to_env_action, space)
 
 
 def sample_action(space: gym.Space[Any], legal: np.ndarray | None = None) -> np.ndarray:

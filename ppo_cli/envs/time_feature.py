@@ -57,11 +57,14 @@ class TimeFeatureEnv:
     def _obs(self, obs: np.ndarray, alive: np.ndarray) -> np.ndarray:
         out = np.zeros((len(self.agents), self.obs_dim), dtype=np.float32)
         out[:, :obs.shape[1]] = obs
-        out[self._rows, self._cols] = np.where(alive, self.t / self.horizon, 0.0)
+        out[self._rows, self._cols] = alive * np.float32(self.t / self.horizon)
         return out
 
     def _state(self, state: np.ndarray) -> np.ndarray:
-        return np.append(state, np.float32(self.t / self.horizon)).astype(np.float32)
+        out = np.empty(state.shape[0] + 1, dtype=np.float32)
+        out[:-1] = state
+        out[-1] = self.t / self.horizon
+        return out
 
     def reset(self, seed: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         obs, state, alive = self.env.reset(seed=seed)
