@@ -192,7 +192,6 @@ class PettingZooEnv:
         self.observation_spaces, self.action_spaces = (spaces.observation_spaces,
                                                        spaces.action_spaces)
         self._inner_spaces, self._mask_in_obs = spaces.inner, spaces.mask_in_obs
-        self._boxes = {a: isinstance(sp, gym.spaces.Box) for a, sp in self._inner_spaces.items()}
         self.obs_dims = spaces.obs_dims
         self.obs_dim = max(self.obs_dims)
         self.num_agents = len(self.agents)
@@ -260,26 +259,20 @@ class PettingZooEnv:
         index = self._index
         for a in self.env.agents:
             alive[index[a]] = True
-        if self.has_action_mask:
-            mask = np.ones((self.num_agents, self._n_actions), dtype=bool)
-            for a, o in raw.items():
-                i = index[a]
-                if alive[i] or a in keep:
+        # the env's masks, where it has any, split off the observations (or read from infos)
+        mask = (np.ones((self.num_agents, self._n_actions), dtype=bool)
+                if self.has_action_mask else None)
+        spaces, dims = self._inner_spaces, self.obs_dims
+        for a, o in raw.items():
+            i = index[a]
+            if alive[i] or a in keep:
+                if mask is not None:
                     o, m = split_obs(o, self._infos.get(a), self._mask_in_obs[a])
-                    obs[i, :self.obs_dims[i]] = flatten_obs(self._inner_spaces[a], o)
                     if m is not None and alive[i]:
                         mask[i] = False
                         mask[i, :m.size] = m
-            self.action_mask = mask
-        else:  # no masks to split off: each observation is flattened into its row
-            self.action_mask = None
-            boxes, spaces, dims = self._boxes, self._inner_spaces, self.obs_dims
-            for a, o in raw.items():
-                i = index[a]
-                if alive[i] or a in keep:
-                    # a Box's observation as float32 values, as flatten_obs gives them
-                    obs[i, :dims[i]] = (np.asarray(o).reshape(-1) if boxes[a]
-                                        else flatten_obs(spaces[a], o))
+                obs[i, :dims[i]] = flatten_obs(spaces[a], o)
+        self.action_mask = mask
         if self._use_env_state:
             state = self._env_state(bootstrap=bool(keep))
         else:  # each agent's own observation, without the padding
