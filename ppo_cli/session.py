@@ -121,7 +121,7 @@ def _copied(x: Any) -> Any:
         if meta is not None:
             out._metadata = copy.deepcopy(meta)  # type: ignore[attr-defined]
         return out
-    if isinstance(x, (list, tuple)) and type(x) in (list, tuple):
+    if type(x) in (list, tuple):  # not a named tuple: deep-copied below
         return type(x)(_copied(v) for v in x)
     if x is None or isinstance(x, (bool, int, float, str)):
         return x

@@ -67,7 +67,7 @@ def to_env_action(space: gym.Space[Any], action: np.ndarray) -> Any:
     if isinstance(space, gym.spaces.MultiDiscrete):
         return (np.asarray(action, dtype=np.int64) + space.start).astype(space.dtype)
     assert isinstance(space, gym.spaces.Discrete)
-    return int(action) + int(space.start)
+    return _discrete_action(int(space.start), action)
 
 
 def _discrete_action(start: int, action: np.ndarray) -> int:
