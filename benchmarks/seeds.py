@@ -101,8 +101,9 @@ def table(name: str, overrides: list[str], summaries: list[dict[str, Any]],
         wall = fn([s["wall_time_s"] for s in summaries])
         sps = fn([s["sps"] for s in summaries])
         lines.append(f"| **{label}** | " + " | ".join(cells) + f" | | {wall:.0f} | {sps:,.0f} |")
+    above = sum(r["last"] is not None and r["last"] > r["random"] for r in rows)
+    lines += ["", f"- last above the random policy: {above} of {len(rows)} seeds"]
     if target is not None:
-        lines.append("")
         for c in ("last", "best"):
             xs = [r[c] for r in rows]
             hit = sum(x is not None and x >= target for x in xs)
