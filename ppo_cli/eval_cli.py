@@ -1,7 +1,7 @@
 """``ppo-eval``: evaluate a trained run (or the random policy) on seeded episodes, beside the
 random policy on the same episodes; optionally record a video.
 
-    ppo-eval RUN_DIR [checkpoint=best|last|FILE] [episodes=100] [deterministic=true] [seed=0]
+    ppo-eval RUN_DIR [checkpoint=best|last|FILE] [episodes=100] [deterministic=true|false] [seed=0]
              [video=true] [video.episodes=2] [video.fps=30] [env.KEY=VALUE ...]
     ppo-eval policy=random env=simple_spread [episodes=100] [out=DIR]
     ppo-eval RUN_DIR opponent=reference   (a turn-based game: also against a snapshot)
@@ -25,9 +25,13 @@ from typing import Any
 from ppo_cli.errors import ConfigError
 
 USAGE = ("usage: ppo-eval RUN_DIR [checkpoint=best|last|FILE] [episodes=100] "
-         "[deterministic=true] [seed=0] [video=true] [video.episodes=2] [video.fps=30] "
+         "[deterministic=true|false] [seed=0] [video=true] [video.episodes=2] [video.fps=30] "
          "[opponent=reference|FILE] "
          "[env.KEY=VALUE ...] | ppo-eval policy=random env=PRESET [...] [out=DIR]")
+
+
+# the keys whose default is null but whose value is true or false: converted as booleans
+BOOL_OR_NONE = {"deterministic": True}
 
 
 @dataclass
@@ -36,8 +40,10 @@ class EvalArgs:
     # best, last, or a checkpoint file
     checkpoint: str = "best"
     episodes: int = 100
-    # greedy actions (argmax / mean); false samples from the policy
-    deterministic: bool = True
+    # greedy actions (argmax / mean); false samples from the policy; null: as the run's own
+    # evaluations did (its eval.deterministic: true unless the run set it, as
+    # configs/tuned/mappo_pistonball.yaml does), true for policy=random without a run
+    deterministic: bool | None = None
     # episode j is reset with seed + j (the trained and the random policy see the same ones)
     seed: int = 0
     # "trained" (the run's agents) or "random" (no run needed)
@@ -81,7 +87,7 @@ def parse(argv: list[str]) -> EvalArgs:
             hint = f"; did you mean {near[0]}?" if near else ""
             raise ConfigError(f"{key}: unknown key{hint} ({USAGE})")
         f = keys[key]
-        setattr(args, f.name, _convert(key, value, f.default))
+        setattr(args, f.name, _convert(key, value, BOOL_OR_NONE.get(f.name, f.default)))
     if args.policy not in ("trained", "random"):
         raise ConfigError(f"policy={args.policy!r}: must be trained or random")
     for key in ("episodes", "video_episodes", "video_fps"):
@@ -174,6 +180,8 @@ def run(args: EvalArgs) -> dict[str, Any]:
         cfg = env_config(None, args.env, args.env_overrides)
         dest = (Path(args.out).expanduser() if args.out else
                 Path("outputs") / "eval" / f"{stamp}_{cfg.env.name}_random").resolve()
+    if args.deterministic is None:  # the run's own evaluation mode (the preset's for none)
+        args = dataclasses.replace(args, deterministic=cfg.eval.deterministic)
     from ppo_cli.interrupts import Interrupts
     from ppo_cli.locks import RunLock
 

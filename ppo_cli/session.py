@@ -366,8 +366,12 @@ class Run:
         det = ev.deterministic if deterministic is None else deterministic
         pol = policy or joint_policy([g.policy for g in self.learners], self.envs.num_agents,
                                      det)
+        # sampled evaluation actions come from torch's generator, as the rollouts' do: on a
+        # fork of it, so that how a run is evaluated does not change what it trains
+        cuda = [self.device.index or 0] if self.device.type == "cuda" else []
         try:
-            result = self.evaluator(pol, episodes, ev.seed, first)
+            with torch.random.fork_rng(devices=cuda):
+                result = self.evaluator(pol, episodes, ev.seed, first)
         except Exception as e:
             raise self.env_failed(e, "an evaluation env") from e
         for learner in self.learners:

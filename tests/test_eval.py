@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from ppo_cli.errors import ConfigError
 from ppo_cli.eval_cli import EvalArgs, parse
@@ -190,6 +191,36 @@ def test_bad_input_one_line(tmp_path: Path, cartpole_run: Path) -> None:
         lines = p.stderr.strip().splitlines()
         assert len(lines) == 1 and needle in lines[0], (args, lines)
         assert sorted(p.name for p in cartpole_run.rglob("*")) == before
+
+
+def test_the_runs_own_evaluation_mode_is_the_default(tmp_path: Path) -> None:
+    """A run that evaluates its sampled policy (eval.deterministic=false, as the pistonball
+    preset does) is evaluated sampled by ppo-eval unless deterministic= says otherwise."""
+    from ppo_cli.eval_cli import run
+
+    train(compose_cfg(["total_timesteps=1024", "progress=false", "eval.every=0",
+                       "eval.final_episodes=2", "eval.num_envs=2",
+                       "eval.deterministic=false"]), tmp_path)
+    default = run(EvalArgs(run_dir=str(tmp_path), checkpoint="last", episodes=2))
+    greedy = run(parse([str(tmp_path), "checkpoint=last", "episodes=2", "deterministic=true"]))
+    assert default["deterministic"] is False and "last_sampled_" in default["json"]
+    assert greedy["deterministic"] is True and "last_greedy_" in greedy["json"]
+    assert parse(["run"]).deterministic is None
+
+
+def test_sampled_periodic_evaluations_leave_the_training_alone(tmp_path: Path) -> None:
+    """Sampled evaluation actions draw from a fork of torch's generator: a run that
+    evaluates its sampled policy every iteration trains the same weights as one that never
+    evaluates."""
+    runs = {}
+    for every in (0, 1):
+        run_dir = tmp_path / f"every{every}"
+        train(compose_cfg(["total_timesteps=3072", "progress=false", f"eval.every={every}",
+                           "eval.episodes=2", "eval.best_episodes=2", "eval.final_episodes=2",
+                           "eval.num_envs=2", "eval.deterministic=false"]), run_dir)
+        data = torch.load(run_dir / "checkpoints" / "last.pt", weights_only=False)
+        runs[every] = next(iter(data["groups"].values()))["model"]
+    assert all(torch.equal(runs[0][k], runs[1][k]) for k in runs[0])
 
 
 def test_parse() -> None:
