@@ -180,8 +180,6 @@ def run(args: EvalArgs) -> dict[str, Any]:
         cfg = env_config(None, args.env, args.env_overrides)
         dest = (Path(args.out).expanduser() if args.out else
                 Path("outputs") / "eval" / f"{stamp}_{cfg.env.name}_random").resolve()
-    if args.deterministic is None:  # the run's own evaluation mode (the preset's for none)
-        args = dataclasses.replace(args, deterministic=cfg.eval.deterministic)
     from ppo_cli.interrupts import Interrupts
     from ppo_cli.locks import RunLock
 
@@ -204,6 +202,8 @@ def evaluate_into(args: EvalArgs, cfg: Any, data: dict[str, Any] | None,
     from ppo_cli.groups import make_groups
 
     env_cfg = cfg.env
+    # the run's own evaluation mode unless deterministic= says (the preset's without a run)
+    deterministic = cfg.eval.deterministic if args.deterministic is None else args.deterministic
     if args.opponent is not None and not is_turn_based(env_cfg):
         raise ConfigError(f"opponent={args.opponent}: for turn-based games (env.family=aec) "
                           f"only, not env.family={env_cfg.family}")
@@ -220,7 +220,7 @@ def evaluate_into(args: EvalArgs, cfg: Any, data: dict[str, Any] | None,
                                  cfg.algo.parameter_sharing, cfg.algo.groups)
             policy = random_policy(spaces, args.seed)
         else:
-            groups, policy = trained.groups, trained.policy(args.deterministic)
+            groups, policy = trained.groups, trained.policy(deterministic)
         result = ev(policy, args.episodes, args.seed)
         baseline = ev(random_policy(spaces, args.seed), args.episodes, args.seed)
         if isinstance(ev, GameEvaluator):
@@ -238,7 +238,7 @@ def evaluate_into(args: EvalArgs, cfg: Any, data: dict[str, Any] | None,
 
     name = "random" if trained is None else (
         f"{ckpt_path.stem if ckpt_path else 'ckpt'}_"
-        f"{'greedy' if args.deterministic else 'sampled'}")
+        f"{'greedy' if deterministic else 'sampled'}")
     report: dict[str, Any] = {
         "run_dir": str(Path(args.run_dir).expanduser().resolve()) if args.run_dir else None,
         "checkpoint": str(ckpt_path) if ckpt_path else None,
@@ -251,7 +251,7 @@ def evaluate_into(args: EvalArgs, cfg: Any, data: dict[str, Any] | None,
         "agents": agents,
         "episodes": args.episodes,
         "seed": args.seed,
-        "deterministic": args.deterministic,
+        "deterministic": deterministic,
         "result": result.summary(groups),
         "random_policy": baseline.summary(groups),
         # a turn-based game: win / draw / loss rates at each seat (ppo_cli.games.matches)
