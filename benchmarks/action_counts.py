@@ -14,14 +14,15 @@ from __future__ import annotations
 
 import argparse
 import collections
+import sys
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch
 
-from ppo_cli.envs import make_env
-from ppo_cli.evaluate import evaluate
+from ppo_cli.games import make_evaluator
 from ppo_cli.runs import checkpoint_path, load_agents, load_checkpoint
 
 
@@ -38,6 +39,8 @@ class Counting:
         return actions
 
     def __getattr__(self, name: str) -> Any:  # begin / restart / acting of a recurrent policy
+        if name == "policy":  # not set yet (a copy being built): no recursion through it
+            raise AttributeError(name)
         return getattr(self.policy, name)
 
 
@@ -49,19 +52,25 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=1000)
     args = p.parse_args()
     agents = load_agents(load_checkpoint(checkpoint_path(args.run_dir, args.checkpoint)))
-    for deterministic in (True, False):
-        torch.manual_seed(args.seed)  # the sampled moves, the same on every call
-        policy = Counting(agents.policy(deterministic))
-        envs = [make_env(agents.config.env) for _ in range(min(args.episodes, 4))]
-        try:
-            result = evaluate(policy, envs, args.episodes, args.seed)
-        finally:
-            for env in envs:
-                env.close()
-        total = sum(policy.counts.values())
-        shares = ", ".join(f"move {k}: {v / total:.3f}" for k, v in sorted(policy.counts.items()))
-        print(f"{'greedy' if deterministic else 'sampled'}: return {np.mean(result.return_sum):.2f}"
-              f" over {args.episodes} episodes; {total} moves: {shares}")
+    cfg = agents.config
+    ev = make_evaluator(cfg.env, min(args.episodes, 4), max_steps=cfg.eval.max_episode_steps)
+    try:
+        spaces = [ev.action_spaces[a] for a in ev.agents]
+        if not all(isinstance(s, gym.spaces.Discrete) for s in spaces):
+            sys.exit(f"{args.run_dir}: action spaces {sorted(set(map(str, spaces)))}; only "
+                     "Discrete moves are counted")
+        moves = range(max(int(s.start) + int(s.n) for s in spaces))
+        for deterministic in (True, False):
+            torch.manual_seed(args.seed)  # the sampled moves, the same on every call
+            policy = Counting(agents.policy(deterministic))
+            result = ev(policy, args.episodes, args.seed)
+            total = sum(policy.counts.values())
+            shares = ", ".join(f"move {k}: {policy.counts[k] / total:.3f}" for k in moves)
+            print(f"{'greedy' if deterministic else 'sampled'}: return "
+                  f"{np.mean(result.return_sum):.2f} over {args.episodes} episodes; {total} "
+                  f"moves: {shares}")
+    finally:
+        ev.close()
 
 
 if __name__ == "__main__":
