@@ -8,11 +8,12 @@ worth of this machine's time; two at once would distort the wall times), in
 ``<out>/<NAME>/s<S>``, and writes ``<docs>/<NAME>.md``: per seed the last policy's final
 evaluation (headline, greedy and sampled), the best policy's (best.pt re-evaluated over the
 same episodes), the random policy's, the env step of best.pt, the run's wall time and its
-training env steps per second (summary.json's sps); then
-the mean, std, min and max over seeds of each column, on how many seeds the last policy
-scored above the random one, and, with ``--target``, how many seeds reached it. ``--reuse`` keeps runs that already finished (their summary.json) and runs only
-the missing seeds, so a table can be rebuilt or extended. ``--ranks N`` runs each seed as a
-data-parallel run on N torchrun ranks (:mod:`ppo_cli.distributed`).
+training env steps per second (summary.json's sps); then the mean, std, min and max over
+seeds of each column, on how many seeds the last policy scored above the random one, and,
+with ``--target``, how many seeds reached it. ``--reuse`` keeps runs that already finished
+(their summary.json) and runs only the missing seeds, so a table can be rebuilt or extended.
+``--ranks N`` runs each seed as a data-parallel run on N torchrun ranks
+(:mod:`ppo_cli.distributed`).
 """
 
 from __future__ import annotations
