@@ -5,12 +5,12 @@
 # episode is 125 env steps of 20 rendered views each) and of the sampled policy.
 # - lambda 0.8: every piston gets the team reward, so an advantage over a long horizon is
 #   mostly the other 19 pistons' moves. With the default 0.95, seed 0 ended at 93.79 sampled
-#   (random: -35.81) after 30,000 env steps; with 0.8, seeds 0-2 at 1,256.54 / 710.74 /
-#   804.45 (random: -35.81 / 57.30 / 2.87).
+#   (random: -35.81) after 30,000 env steps; with 0.8, seeds 0-2 at 1,217.55 / 1,417.79 /
+#   1,222.69 (random: -35.81 / 57.30 / 2.87).
 # - eval.deterministic false: the policy PPO trains here is the stochastic one (pistons down,
-#   the ball pushed by occasional moves up); its argmax lowers every piston on every step
-#   (seeds 0 and 2; benchmarks/action_counts.py) and beats random on 1 of the 3 seeds
-#   (-30.02 / 101.75 / -30.02). Both
+#   the ball pushed by occasional moves up); its argmax lowers the pistons in 94-100% of
+#   its moves (benchmarks/action_counts.py) and beats random on 1 of the 3 seeds
+#   (95.78 / 47.28 / -30.02). Both
 #   are in summary.json; docs/benchmarks.md has the seed table.
 env:
   num_envs: 4
