@@ -193,6 +193,7 @@ def test_bad_input_one_line(tmp_path: Path, cartpole_run: Path) -> None:
         assert sorted(p.name for p in cartpole_run.rglob("*")) == before
 
 
+@pytest.mark.slow
 def test_the_runs_own_evaluation_mode_is_the_default(tmp_path: Path) -> None:
     """A run that evaluates its sampled policy (eval.deterministic=false, as the pistonball
     preset does) is evaluated sampled by ppo-eval unless deterministic= says otherwise."""
@@ -208,6 +209,7 @@ def test_the_runs_own_evaluation_mode_is_the_default(tmp_path: Path) -> None:
     assert parse(["run"]).deterministic is None
 
 
+@pytest.mark.slow
 def test_sampled_periodic_evaluations_leave_the_training_alone(tmp_path: Path) -> None:
     """Sampled evaluation actions draw from a fork of torch's generator: a run that
     evaluates its sampled policy every iteration trains the same weights as one that never

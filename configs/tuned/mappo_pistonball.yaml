@@ -10,8 +10,8 @@
 # - eval.deterministic false: the policy PPO trains here is the stochastic one (pistons down,
 #   the ball pushed by occasional moves up); its argmax lowers the pistons in 94-100% of
 #   its moves (benchmarks/action_counts.py) and beats random on 1 of the 3 seeds
-#   (95.78 / 47.28 / -30.02). Both
-#   are in summary.json; docs/benchmarks.md has the seed table.
+#   (95.78 / 47.28 / -30.02). Both are in summary.json; docs/benchmarks.md has the seed
+#   table.
 env:
   num_envs: 4
   vectorization: subprocess
