@@ -18,6 +18,9 @@ from __future__ import annotations
 
 import datetime
 import os
+import platform
+import sys
+import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,9 +39,160 @@ if TYPE_CHECKING:  # torch is imported where a collective runs: the CLI starts w
 TIMEOUT_S = 300
 
 
+# set to 0: every collective goes through torch.distributed, also where the ranks could share
+# memory (to compare the two)
+SHARED_MEMORY_VAR = "PPO_CLI_SHARED_MEMORY"
+
+
 class PeerLost(RunError):
     """A collective failed: another rank of the run stopped (the collective's own error is
     the cause, in the log)."""
+
+
+class SharedSum:
+    """The ranks' sum of a small CPU tensor through one shared-memory segment, for ranks that
+    all run on one Linux x86-64 machine.
+
+    Why: between two processes on a machine whose cores are busy, a gloo message waits about
+    a millisecond for its I/O thread to wake (0.1 ms back to back), and a training step sums
+    its gradients every 1-2 ms. Here each rank writes its tensor into its own slot, raises its
+    counter and spins until every counter has reached the same collective: tens of
+    microseconds. Every rank adds the slots in rank order, so all get the same sum, to the
+    bit.
+
+    Each rank has two slots of :attr:`SLOT_BYTES`, used by alternate collectives: a rank
+    writes a slot again only once every rank has passed the collective after the one that
+    last read it. x86-64 keeps one core's stores in order for the others, so a counter seen
+    raised means its slot is written. A wait past :data:`TIMEOUT_S`, or a rank's process
+    gone, raises :class:`PeerLost`. The segment is unlinked as soon as every rank holds it,
+    so that nothing is left behind, whatever ends the run."""
+
+    SLOT_BYTES = 1 << 21  # per rank and slot: 2 MiB, 512k float32 values
+    LINE = 64  # bytes per rank's counter: one cache line each
+
+    def __init__(self, rank: int, size: int, segment: Any, pids: list[int]) -> None:
+        import numpy as np
+
+        self.rank, self.size, self.segment, self.pids = rank, size, segment, pids
+        self.count = 0  # collectives this rank has entered
+        self.counters = np.ndarray((size, self.LINE // 8), np.int64, segment.buf, 0)
+
+    @staticmethod
+    def supported() -> bool:
+        """Linux on x86-64, and not turned off with ``PPO_CLI_SHARED_MEMORY=0``."""
+        return (os.environ.get(SHARED_MEMORY_VAR, "1") != "0" and sys.platform == "linux"
+                and platform.machine() in ("x86_64", "AMD64"))
+
+    @classmethod
+    def usable(cls, world: World) -> bool:
+        """Where :meth:`supported`, with all of the run's ranks on this machine (torchrun's
+        ``LOCAL_WORLD_SIZE``)."""
+        return (world.active and cls.supported()
+                and os.environ.get("LOCAL_WORLD_SIZE") == str(world.size))
+
+    @classmethod
+    def open(cls, world: World) -> SharedSum | None:
+        """Rank 0 makes the segment and the others map it (two broadcasts and a barrier of
+        torch.distributed); None where some rank could not (each then says why)."""
+        from multiprocessing import resource_tracker, shared_memory
+
+        import torch.distributed as dist
+
+        size = cls.LINE * world.size + 2 * world.size * cls.SLOT_BYTES
+        made = None
+        if world.main:
+            try:
+                made = shared_memory.SharedMemory(create=True, size=size)
+            except OSError as e:
+                print(f"ppo-train: rank 0: no shared memory ({e}); the ranks sum through "
+                      "torch.distributed", file=sys.stderr)
+        name = world.share(None if made is None else made.name)
+        if name is None:
+            return None
+        try:
+            segment = made if made is not None else shared_memory.SharedMemory(name=name)
+            ok = 1.0
+        except OSError:
+            segment, ok = None, 0.0
+        if segment is not None and made is None and sys.version_info < (3, 13):
+            # the segment is rank 0's: this process's tracker must not unlink it at exit
+            resource_tracker.unregister(segment._name, "shared_memory")  # type: ignore[attr-defined]
+        pids: list[Any] = [None] * world.size
+        dist.all_gather_object(pids, os.getpid())
+        import torch
+
+        flags = torch.tensor([ok])
+        dist.all_reduce(flags, op=dist.ReduceOp.MIN)  # every rank holds it, or none uses it
+        if made is not None:
+            made.unlink()
+        if flags.item() < 1.0:
+            if segment is not None:
+                segment.close()
+            return None
+        channel = cls(world.rank, world.size, segment, [int(p) for p in pids])
+        if world.main:
+            channel.counters[:] = 0
+        dist.barrier()  # the counters are zero before any rank raises its own
+        return channel
+
+    def fits(self, t: torch.Tensor) -> bool:
+        return t.device.type == "cpu" and t.numel() * t.element_size() <= self.SLOT_BYTES
+
+    def sum_(self, t: torch.Tensor) -> torch.Tensor:
+        """``t`` summed over the ranks, in place (every rank calls it with the same shape)."""
+        import numpy as np
+        import torch
+
+        self.count += 1
+        k = self.count
+        self._wait(k - 1)  # every rank has read what this slot held (collective k - 2)
+        mine = t.detach().contiguous().reshape(-1).numpy()
+        offset = self.LINE * self.size + (k % 2) * self.size * self.SLOT_BYTES
+        slots = np.ndarray((self.size, mine.size), mine.dtype, self.segment.buf, offset,
+                           strides=(self.SLOT_BYTES, mine.itemsize))
+        slots[self.rank] = mine
+        self.counters[self.rank, 0] = k  # after the slot: x86-64 keeps the two stores in order
+        self._wait(k)
+        total = slots[0].copy()
+        for r in range(1, self.size):
+            total += slots[r]
+        del slots  # no view of the segment outlives the call
+        t.copy_(torch.from_numpy(total).reshape(t.shape))
+        return t
+
+    def _wait(self, k: int) -> None:
+        """Until every rank has entered collective ``k``: a spin, then yields of the core
+        (where ranks outnumber cores), checking now and then that the ranks are alive."""
+        counters = self.counters[:, 0]
+        spins = 0
+        since = 0.0
+        while counters.min() < k:
+            spins += 1
+            if spins < 2000:
+                continue
+            os.sched_yield()
+            if spins % 2000 == 0:
+                now = time.monotonic()
+                since = since or now
+                if not all(map(_alive, self.pids)):
+                    raise PeerLost(f"another rank of the {self.size} stopped: its process "
+                                   "ended during a collective")
+                if now - since > TIMEOUT_S:
+                    raise PeerLost(f"another rank of the {self.size} stopped answering: no "
+                                   f"reply to a collective in {TIMEOUT_S} s")
+
+    def close(self) -> None:
+        del self.counters
+        self.segment.close()
+
+
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (Linux: not gone, not a zombie)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
+    except OSError:
+        return False
 
 
 def launched() -> int:
@@ -62,6 +216,8 @@ class World:
     # every rank holds alike
     _base: dict[int, tuple[torch.Tensor, torch.Tensor, float]] = field(default_factory=dict)
     sent: bool = False  # the main rank has shared the run (or that there is none)
+    # the ranks' sums through shared memory, where they share a machine (SharedSum.usable)
+    local_sum: SharedSum | None = None
 
     @property
     def main(self) -> bool:
@@ -85,6 +241,8 @@ class World:
         import torch
         import torch.distributed as dist
 
+        if self.local_sum is not None and self.local_sum.fits(t):
+            return self.local_sum.sum_(t)
         try:
             if self.size == 2 and t.device.type == "cpu":
                 other = torch.empty_like(t)
@@ -101,7 +259,11 @@ class World:
 
     def sum(self, t: torch.Tensor) -> torch.Tensor:
         """``t`` summed over the ranks (a new tensor; ``t`` itself where there is one rank)."""
-        return self._all_reduce(t.clone()) if self.active else t
+        if not self.active:
+            return t
+        import torch
+
+        return self._all_reduce(t.clone(memory_format=torch.contiguous_format))
 
     def any(self, flag: bool) -> bool:
         """Whether ``flag`` is true on any rank (every rank gets the same answer)."""
@@ -270,11 +432,17 @@ def start() -> World:
     if not dist.is_initialized():
         backend = "cpu:gloo,cuda:nccl" if torch.cuda.is_available() else "gloo"
         dist.init_process_group(backend, timeout=datetime.timedelta(seconds=TIMEOUT_S))
-    return World(rank=rank, size=size, local_rank=local)
+    world = World(rank=rank, size=size, local_rank=local)
+    if SharedSum.usable(world):
+        world.local_sum = SharedSum.open(world)
+    return world
 
 
 def stop(world: World) -> None:
     """Leave the process group (at the end of the command)."""
+    if world.local_sum is not None:
+        world.local_sum.close()
+        world.local_sum = None
     if world.active:
         import torch.distributed as dist
 

@@ -22,7 +22,7 @@ import pytest
 import torch
 
 from ppo_cli.config import AlgoConfig
-from ppo_cli.distributed import World
+from ppo_cli.distributed import PeerLost, SharedSum, World
 from ppo_cli.errors import ConfigError
 from ppo_cli.normalization import RunningMeanStd
 from ppo_cli.update import Batch, ppo_update
@@ -103,16 +103,42 @@ def statistics(world: World | None) -> list[tuple[torch.Tensor, torch.Tensor, fl
     return out
 
 
+def sums(world: World) -> dict[str, torch.Tensor]:
+    """Sums of rank-dependent tensors: float32 and float64, one past the shared slot's size
+    (it goes through gloo), a scalar, and a non-contiguous one."""
+    gen = torch.Generator().manual_seed(world.rank)
+    big = SharedSum.SLOT_BYTES // 4 + 1
+    return {"f32": world.sum(torch.randn(7, 5, generator=gen)),
+            "f64": world.sum(torch.randn(33, generator=gen, dtype=torch.float64)),
+            "big": world.sum(torch.full((big,), float(world.rank + 1))),
+            "scalar": world.sum(torch.tensor(float(world.rank) + 0.25)),
+            "strided": world.sum(torch.arange(12.0).reshape(3, 4).t() * (world.rank + 1))}
+
+
 def rank_main(rank: int, store: str, out_dir: str) -> None:
     import torch.distributed as dist
 
     dist.init_process_group("gloo", init_method=f"file://{store}", rank=rank, world_size=2)
     world = World(rank=rank, size=2)
     _, batch = _batch(N, 1)
-    torch.save({"updates": updates(batch, world), "statistics": statistics(world),
-                "any": [world.any(rank == 1), world.any(False)]},
-               Path(out_dir) / f"rank{rank}.pt")
-    dist.destroy_process_group()
+    out = {"gloo": {"updates": updates(batch, world), "statistics": statistics(world),
+                    "any": [world.any(rank == 1), world.any(False)], "sums": sums(world)}}
+    if SharedSum.supported():
+        world.local_sum = SharedSum.open(world)
+        assert world.local_sum is not None
+        out["shared"] = {"updates": updates(batch, world), "statistics": statistics(world),
+                         "any": [world.any(rank == 1), world.any(False)], "sums": sums(world),
+                         "count": world.local_sum.count}
+        if rank == 0:  # rank 1 leaves without its part: rank 0's wait sees it gone
+            start = time.monotonic()
+            try:
+                world.sum(torch.ones(3))
+            except PeerLost as e:
+                out["shared"]["lost"] = (str(e), time.monotonic() - start)
+        world.local_sum.close()
+    torch.save(out, Path(out_dir) / f"rank{rank}.pt")
+    if rank == 0:
+        dist.destroy_process_group()
 
 
 @pytest.fixture(scope="module")
@@ -131,34 +157,74 @@ def two_ranks(tmp_path_factory: pytest.TempPathFactory) -> list[dict[str, Any]]:
     return [torch.load(out / f"rank{r}.pt", weights_only=False) for r in (0, 1)]
 
 
+TRANSPORTS = ["gloo", pytest.param("shared", marks=pytest.mark.skipif(
+    not SharedSum.supported(), reason="shared-memory sums: Linux on x86-64"))]
+
+
 @pytest.mark.slow
+@pytest.mark.parametrize("transport", TRANSPORTS)
 @pytest.mark.parametrize("name", list(ALGOS))
 def test_two_ranks_take_the_steps_of_one_process_on_their_rows_together(
-        two_ranks: list[dict[str, Any]], name: str) -> None:
+        two_ranks: list[dict[str, Any]], name: str, transport: str) -> None:
     """Every minibatch step's gradients, summed over the ranks, are the one-process gradients
     of the concatenated rows: the loss means and the advantages' normalization over both
     ranks' rows (one fifth of the rows are masked, unequally), the target_kl stop decided on
-    the whole batch's KL."""
+    the whole batch's KL. The same through gloo and through shared memory."""
     _, batch = _batch(N, 1)
     want = updates(batch, None)[name]
     assert len(want) == (1 if name == "raw_adv" else 2)
     for rank in two_ranks:
-        got = rank["updates"][name]
+        got = rank[transport]["updates"][name]
         assert len(got) == len(want)
         for g, w in zip(got, want, strict=True):
             torch.testing.assert_close(g, w, rtol=1e-5, atol=1e-6)
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("transport", TRANSPORTS)
 def test_merged_statistics_are_those_of_all_the_ranks_data(
-        two_ranks: list[dict[str, Any]]) -> None:
+        two_ranks: list[dict[str, Any]], transport: str) -> None:
     want = statistics(None)
     for rank in two_ranks:
-        for (m, v, c), (wm, wv, wc) in zip(rank["statistics"], want, strict=True):
+        assert rank[transport]["any"] == [True, False]
+        for (m, v, c), (wm, wv, wc) in zip(rank[transport]["statistics"], want, strict=True):
             torch.testing.assert_close(m, wm)
             torch.testing.assert_close(v, wv)
             assert c == pytest.approx(wc)
-    assert [r["any"] for r in two_ranks] == [[True, False], [True, False]]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("transport", TRANSPORTS)
+def test_each_rank_gets_the_same_sum_of_every_kind_of_tensor(
+        two_ranks: list[dict[str, Any]], transport: str) -> None:
+    """float32 and float64, a scalar, a non-contiguous tensor, and one past the shared slot:
+    each rank's sum is the sum of what the ranks gave, to the bit the same on both, in the
+    tensor's shape and dtype."""
+    gens = [torch.Generator().manual_seed(r) for r in (0, 1)]
+    f32 = [torch.randn(7, 5, generator=g) for g in gens]
+    f64 = [torch.randn(33, generator=g, dtype=torch.float64) for g in gens]
+    want = {"f32": f32[0] + f32[1], "f64": f64[0] + f64[1],
+            "big": torch.full((SharedSum.SLOT_BYTES // 4 + 1,), 3.0),
+            "scalar": torch.tensor(1.5), "strided": torch.arange(12.0).reshape(3, 4).t() * 3}
+    first, second = (r[transport]["sums"] for r in two_ranks)
+    for key, value in want.items():
+        torch.testing.assert_close(first[key], value, rtol=0, atol=0, msg=key)
+        assert torch.equal(first[key], second[key]), key
+
+
+@pytest.mark.slow
+def test_shared_memory_sums_are_used_and_a_rank_gone_is_seen_at_once(
+        two_ranks: list[dict[str, Any]]) -> None:
+    """The shared-memory runs summed through the segment (not gloo) on both ranks alike, and
+    rank 0, left alone in a sum when rank 1 ended, stops with one line within seconds."""
+    if not SharedSum.supported():
+        pytest.skip("shared-memory sums: Linux on x86-64")
+    counts = [r["shared"]["count"] for r in two_ranks]
+    # the updates' steps and statistics, the flags, and all of the sums but the big one
+    assert counts[0] == counts[1] > 10
+    message, seconds = two_ranks[0]["shared"]["lost"]
+    assert message == "another rank of the 2 stopped: its process ended during a collective"
+    assert seconds < 10
 
 
 def test_a_run_that_cannot_be_split_among_the_ranks_is_named() -> None:
@@ -251,8 +317,11 @@ def test_a_rank_that_dies_stops_the_run_with_last_pt_intact(tmp_path: Path) -> N
     assert out.returncode != 0
     ours = [line for line in out.stderr.splitlines() if line.startswith("ppo-train")]
     assert len(ours) == 1, out.stderr[-3000:]
-    assert ours[0].startswith(("ppo-train: error: another rank of the 2 stopped: its "
-                               "connection closed during a collective; traceback in",
+    # the ranks share this machine: their sums go through shared memory (SharedSum), whose
+    # wait sees the process gone; across machines, gloo's connection closes
+    gone = "process ended" if SharedSum.supported() else "connection closed"
+    assert ours[0].startswith((f"ppo-train: error: another rank of the 2 stopped: its {gone} "
+                               "during a collective; traceback in",
                                "ppo-train: stopped at env step")), ours
     assert f"last checkpoint {run}/checkpoints/last.pt" in ours[0], ours
     last = torch.load(run / "checkpoints" / "last.pt", weights_only=False)
