@@ -53,10 +53,10 @@ class SharedSum:
     """The ranks' sum of a small CPU tensor through one shared-memory segment, for ranks that
     all run on one Linux x86-64 machine.
 
-    Why: between two processes on a machine whose cores are busy, a gloo message waits about
-    a millisecond for its I/O thread to wake (0.1 ms back to back), and a training step sums
-    its gradients every 1-2 ms. Here each rank writes its tensor into its own slot, raises its
-    counter and spins until every counter has reached the same collective: tens of
+    Why: a gloo message between two processes, sent right after a step's compute, takes
+    about a millisecond longer than one sent back to back (0.1 ms), and a training step sums
+    its gradients every 1-2 ms. Here each rank writes its tensor into its own slot, raises
+    its counter and spins until every counter has reached the same collective: tens of
     microseconds. Every rank adds the slots in rank order, so all get the same sum, to the
     bit.
 
