@@ -46,6 +46,8 @@ nav:
           - MAPPO, Simple Spread, no time column: seeds/spread_mappo_no_time.md
           - rMAPPO, Simple Spread: seeds/spread_rmappo.md
           - MAPPO, Simple Spread, 2 torchrun ranks: seeds/spread_mappo_2ranks.md
+          - MAPPO, Simple Spread, 2 torchrun ranks of 8 copies: seeds/spread_mappo_2ranks_x8.md
+          - MAPPO, Simple Spread, 16 copies: seeds/spread_mappo_16envs.md
           - PPO, Acrobot: seeds/acrobot.md
           - PPO with gSDE, Pendulum: seeds/pendulum.md
           - PPO, LunarLander: seeds/lunarlander.md
