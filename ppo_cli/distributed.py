@@ -102,6 +102,11 @@ class SharedSum:
         made = None
         if world.main:
             try:
+                # the segment's pages are taken as they are written: where /dev/shm has
+                # less room, a write past it would kill the process (SIGBUS)
+                room = os.statvfs("/dev/shm")
+                if room.f_bavail * room.f_frsize < 2 * size:
+                    raise OSError(f"/dev/shm has under {2 * size >> 20} MiB free")
                 made = shared_memory.SharedMemory(create=True, size=size)
             except OSError as e:
                 print(f"ppo-train: rank 0: no shared memory ({e}); the ranks sum through "

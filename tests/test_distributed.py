@@ -124,11 +124,17 @@ def rank_main(rank: int, store: str, out_dir: str) -> None:
     out = {"gloo": {"updates": updates(batch, world), "statistics": statistics(world),
                     "any": [world.any(rank == 1), world.any(False)], "sums": sums(world)}}
     if SharedSum.supported():
+        statvfs = os.statvfs  # /dev/shm with 40 KiB free: no segment, on either rank
+        os.statvfs = lambda path: os.statvfs_result((4096, 4096, 10, 10, 10, 10, 10, 10, 0, 255))
+        try:
+            no_room = SharedSum.open(world) is None
+        finally:
+            os.statvfs = statvfs
         world.local_sum = SharedSum.open(world)
         assert world.local_sum is not None
         out["shared"] = {"updates": updates(batch, world), "statistics": statistics(world),
                          "any": [world.any(rank == 1), world.any(False)], "sums": sums(world),
-                         "count": world.local_sum.count}
+                         "count": world.local_sum.count, "no_room": no_room}
         if rank == 0:  # rank 1 leaves without its part: rank 0's wait sees it gone
             start = time.monotonic()
             try:
@@ -215,10 +221,12 @@ def test_each_rank_gets_the_same_sum_of_every_kind_of_tensor(
 @pytest.mark.slow
 def test_shared_memory_sums_are_used_and_a_rank_gone_is_seen_at_once(
         two_ranks: list[dict[str, Any]]) -> None:
-    """The shared-memory runs summed through the segment (not gloo) on both ranks alike, and
-    rank 0, left alone in a sum when rank 1 ended, stops with one line within seconds."""
+    """The shared-memory runs summed through the segment (not gloo) on both ranks alike;
+    rank 0, left alone in a sum when rank 1 ended, stops with one line within seconds; and
+    where /dev/shm has too little room, neither rank takes a segment."""
     if not SharedSum.supported():
         pytest.skip("shared-memory sums: Linux on x86-64")
+    assert [r["shared"]["no_room"] for r in two_ranks] == [True, True]
     counts = [r["shared"]["count"] for r in two_ranks]
     # the updates' steps and statistics, the flags, and all of the sums but the big one
     assert counts[0] == counts[1] > 10
