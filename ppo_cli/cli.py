@@ -351,8 +351,10 @@ def run_job(cfg: Any, run_dir: Path, action: str, stops: Interrupts | None = Non
     except Exception as e:  # an env that raised, or a fault of ours: one line, the rest logged
         logfile = run_dir / f"{HydraConfig.get().job.name}.log"
         kept = getattr(e, "checkpoint", None)
+        again = (f"continue with: {resume_command(run_dir)}" if WORLD.active
+                 else f"continue with resume={run_dir}")
         where = ("; no checkpoint was written" if not kept else
-                 f"; last checkpoint {kept} (continue with resume={run_dir})"
+                 f"; last checkpoint {kept} ({again})"
                  if getattr(e, "resumable", True) else f"; last good checkpoint {kept}")
         what = error_line(e)
         log.error(f"ppo-train: error: {what}; traceback in {logfile}{where}", exc_info=e)
@@ -366,12 +368,18 @@ def run_job(cfg: Any, run_dir: Path, action: str, stops: Interrupts | None = Non
     return summary
 
 
+def resume_command(run_dir: Path) -> str:
+    """The command that continues the run in ``run_dir`` (a data-parallel run on as many
+    ranks)."""
+    launch = (f"torchrun --nproc-per-node={WORLD.size} --no-python " if WORLD.active else "")
+    return f"{launch}ppo-train resume={run_dir}"
+
+
 def stopped_line(stop: Interrupted, run_dir: Path) -> str:
     """The one line of a run stopped on a signal (a data-parallel run continues on as many
     ranks)."""
-    launch = (f"torchrun --nproc-per-node={WORLD.size} --no-python " if WORLD.active else "")
-    where = (f"last checkpoint {stop.checkpoint}; continue with: {launch}ppo-train "
-             f"resume={run_dir}" if stop.checkpoint is not None else "no checkpoint was written")
+    where = (f"last checkpoint {stop.checkpoint}; continue with: {resume_command(run_dir)}"
+             if stop.checkpoint is not None else "no checkpoint was written")
     return f"ppo-train: stopped at env step {stop.step} ({signal_name(stop.signum)}); {where}"
 
 

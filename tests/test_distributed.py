@@ -332,6 +332,9 @@ def test_a_rank_that_dies_stops_the_run_with_last_pt_intact(tmp_path: Path) -> N
                                "during a collective; traceback in",
                                "ppo-train: stopped at env step")), ours
     assert f"last checkpoint {run}/checkpoints/last.pt" in ours[0], ours
+    if "error" in ours[0]:  # continued on as many ranks
+        assert ours[0].endswith(f"(continue with: torchrun --nproc-per-node=2 --no-python "
+                                f"ppo-train resume={run})"), ours
     last = torch.load(run / "checkpoints" / "last.pt", weights_only=False)
     # rank 1's copies die at their 150th step, in the 5th iteration of 32 steps
     assert last["iteration"] == 4 and last["global_step"] == 512
