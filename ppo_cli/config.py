@@ -72,6 +72,8 @@ class AlgoConfig:
     name: str = "ppo"
     # Adam learning rate
     lr: float = 2.5e-4
+    # the critic's own learning rate (annealed with lr, in proportion); null: lr, one for both
+    critic_lr: float | None = None
     # anneal the learning rate linearly to 0 over training
     anneal_lr: bool = True
     # Adam epsilon
@@ -587,7 +589,7 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         value = getattr(a, key)
         if not 0.0 <= value <= 1.0:
             raise ConfigError(f"algo.{key}={value!r}: must be in [0, 1]")
-    for key in ("clip_coef", "target_kl"):
+    for key in ("clip_coef", "target_kl", "critic_lr"):
         value = getattr(a, key)
         if value is not None and not value > 0:
             raise ConfigError(f"algo.{key}={value!r}: must be positive or null")

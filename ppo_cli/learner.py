@@ -113,9 +113,14 @@ class GroupLearner:
                                   obs_space, state_space)
         self.agent, self.obs_norm = self.policy.agent, self.policy.obs_norm
         self.rows, self.sel, self.obs_dim = self.policy.rows, self.policy.sel, obs_dim
-        # fused Adam: one kernel for all parameters (CPU and CUDA, torch >= 2.4)
-        self.optimizer = torch.optim.Adam(self.agent.parameters(), lr=a.lr, eps=a.adam_eps,
-                                          fused=True)
+        # fused Adam: one kernel for all parameters (CPU and CUDA, torch >= 2.4); with
+        # algo.critic_lr, the actor's and the critic's parameters are its two groups, each
+        # with its own rate (``scale``: its share of algo.lr, which the schedule anneals)
+        params: Any = self.agent.parameters()
+        if a.critic_lr is not None:
+            params = [{"params": self.agent.actor_parameters(), "scale": 1.0},
+                      {"params": self.agent.critic_parameters(), "scale": a.critic_lr / a.lr}]
+        self.optimizer = torch.optim.Adam(params, lr=a.lr, eps=a.adam_eps, fused=True)
         # the minibatch step's forward passes and loss, compiled where algo.compile asks
         self.loss_fn = compiled_loss(device) if a.compile else minibatch_loss
         self.value_norm = RunningMeanStd() if a.value_norm else None
@@ -335,7 +340,7 @@ class GroupLearner:
         called before each minibatch step (a stop asked raises there)."""
         a, dev = self.algo, self.device
         for param_group in self.optimizer.param_groups:
-            param_group["lr"] = lr
+            param_group["lr"] = lr * param_group.get("scale", 1.0)
         with torch.no_grad():
             rew = team_reward(as_tensor(rewards, dev)[:, :, self.sel], self.alive, a.reward)
             term = as_tensor(terminated, dev)[:, :, self.sel]

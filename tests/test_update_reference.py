@@ -12,6 +12,7 @@ import torch
 from gymnasium import spaces
 
 from ppo_cli.config import AlgoConfig, ModelConfig, TrainConfig, validate
+from ppo_cli.errors import ConfigError
 from ppo_cli.groups import Group
 from ppo_cli.learner import GroupLearner
 from ppo_cli.networks import ActorCritic
@@ -477,3 +478,45 @@ def test_a_group_reads_its_own_rows_contiguous_or_not() -> None:
         policy = GroupPolicy(group, 3, 4, spaces.Discrete(2), cfg, torch.device("cpu"))
         assert isinstance(policy.sel, slice) == (indices == [1, 2])
         torch.testing.assert_close(policy.rows_of(obs), obs[:, indices])
+
+
+@pytest.mark.parametrize("critic_lr", [None, 4e-3])
+def test_the_critic_takes_its_own_learning_rate_annealed_with_the_actors(
+        critic_lr: float | None) -> None:
+    """algo.critic_lr: the critic's parameters in an Adam group of their own, at critic_lr
+    when the actor's is lr and in proportion when the schedule lowers it. Adam's first step
+    moves each weight by about its rate, so the largest move of each network shows it."""
+    cfg = TrainConfig()
+    cfg.env.num_envs, cfg.algo.num_steps, cfg.algo.num_minibatches = 2, 4, 1
+    cfg.algo.update_epochs, cfg.algo.lr, cfg.algo.critic_lr = 1, 1e-3, critic_lr
+    cfg.algo.max_grad_norm = 1e9
+    group = Group("agent", ("a_0", "a_1"), (0, 1))
+    learner = GroupLearner(group, 3, 6, spaces.Discrete(2), False, validate(cfg),
+                           torch.device("cpu"))
+    rng = np.random.default_rng(0)
+    for t in range(4):
+        obs = rng.normal(size=(2, 2, 3)).astype(np.float32)
+        learner.receive(obs, obs.reshape(2, -1), np.ones((2, 2), bool), None)
+        learner.act(t)
+    learner.receive(obs, obs.reshape(2, -1), np.ones((2, 2), bool), None)
+    rewards = rng.normal(size=(4, 2, 2)).astype(np.float32)
+    flags = np.zeros((4, 2, 2), bool)
+    before = [p.detach().clone() for p in learner.agent.parameters()]
+    actor = {id(p) for p in learner.agent.actor_parameters()}
+    learner.update(rewards, flags, flags, np.zeros((4, 2), bool), 5e-4, 0.2,
+                   torch.Generator().manual_seed(0))  # the schedule at half of lr
+    moves = {"actor": 0.0, "critic": 0.0}
+    for p, b in zip(learner.agent.parameters(), before, strict=True):
+        part = "actor" if id(p) in actor else "critic"
+        moves[part] = max(moves[part], float((p.detach() - b).abs().max()))
+    want_critic = 5e-4 if critic_lr is None else 2e-3
+    assert moves["actor"] == pytest.approx(5e-4, rel=0.05)
+    assert moves["critic"] == pytest.approx(want_critic, rel=0.05)
+    assert len(learner.optimizer.param_groups) == (1 if critic_lr is None else 2)
+
+
+def test_a_critic_learning_rate_that_is_not_positive_is_one_line() -> None:
+    cfg = TrainConfig()
+    cfg.algo.critic_lr = 0.0
+    with pytest.raises(ConfigError, match=r"^algo.critic_lr=0.0: must be positive or null$"):
+        validate(cfg)
