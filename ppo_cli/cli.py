@@ -371,7 +371,10 @@ def run_job(cfg: Any, run_dir: Path, action: str, stops: Interrupts | None = Non
 def resume_command(run_dir: Path) -> str:
     """The command that continues the run in ``run_dir`` (a data-parallel run on as many
     ranks)."""
-    launch = (f"torchrun --nproc-per-node={WORLD.size} --no-python " if WORLD.active else "")
+    per_node = WORLD.local_size or WORLD.size
+    nodes = f"--nnodes={WORLD.size // per_node} " if per_node < WORLD.size else ""
+    launch = (f"torchrun {nodes}--nproc-per-node={per_node} --no-python " if WORLD.active
+              else "")
     return f"{launch}ppo-train resume={run_dir}"
 
 

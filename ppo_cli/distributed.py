@@ -45,8 +45,8 @@ SHARED_MEMORY_VAR = "PPO_CLI_SHARED_MEMORY"
 
 
 class PeerLost(RunError):
-    """A collective failed: another rank of the run stopped (the collective's own error is
-    the cause, in the log)."""
+    """A collective failed: another rank of the run stopped (the collective's own error,
+    where it raised one, is the cause, in the log)."""
 
 
 class SharedSum:
@@ -56,32 +56,38 @@ class SharedSum:
     Why: a gloo message between two processes, sent right after a step's compute, takes
     about a millisecond longer than one sent back to back (0.1 ms), and a training step sums
     its gradients every 1-2 ms. Here each rank writes its tensor into its own slot, raises
-    its counter and spins until every counter has reached the same collective: tens of
+    its counter and waits until every counter has reached the same collective: tens of
     microseconds. Every rank adds the slots in rank order, so all get the same sum, to the
-    bit.
+    bit. A wait spins for its first millisecond, then sleeps in growing pauses (up to 1 ms),
+    so that ranks waiting for rank 0's evaluation leave the cores to it.
 
-    Each rank has two slots of :attr:`SLOT_BYTES`, used by alternate collectives: a rank
-    writes a slot again only once every rank has passed the collective after the one that
-    last read it. x86-64 keeps one core's stores in order for the others, so a counter seen
-    raised means its slot is written. A wait past :data:`TIMEOUT_S`, or a rank's process
-    gone, raises :class:`PeerLost`. The segment is unlinked as soon as every rank holds it,
-    so that nothing is left behind, whatever ends the run."""
+    Each rank has two slots of :attr:`SLOT_BYTES`, used by alternate collectives (their
+    parity), with the size and kind of what each holds in the rank's line beside its
+    counter. A rank enters a collective only once every rank has written the one before, so
+    it is at most one collective ahead of any other, and a slot it writes was last read in
+    the collective before that one.
+    x86-64 keeps one core's stores in order for the others, and its loads in order, so a
+    counter seen raised means its slot is written (numpy's copies are plain stores, or
+    streaming ones that glibc's copy fences). A wait past :data:`TIMEOUT_S`, or a rank's
+    process gone, raises :class:`PeerLost`. The segment is unlinked as soon as every rank
+    holds it, so that nothing is left behind, whatever ends the run."""
 
     SLOT_BYTES = 1 << 21  # per rank and slot: 2 MiB, 512k float32 values
-    LINE = 64  # bytes per rank's counter: one cache line each
+    LINE = 64  # bytes per rank's line: its counter, then the size and kind of each parity's
+    DTYPES = ("float32", "float64", "int64", "int32")  # what the slots take (numpy's names)
 
     def __init__(self, rank: int, size: int, segment: Any, pids: list[int]) -> None:
         import numpy as np
 
         self.rank, self.size, self.segment, self.pids = rank, size, segment, pids
-        self.count = 0  # collectives this rank has entered
-        self.counters = np.ndarray((size, self.LINE // 8), np.int64, segment.buf, 0)
+        self.count = 0  # collectives this rank has finished writing
+        self.lines = np.ndarray((size, self.LINE // 8), np.int64, segment.buf, 0)
 
     @staticmethod
     def supported() -> bool:
         """Linux on x86-64, and not turned off with ``PPO_CLI_SHARED_MEMORY=0``."""
         return (os.environ.get(SHARED_MEMORY_VAR, "1") != "0" and sys.platform == "linux"
-                and platform.machine() in ("x86_64", "AMD64"))
+                and platform.machine() == "x86_64")
 
     @classmethod
     def usable(cls, world: World) -> bool:
@@ -92,102 +98,133 @@ class SharedSum:
 
     @classmethod
     def open(cls, world: World) -> SharedSum | None:
-        """Rank 0 makes the segment and the others map it (two broadcasts and a barrier of
-        torch.distributed); None where some rank could not (each then says why)."""
+        """Where every rank finds it :meth:`usable`, rank 0 makes the segment and the others
+        map it (a few collectives of torch.distributed, once); None where any rank cannot
+        (a rank that failed to make or map it says why)."""
         from multiprocessing import resource_tracker, shared_memory
 
+        import torch
         import torch.distributed as dist
 
+        def everyone(ok: bool) -> bool:
+            flag = torch.tensor([1.0 if ok else 0.0])
+            dist.all_reduce(flag, op=dist.ReduceOp.MIN)
+            return bool(flag.item() == 1.0)
+
+        if not everyone(cls.usable(world)):
+            return None
         size = cls.LINE * world.size + 2 * world.size * cls.SLOT_BYTES
         made = None
         if world.main:
             try:
-                # the segment's pages are taken as they are written: where /dev/shm has
-                # less room, a write past it would kill the process (SIGBUS)
-                room = os.statvfs("/dev/shm")
-                if room.f_bavail * room.f_frsize < 2 * size:
-                    raise OSError(f"/dev/shm has under {2 * size >> 20} MiB free")
                 made = shared_memory.SharedMemory(create=True, size=size)
+                # tmpfs takes a segment's pages as they are first written: taken all now, a
+                # full /dev/shm is an error here, not a SIGBUS in the middle of a sum
+                os.posix_fallocate(made._fd, 0, size)  # type: ignore[attr-defined]
             except OSError as e:
+                if made is not None:
+                    made.close()
+                    made.unlink()
+                    made = None
                 print(f"ppo-train: rank 0: no shared memory ({e}); the ranks sum through "
                       "torch.distributed", file=sys.stderr)
         name = world.share(None if made is None else made.name)
         if name is None:
             return None
-        try:
-            segment = made if made is not None else shared_memory.SharedMemory(name=name)
-            ok = 1.0
-        except OSError:
-            segment, ok = None, 0.0
-        if segment is not None and made is None and sys.version_info < (3, 13):
-            # the segment is rank 0's: this process's tracker must not unlink it at exit
-            resource_tracker.unregister(segment._name, "shared_memory")  # type: ignore[attr-defined]
+        segment = made
+        if segment is None:
+            try:
+                if sys.version_info >= (3, 13):  # the segment is rank 0's: not ours to unlink
+                    segment = shared_memory.SharedMemory(name=name, track=False)
+                else:
+                    segment = shared_memory.SharedMemory(name=name)
+                    resource_tracker.unregister(segment._name,  # type: ignore[attr-defined]
+                                                "shared_memory")
+            except OSError as e:
+                print(f"ppo-train: rank {world.rank}: cannot map rank 0's shared memory ({e}); "
+                      "the ranks sum through torch.distributed", file=sys.stderr)
         pids: list[Any] = [None] * world.size
         dist.all_gather_object(pids, os.getpid())
-        import torch
-
-        flags = torch.tensor([ok])
-        dist.all_reduce(flags, op=dist.ReduceOp.MIN)  # every rank holds it, or none uses it
+        held = everyone(segment is not None)
         if made is not None:
             made.unlink()
-        if flags.item() < 1.0:
+        if not held:
             if segment is not None:
                 segment.close()
             return None
         channel = cls(world.rank, world.size, segment, [int(p) for p in pids])
         if world.main:
-            channel.counters[:] = 0
+            channel.lines[:] = 0
         dist.barrier()  # the counters are zero before any rank raises its own
         return channel
 
     def fits(self, t: torch.Tensor) -> bool:
-        return t.device.type == "cpu" and t.numel() * t.element_size() <= self.SLOT_BYTES
+        """A CPU tensor of a kind the slots take (:attr:`DTYPES`) and within a slot."""
+        return (t.device.type == "cpu" and str(t.dtype).removeprefix("torch.") in self.DTYPES
+                and t.numel() * t.element_size() <= self.SLOT_BYTES)
 
     def sum_(self, t: torch.Tensor) -> torch.Tensor:
-        """``t`` summed over the ranks, in place (every rank calls it with the same shape)."""
+        """``t`` summed over the ranks, in place. Every rank calls it with the same size and
+        kind (as every collective wants); ranks that do not get a :class:`RunError`."""
         import numpy as np
         import torch
 
-        self.count += 1
-        k = self.count
-        self._wait(k - 1)  # every rank has read what this slot held (collective k - 2)
+        k = self.count + 1
+        # this rank saw every rank write collective k - 1, which each did after reading
+        # collective k - 2 from the slots that k (of the same parity) now takes: they are free
         mine = t.detach().contiguous().reshape(-1).numpy()
-        offset = self.LINE * self.size + (k % 2) * self.size * self.SLOT_BYTES
+        kind = self.DTYPES.index(mine.dtype.name)
+        parity = k % 2
+        offset = self.LINE * self.size + parity * self.size * self.SLOT_BYTES
         slots = np.ndarray((self.size, mine.size), mine.dtype, self.segment.buf, offset,
                            strides=(self.SLOT_BYTES, mine.itemsize))
-        slots[self.rank] = mine
-        self.counters[self.rank, 0] = k  # after the slot: x86-64 keeps the two stores in order
-        self._wait(k)
-        total = slots[0].copy()
-        for r in range(1, self.size):
-            total += slots[r]
-        del slots  # no view of the segment outlives the call
+        try:
+            slots[self.rank] = mine
+            line = self.lines[self.rank]
+            line[1 + 2 * parity], line[2 + 2 * parity] = mine.size, kind
+            line[0] = k  # last: x86-64 keeps the stores in order
+            self.count = k
+            self._wait(k)
+            sizes = self.lines[:, 1 + 2 * parity]
+            kinds = self.lines[:, 2 + 2 * parity]
+            if (sizes != mine.size).any() or (kinds != kind).any():
+                raise RunError(f"the {self.size} ranks gave one sum tensors of different "
+                               f"sizes or kinds ({sizes.tolist()}, "
+                               f"{[self.DTYPES[int(i)] for i in kinds]})")
+            total = slots[0].copy()
+            for r in range(1, self.size):
+                total += slots[r]
+        finally:
+            del slots  # no view of the segment outlives the call
         t.copy_(torch.from_numpy(total).reshape(t.shape))
         return t
 
     def _wait(self, k: int) -> None:
-        """Until every rank has entered collective ``k``: a spin, then yields of the core
-        (where ranks outnumber cores), checking now and then that the ranks are alive."""
-        counters = self.counters[:, 0]
-        spins = 0
-        since = 0.0
+        """Until every rank has finished writing collective ``k``: a spin for the first
+        millisecond, then pauses of 50 us doubling up to 1 ms, checking every half second
+        that the ranks are alive."""
+        counters = self.lines[:, 0]
+        if counters.min() >= k:
+            return
+        start = checked = time.monotonic()
+        pause = 0.0
         while counters.min() < k:
-            spins += 1
-            if spins < 2000:
+            now = time.monotonic()
+            if now - start < 1e-3:
                 continue
-            os.sched_yield()
-            if spins % 2000 == 0:
-                now = time.monotonic()
-                since = since or now
+            pause = min(max(2 * pause, 5e-5), 1e-3)
+            time.sleep(pause)
+            if now - checked > 0.5:
+                checked = now
                 if not all(map(_alive, self.pids)):
                     raise PeerLost(f"another rank of the {self.size} stopped: its process "
                                    "ended during a collective")
-                if now - since > TIMEOUT_S:
+                if now - start > TIMEOUT_S:
                     raise PeerLost(f"another rank of the {self.size} stopped answering: no "
                                    f"reply to a collective in {TIMEOUT_S} s")
 
     def close(self) -> None:
-        del self.counters
+        del self.lines
         self.segment.close()
 
 
@@ -217,6 +254,7 @@ class World:
     rank: int = 0
     size: int = 1
     local_rank: int = 0
+    local_size: int = 0  # ranks on this process's machine (torchrun's LOCAL_WORLD_SIZE); 0: all
     # per tracked RunningMeanStd (by id): its (mean, var, count) at the last merge, which
     # every rank holds alike
     _base: dict[int, tuple[torch.Tensor, torch.Tensor, float]] = field(default_factory=dict)
@@ -437,9 +475,9 @@ def start() -> World:
     if not dist.is_initialized():
         backend = "cpu:gloo,cuda:nccl" if torch.cuda.is_available() else "gloo"
         dist.init_process_group(backend, timeout=datetime.timedelta(seconds=TIMEOUT_S))
-    world = World(rank=rank, size=size, local_rank=local)
-    if SharedSum.usable(world):
-        world.local_sum = SharedSum.open(world)
+    world = World(rank=rank, size=size, local_rank=local,
+                  local_size=int(os.environ.get("LOCAL_WORLD_SIZE", str(size))))
+    world.local_sum = SharedSum.open(world)
     return world
 
 

@@ -23,7 +23,7 @@ import torch
 
 from ppo_cli.config import AlgoConfig
 from ppo_cli.distributed import PeerLost, SharedSum, World
-from ppo_cli.errors import ConfigError
+from ppo_cli.errors import ConfigError, RunError
 from ppo_cli.normalization import RunningMeanStd
 from ppo_cli.update import Batch, ppo_update
 from tests.conftest import REPO, run_cli
@@ -124,17 +124,26 @@ def rank_main(rank: int, store: str, out_dir: str) -> None:
     out = {"gloo": {"updates": updates(batch, world), "statistics": statistics(world),
                     "any": [world.any(rank == 1), world.any(False)], "sums": sums(world)}}
     if SharedSum.supported():
-        statvfs = os.statvfs  # /dev/shm with 40 KiB free: no segment, on either rank
-        os.statvfs = lambda path: os.statvfs_result((4096, 4096, 10, 10, 10, 10, 10, 10, 0, 255))
+        os.environ["LOCAL_WORLD_SIZE"] = "2"  # as torchrun says: both ranks on this machine
+        fallocate = os.posix_fallocate  # a full /dev/shm: no segment, on either rank
+
+        def full(*args: Any) -> None:
+            raise OSError(28, "No space left on device")
+
+        os.posix_fallocate = full
         try:
             no_room = SharedSum.open(world) is None
         finally:
-            os.statvfs = statvfs
+            os.posix_fallocate = fallocate
         world.local_sum = SharedSum.open(world)
         assert world.local_sum is not None
         out["shared"] = {"updates": updates(batch, world), "statistics": statistics(world),
                          "any": [world.any(rank == 1), world.any(False)], "sums": sums(world),
                          "count": world.local_sum.count, "no_room": no_room}
+        try:  # one rank's sum of 3 values, the other's of 4
+            world.sum(torch.ones(3 + rank))
+        except RunError as e:
+            out["shared"]["mismatch"] = str(e)
         if rank == 0:  # rank 1 leaves without its part: rank 0's wait sees it gone
             start = time.monotonic()
             try:
@@ -161,6 +170,31 @@ def two_ranks(tmp_path_factory: pytest.TempPathFactory) -> list[dict[str, Any]]:
                 p.kill()
             pytest.fail("the two ranks did not finish in 120 s (a collective one skipped?)")
     return [torch.load(out / f"rank{r}.pt", weights_only=False) for r in (0, 1)]
+
+
+def three_main(rank: int, store: str, out_dir: str) -> None:
+    """Three ranks, 400 sums through the shared segment, each after a random pause of up to
+    0.3 ms (so that ranks run ahead of one another and the slots are reused at once), of
+    tensors whose size and kind change from one sum to the next."""
+    import random
+
+    import torch.distributed as dist
+
+    dist.init_process_group("gloo", init_method=f"file://{store}", rank=rank, world_size=3)
+    os.environ["LOCAL_WORLD_SIZE"] = "3"
+    world = World(rank=rank, size=3)
+    world.local_sum = SharedSum.open(world)
+    assert world.local_sum is not None
+    pause = random.Random(rank)
+    got = []
+    for i in range(400):
+        time.sleep(pause.random() * 3e-4)
+        dtype = (torch.float32, torch.float64, torch.int64)[i % 3]
+        got.append(world.sum(torch.full((1 + i % 7,), i * 10 + rank + 1, dtype=dtype)))
+    world.local_sum.close()
+    torch.save(got, Path(out_dir) / f"three{rank}.pt")
+    dist.barrier()
+    dist.destroy_process_group()
 
 
 TRANSPORTS = ["gloo", pytest.param("shared", marks=pytest.mark.skipif(
@@ -227,6 +261,9 @@ def test_shared_memory_sums_are_used_and_a_rank_gone_is_seen_at_once(
     if not SharedSum.supported():
         pytest.skip("shared-memory sums: Linux on x86-64")
     assert [r["shared"]["no_room"] for r in two_ranks] == [True, True]
+    assert [r["shared"].get("mismatch") for r in two_ranks] == [
+        "the 2 ranks gave one sum tensors of different sizes or kinds ([3, 4], "
+        "['float32', 'float32'])"] * 2
     counts = [r["shared"]["count"] for r in two_ranks]
     # the updates' steps and statistics, the flags, and all of the sums but the big one
     assert counts[0] == counts[1] > 10
@@ -351,6 +388,9 @@ def test_a_stopped_data_parallel_run_says_to_continue_it_under_torchrun(
     assert cli.stopped_line(stop, tmp_path) == (
         f"ppo-train: stopped at env step 800 (SIGINT); last checkpoint {stop.checkpoint}; "
         f"continue with: torchrun --nproc-per-node=2 --no-python ppo-train resume={tmp_path}")
+    monkeypatch.setattr(cli, "WORLD", World(rank=0, size=6, local_size=2))  # 3 machines of 2
+    assert cli.resume_command(tmp_path) == (
+        f"torchrun --nnodes=3 --nproc-per-node=2 --no-python ppo-train resume={tmp_path}")
     # the other ranks give no notice of a signal; the main rank only of its own (torchrun's
     # SIGTERM is not the user's)
     import signal
@@ -404,3 +444,27 @@ def test_each_ranks_share_and_advantages_are_those_of_all_the_ranks_rows() -> No
         shares.append(share)
     torch.testing.assert_close(torch.stack(shares),
                                torch.stack([m.sum() for _, m in ranks]) / mask.sum())
+
+
+@pytest.mark.slow
+def test_three_ranks_running_ahead_of_one_another_each_get_every_sum(
+        tmp_path: Path) -> None:
+    """The shared slots under reuse at once: every rank's every sum is 3 * (10 i) + 6, in its
+    size and kind, whichever rank came first."""
+    if not SharedSum.supported():
+        pytest.skip("shared-memory sums: Linux on x86-64")
+    import torch.multiprocessing as mp
+
+    ranks = mp.spawn(three_main, args=(str(tmp_path / "store"), str(tmp_path)), nprocs=3,
+                     join=False)
+    deadline = time.monotonic() + 120
+    while not ranks.join(timeout=5):
+        if time.monotonic() > deadline:
+            for p in ranks.processes:
+                p.kill()
+            pytest.fail("the three ranks did not finish in 120 s")
+    for rank in range(3):
+        got = torch.load(tmp_path / f"three{rank}.pt", weights_only=False)
+        for i, t in enumerate(got):
+            dtype = (torch.float32, torch.float64, torch.int64)[i % 3]
+            assert torch.equal(t, torch.full((1 + i % 7,), 30 * i + 6, dtype=dtype)), (rank, i)
