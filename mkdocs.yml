@@ -57,6 +57,7 @@ nav:
           - PPO, MountainCar, advantages normalized (the preset before): seeds/mountaincar_norm_adv.md
           - PPO, MountainCar with reward scaling: seeds/mountaincar_reward_scaling.md
           - PPO with gSDE, MountainCarContinuous: seeds/mountaincar_continuous.md
+          - PPO with gSDE, MountainCarContinuous, one learning rate: seeds/mountaincar_continuous_shared_lr.md
           - PPO with gSDE, MountainCarContinuous, learning rate decayed: seeds/mountaincar_continuous_anneal_lr.md
           - PPO with gSDE, MountainCarContinuous, advantages normalized (the preset before): seeds/mountaincar_continuous_norm_adv.md
           - PPO with gSDE, MountainCarContinuous, orthogonal initialisation: seeds/mountaincar_continuous_ortho.md

@@ -8,10 +8,15 @@
 # advantages are not normalized: over a rollout's 8 rows, normalizing them makes every update
 # as large when they hold only noise as when they hold the goal, and with it one seed of 5
 # lost the goal for good (72.00 mean over seeds 0-4, against 85.22 without; docs/benchmarks.md).
+# Unlike the zoo, the critic learns at ten times the actor's rate (algo.critic_lr): at the
+# actor's, the critic's values did not tell an 8-step rollout's rows apart, the advantages
+# were its errors, and 2 of 10 seeds lost the goal they had found (90.05 over seeds 0-9, the
+# worst 71.75); with it, 96.75 over seeds 0-9, every seed at 94 or more (docs/benchmarks.md).
 env:
   num_envs: 1
 algo:
   lr: 7.77e-5
+  critic_lr: 7.77e-4
   anneal_lr: false
   num_steps: 8
   num_minibatches: 1
