@@ -158,18 +158,23 @@ def rank_main(rank: int, store: str, out_dir: str) -> None:
 
 @pytest.fixture(scope="module")
 def two_ranks(tmp_path_factory: pytest.TempPathFactory) -> list[dict[str, Any]]:
+    out = tmp_path_factory.mktemp("ranks")
+    spawn(rank_main, out, 2)
+    return [torch.load(out / f"rank{r}.pt", weights_only=False) for r in (0, 1)]
+
+
+def spawn(main: Any, out: Path, ranks: int) -> None:
+    """``main(rank, store, out)`` on ``ranks`` processes of one gloo group, to their end.
+    Ranks that disagree on their collectives (one stops, one waits) hang: fail instead."""
     import torch.multiprocessing as mp
 
-    out = tmp_path_factory.mktemp("ranks")
-    ranks = mp.spawn(rank_main, args=(str(out / "store"), str(out)), nprocs=2, join=False)
-    # ranks that disagree on their collectives (one stops, one waits) hang: fail instead
+    context = mp.spawn(main, args=(str(out / "store"), str(out)), nprocs=ranks, join=False)
     deadline = time.monotonic() + 120
-    while not ranks.join(timeout=5):
+    while not context.join(timeout=5):
         if time.monotonic() > deadline:
-            for p in ranks.processes:
+            for p in context.processes:
                 p.kill()
-            pytest.fail("the two ranks did not finish in 120 s (a collective one skipped?)")
-    return [torch.load(out / f"rank{r}.pt", weights_only=False) for r in (0, 1)]
+            pytest.fail(f"the {ranks} ranks did not finish in 120 s (a collective one skipped?)")
 
 
 def three_main(rank: int, store: str, out_dir: str) -> None:
@@ -453,16 +458,7 @@ def test_three_ranks_running_ahead_of_one_another_each_get_every_sum(
     size and kind, whichever rank came first."""
     if not SharedSum.supported():
         pytest.skip("shared-memory sums: Linux on x86-64")
-    import torch.multiprocessing as mp
-
-    ranks = mp.spawn(three_main, args=(str(tmp_path / "store"), str(tmp_path)), nprocs=3,
-                     join=False)
-    deadline = time.monotonic() + 120
-    while not ranks.join(timeout=5):
-        if time.monotonic() > deadline:
-            for p in ranks.processes:
-                p.kill()
-            pytest.fail("the three ranks did not finish in 120 s")
+    spawn(three_main, tmp_path, 3)
     for rank in range(3):
         got = torch.load(tmp_path / f"three{rank}.pt", weights_only=False)
         for i, t in enumerate(got):
