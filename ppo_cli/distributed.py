@@ -91,10 +91,9 @@ class SharedSum:
 
     @classmethod
     def usable(cls, world: World) -> bool:
-        """Where :meth:`supported`, with all of the run's ranks on this machine (torchrun's
-        ``LOCAL_WORLD_SIZE``)."""
-        return (world.active and cls.supported()
-                and os.environ.get("LOCAL_WORLD_SIZE") == str(world.size))
+        """Where :meth:`supported`, with all of the run's ranks on this machine
+        (``world.local_size``, torchrun's ``LOCAL_WORLD_SIZE``)."""
+        return world.active and cls.supported() and world.local_size == world.size
 
     @classmethod
     def open(cls, world: World) -> SharedSum | None:
@@ -254,7 +253,8 @@ class World:
     rank: int = 0
     size: int = 1
     local_rank: int = 0
-    local_size: int = 0  # ranks on this process's machine (torchrun's LOCAL_WORLD_SIZE); 0: all
+    # ranks on this process's machine (torchrun's LOCAL_WORLD_SIZE); 0: not known
+    local_size: int = 0
     # per tracked RunningMeanStd (by id): its (mean, var, count) at the last merge, which
     # every rank holds alike
     _base: dict[int, tuple[torch.Tensor, torch.Tensor, float]] = field(default_factory=dict)
@@ -476,7 +476,7 @@ def start() -> World:
         backend = "cpu:gloo,cuda:nccl" if torch.cuda.is_available() else "gloo"
         dist.init_process_group(backend, timeout=datetime.timedelta(seconds=TIMEOUT_S))
     world = World(rank=rank, size=size, local_rank=local,
-                  local_size=int(os.environ.get("LOCAL_WORLD_SIZE", str(size))))
+                  local_size=int(os.environ.get("LOCAL_WORLD_SIZE", "0")))
     world.local_sum = SharedSum.open(world)
     return world
 

@@ -119,12 +119,11 @@ def rank_main(rank: int, store: str, out_dir: str) -> None:
     import torch.distributed as dist
 
     dist.init_process_group("gloo", init_method=f"file://{store}", rank=rank, world_size=2)
-    world = World(rank=rank, size=2)
+    world = World(rank=rank, size=2, local_size=2)  # as torchrun says: both on this machine
     _, batch = _batch(N, 1)
     out = {"gloo": {"updates": updates(batch, world), "statistics": statistics(world),
                     "any": [world.any(rank == 1), world.any(False)], "sums": sums(world)}}
     if SharedSum.supported():
-        os.environ["LOCAL_WORLD_SIZE"] = "2"  # as torchrun says: both ranks on this machine
         fallocate = os.posix_fallocate  # a full /dev/shm: no segment, on either rank
 
         def full(*args: Any) -> None:
@@ -186,8 +185,7 @@ def three_main(rank: int, store: str, out_dir: str) -> None:
     import torch.distributed as dist
 
     dist.init_process_group("gloo", init_method=f"file://{store}", rank=rank, world_size=3)
-    os.environ["LOCAL_WORLD_SIZE"] = "3"
-    world = World(rank=rank, size=3)
+    world = World(rank=rank, size=3, local_size=3)
     world.local_sum = SharedSum.open(world)
     assert world.local_sum is not None
     pause = random.Random(rank)
