@@ -5,7 +5,9 @@ from __future__ import annotations
 import copy
 import dataclasses
 from pathlib import Path
+from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
@@ -346,3 +348,70 @@ def test_an_env_snapshot_continues_the_very_episodes_it_was_taken_in(vectorizati
         assert not np.array_equal(play(moves[12:13])[0][0], first[0][0])
     finally:
         venv.close()
+
+
+@pytest.mark.parametrize("env_id,kwargs", MPE2_SCENARIOS)
+@pytest.mark.parametrize("state", ["auto", "concat"])
+@pytest.mark.slow
+def test_the_mpe2_adapter_in_lists_equals_the_one_over_parallel_env(
+        env_id: str, kwargs: dict, state: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The adapter steps mpe2 scenarios in lists (``FastMpe2Env.step_rows``); over seeded
+    episodes of random actions its arrays are those of the adapter over ``parallel_env()``:
+    observations, state, live agents, rewards, flags and the truncated agents' final
+    observations and state, to the bit."""
+    import ppo_cli.envs.pettingzoo_env as pz
+
+    fast = pz.PettingZooEnv(env_id, kwargs, state=state)
+    assert fast._by_rows
+    monkeypatch.setattr(pz, "raw_env_class", lambda env_id: None)
+    ref = pz.PettingZooEnv(env_id, kwargs, state=state)
+    assert not ref._by_rows
+    rng = np.random.default_rng(7)
+    fields = ("obs", "state", "alive", "reward", "terminated", "truncated", "done",
+              "final_obs", "final_state")
+    ends = 0
+    for episode in range(6):
+        for x, y in zip(fast.reset(seed=episode), ref.reset(seed=episode), strict=True):
+            assert np.array_equal(x, y)
+        done = False
+        while not done:
+            actions = [sample_action_of(sp, rng) for sp in fast.action_spaces.values()]
+            got, want = fast.step(actions), ref.step(actions)
+            for name in fields:
+                g, w = getattr(got, name), getattr(want, name)
+                assert (g is None) == (w is None), name
+                if w is not None:
+                    assert np.array_equal(g, w), (env_id, episode, name)
+                    assert np.asarray(g).dtype == np.asarray(w).dtype, name
+            done = want.done
+        ends += 1
+    assert ends == 6
+
+
+def sample_action_of(space: Any, rng: np.random.Generator) -> np.ndarray:
+    """A random action in the trainer's form (a 0-based index, or an unclipped sample)."""
+    if isinstance(space, gym.spaces.Discrete):
+        return np.asarray(rng.integers(int(space.n)))
+    return rng.normal(size=space.shape).astype(np.float32)
+
+
+def test_an_env_copy_pickled_before_the_fast_paths_steps_as_a_new_one() -> None:
+    """A resume puts back the env copies that an older run pickled (their attributes as they
+    were): without the fast paths' flags they take the general path, to the same arrays."""
+    from ppo_cli.envs.pettingzoo_env import PettingZooEnv
+    from ppo_cli.envs.time_feature import TimeFeatureEnv
+
+    new = TimeFeatureEnv(PettingZooEnv("mpe2.simple_spread_v4", {"N": 3, "max_cycles": 25}), 25)
+    old = TimeFeatureEnv(PettingZooEnv("mpe2.simple_spread_v4", {"N": 3, "max_cycles": 25}), 25)
+    for name in ("_flat", "_by_rows", "_unpadded", "_to_env_rows"):
+        del old.env.__dict__[name]
+    del old.__dict__["_col"]
+    for x, y in zip(new.reset(seed=3), old.reset(seed=3), strict=True):
+        assert np.array_equal(x, y)
+    rng = np.random.default_rng(0)
+    for _ in range(25):
+        actions = [np.asarray(rng.integers(5)) for _ in range(3)]
+        got, want = new.step(actions), old.step(actions)
+        for name in ("obs", "state", "reward", "truncated", "final_obs", "final_state"):
+            assert np.array_equal(getattr(got, name), getattr(want, name)), name
+    assert got.done and want.done

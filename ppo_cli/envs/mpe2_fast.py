@@ -69,32 +69,54 @@ class FastMpe2Env:
         self.agents = list(self.raw.agents)
         return self._observe(), dict(self.raw.infos)
 
-    def step(self, actions: dict[str, Any]) -> tuple[dict[str, np.ndarray], dict[str, float],
-                                                     dict[str, bool], dict[str, bool],
-                                                     dict[str, Any]]:
+    def _advance(self, actions: list[Any]) -> tuple[bool, bool]:
+        """The world step with every agent's action (``possible_agents`` order); whether the
+        episode ended in success and whether it was cut off at ``max_cycles``."""
         raw = self.raw
-        raw.current_actions = [actions[a] for a in self.possible_agents]
+        raw.current_actions = actions
         raw._execute_world_step()
         raw.steps += 1
         # as SimpleEnv.step: success first, so that the last cycle's success terminates
         terminal = bool(self._is_terminal(raw.world)) if self._is_terminal else False
-        truncated = not terminal and raw.steps >= raw.max_cycles
+        return terminal, not terminal and raw.steps >= raw.max_cycles
+
+    def step(self, actions: dict[str, Any]) -> tuple[dict[str, np.ndarray], dict[str, float],
+                                                     dict[str, bool], dict[str, bool],
+                                                     dict[str, Any]]:
+        raw = self.raw
+        terminal, truncated = self._advance([actions[a] for a in self.possible_agents])
         live = self.agents
         rewards = {a: raw.rewards[a] for a in live}
         terminations = {a: terminal for a in live}
         truncations = {a: truncated for a in live}
         infos = {a: raw.infos[a] for a in live}
         obs = self._observe()
-        if terminal or truncated:
-            self.agents = []
-        if raw.render_mode == "human":  # as SimpleEnv.step does
-            raw.render()
+        self._end(terminal or truncated)
         return obs, rewards, terminations, truncations, infos
+
+    def step_rows(self, actions: list[Any]) -> tuple[list[np.ndarray], list[float], bool, bool]:
+        """:meth:`step` in lists, in ``possible_agents`` order, without its dicts: the
+        observations, the rewards, and whether the episode terminated or was truncated (mpe2's
+        agents all act until the episode ends, and it ends for all of them at once)."""
+        raw = self.raw
+        terminal, truncated = self._advance(actions)
+        agents = self.possible_agents
+        obs = [raw.observe(a) for a in agents]
+        self._obs = dict(zip(agents, obs, strict=True))
+        rewards = [raw.rewards[a] for a in agents]
+        self._end(terminal or truncated)
+        return obs, rewards, terminal, truncated
+
+    def _end(self, over: bool) -> None:
+        if over:
+            self.agents = []
+        if self.raw.render_mode == "human":  # as SimpleEnv.step does
+            self.raw.render()
 
     def state(self) -> np.ndarray:
         """All agents' observations of the current world, one after another (mpe2's
         ``state()``), from the observations already computed for this step."""
-        if set(self._obs) != set(self.possible_agents):
+        if len(self._obs) != len(self.possible_agents):  # an agent has left
             return np.asarray(self.raw.state())
         return np.concatenate([self._obs[a] for a in self.possible_agents], axis=None)
 

@@ -184,6 +184,12 @@ class PettingZooEnv:
     """One PettingZoo env copy. Agents may have different spaces: observation rows are padded
     to the widest agent's, and the trainer gives each group of agents its own networks."""
 
+    # the fast paths' flags (below): an env copy pickled in an older run's checkpoint, which
+    # a resume puts back as it was, has none and takes the general path
+    _flat: dict[str, bool] = {}
+    _by_rows = False
+    _unpadded = False
+
     def __init__(self, env_id: str, kwargs: dict[str, Any], state: str = "auto",
                  wrappers: Sequence[Any] = ()):
         self.env = make_parallel(env_id, kwargs, wrappers)
@@ -193,6 +199,8 @@ class PettingZooEnv:
                                                        spaces.action_spaces)
         self._inner_spaces, self._mask_in_obs = spaces.inner, spaces.mask_in_obs
         self.obs_dims = spaces.obs_dims
+        self._flat = {a: isinstance(sp, gym.spaces.Box) and len(sp.shape) == 1
+                      for a, sp in self._inner_spaces.items()}
         self.obs_dim = max(self.obs_dims)
         self.num_agents = len(self.agents)
         self._infos: dict[str, Any] = {}
@@ -226,6 +234,7 @@ class PettingZooEnv:
         # each agent's action as the env takes it (a Discrete index plus the space's start)
         self._to_env: dict[str, Any] = {a: env_action_of(sp) for a, sp in
                                         self.action_spaces.items()}
+        self._to_env_rows = [self._to_env[a] for a in self.agents]
         masked = [a for a in self.agents if self._mask_in_obs[a] or (
             isinstance(self._infos.get(a), dict) and "action_mask" in self._infos[a])]
         self.has_action_mask = bool(masked)
@@ -235,6 +244,10 @@ class PettingZooEnv:
             # as wide as the largest Discrete space: unmasked agents' rows are all legal
             self._n_actions = max(int(sp.n) for sp in self.action_spaces.values()
                                   if isinstance(sp, gym.spaces.Discrete))
+        # an mpe2 scenario of flat observations steps in lists (FastMpe2Env.step_rows)
+        self._by_rows = (isinstance(self.env, FastMpe2Env) and not self.has_action_mask
+                         and all(self._flat.values()))
+        self._unpadded = all(d == self.obs_dim for d in self.obs_dims)
 
     def _probe_state(self) -> tuple[bool, str]:
         """Whether ``state()`` gives an array after a reset; where it gives none but exists,
@@ -262,7 +275,7 @@ class PettingZooEnv:
         # the env's masks, where it has any, split off the observations (or read from infos)
         mask = (np.ones((self.num_agents, self._n_actions), dtype=bool)
                 if self.has_action_mask else None)
-        spaces, dims = self._inner_spaces, self.obs_dims
+        spaces, dims, flat = self._inner_spaces, self.obs_dims, self._flat
         for a, o in raw.items():
             i = index[a]
             if alive[i] or a in keep:
@@ -271,12 +284,16 @@ class PettingZooEnv:
                     if m is not None and alive[i]:
                         mask[i] = False
                         mask[i, :m.size] = m
-                obs[i, :dims[i]] = flatten_obs(spaces[a], o)
+                d = dims[i]
+                if flat.get(a, False) and getattr(o, "shape", None) == (d,):
+                    obs[i, :d] = o  # a flat Box's row, cast as flatten_obs casts it
+                else:
+                    obs[i, :d] = flatten_obs(spaces[a], o)
         self.action_mask = mask
         if self._use_env_state:
             state = self._env_state(bootstrap=bool(keep))
         else:  # each agent's own observation, without the padding
-            state = np.concatenate([obs[i, :d] for i, d in enumerate(self.obs_dims)])
+            state = self._concat(obs)
         return obs, state, alive
 
     def _env_state(self, bootstrap: bool) -> np.ndarray:
@@ -295,6 +312,8 @@ class PettingZooEnv:
         return self._arrays(raw)
 
     def step(self, actions: Sequence[np.ndarray]) -> Step:
+        if self._by_rows:
+            return self._step_rows(actions)
         live = self._live
         to_env, index = self._to_env, self._index
         raw, rew, term, trunc, self._infos = self.env.step(
@@ -316,12 +335,42 @@ class PettingZooEnv:
         self._live = list(self.env.agents)
         step = Step(obs, state, alive, reward, terminated, truncated, done=not self._live)
         # a truncated agent bootstraps from its last observation although it has left
-        keep = frozenset(a for a in live if truncated[self._index[a]])
-        if keep:
+        if truncated.any():
+            keep = frozenset(a for a in live if truncated[self._index[a]])
             mask = self.action_mask
             step.final_obs, step.final_state, _ = self._arrays(raw, keep)
             self.action_mask = mask
         return step
+
+    def _step_rows(self, actions: Sequence[np.ndarray]) -> Step:
+        """:meth:`step` where every agent acts until the episode ends for all of them at once
+        (mpe2): the same arrays, from lists rather than dicts."""
+        rows, rewards, terminal, truncated = self.env.step_rows(
+            [f(x) for f, x in zip(self._to_env_rows, actions, strict=True)])
+        n, over = self.num_agents, terminal or truncated
+        if self._unpadded:  # one cast of all rows, as each row's assignment casts it
+            full = np.array(rows, dtype=np.float32)
+        else:
+            full = np.zeros((n, self.obs_dim), dtype=np.float32)
+            for i, (o, d) in enumerate(zip(rows, self.obs_dims, strict=True)):
+                full[i, :d] = o
+        # mpe2's state() is its agents' observations one after another (FastMpe2Env.state),
+        # so it is the concatenation of the rows; agents that have left observe zeros, and
+        # truncated ones bootstrap from what they saw
+        obs = np.zeros_like(full) if over else full
+        step = Step(obs, self._concat(full if self._use_env_state else obs), np.full(n, not over),
+                    np.asarray(rewards, dtype=np.float32), np.full(n, terminal),
+                    np.full(n, truncated), done=over)
+        if truncated:
+            step.final_obs, step.final_state = full, self._concat(full)
+        self._live = [] if over else list(self.agents)
+        return step
+
+    def _concat(self, obs: np.ndarray) -> np.ndarray:
+        """Each agent's own observation, without the padding, one after another."""
+        if self._unpadded:
+            return obs.reshape(-1).copy()
+        return np.concatenate([obs[i, :d] for i, d in enumerate(self.obs_dims)])
 
     def render(self) -> Any:
         return self.env.render()

@@ -32,6 +32,8 @@ class TimeFeatureEnv:
     ``obs_dims[i]`` of its row, so that agents of different widths each keep it in their own
     slice) and at the end of the global state. ``t`` counts the steps since the last reset."""
 
+    _col: int | None = None  # absent from an env copy pickled by an older run: fancy indexing
+
     def __init__(self, env: AgentEnv, horizon: int):
         for agent, space in env.observation_spaces.items():
             if not (isinstance(space, gym.spaces.Box) and len(space.shape) == 1):
@@ -48,6 +50,8 @@ class TimeFeatureEnv:
         self.has_action_mask = env.has_action_mask
         # each agent's row and time column; every agent's final observation carries the time
         self._rows, self._cols = np.arange(len(self.agents)), np.asarray(env.obs_dims)
+        # agents alike in width have their time in one column: a slice, not a fancy index
+        self._col = env.obs_dims[0] if len(set(env.obs_dims)) == 1 else None
         self._everyone = np.ones(len(self.agents), dtype=bool)
 
     @property
@@ -57,7 +61,11 @@ class TimeFeatureEnv:
     def _obs(self, obs: np.ndarray, alive: np.ndarray) -> np.ndarray:
         out = np.zeros((len(self.agents), self.obs_dim), dtype=np.float32)
         out[:, :obs.shape[1]] = obs
-        out[self._rows, self._cols] = alive * np.float32(self.t / self.horizon)
+        time = alive * np.float32(self.t / self.horizon)
+        if self._col is not None:
+            out[:, self._col] = time
+        else:
+            out[self._rows, self._cols] = time
         return out
 
     def _state(self, state: np.ndarray) -> np.ndarray:
@@ -72,13 +80,14 @@ class TimeFeatureEnv:
         return self._obs(obs, alive), self._state(state), alive
 
     def step(self, actions: Sequence[np.ndarray]) -> Step:
-        s = self.env.step(actions)
+        s = self.env.step(actions)  # a new Step each call: widened in place
         self.t += 1
-        return Step(
-            obs=self._obs(s.obs, s.alive), state=self._state(s.state), alive=s.alive,
-            reward=s.reward, terminated=s.terminated, truncated=s.truncated, done=s.done,
-            final_obs=None if s.final_obs is None else self._obs(s.final_obs, self._everyone),
-            final_state=None if s.final_state is None else self._state(s.final_state))
+        if s.final_obs is not None:
+            s.final_obs = self._obs(s.final_obs, self._everyone)
+        if s.final_state is not None:
+            s.final_state = self._state(s.final_state)
+        s.obs, s.state = self._obs(s.obs, s.alive), self._state(s.state)
+        return s
 
     def render(self) -> Any:
         return self.env.render()

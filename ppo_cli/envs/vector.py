@@ -79,8 +79,8 @@ class SyncVectorEnv:
         terminated = np.empty((E, A), dtype=bool)
         truncated = np.empty((E, A), dtype=bool)
         done = np.zeros(E, dtype=bool)
-        final_obs = obs.copy()
-        final_state = state.copy()
+        final_obs = np.empty_like(obs)  # every row is written below
+        final_state = np.empty_like(state)
         episodes: list[Episode] = []
         for i, env in enumerate(self.envs):
             s = env.step([x[i] for x in actions])
