@@ -105,8 +105,9 @@ def clip_grad_norm(params: list[nn.Parameter], max_norm: float) -> torch.Tensor:
 
 
 def take(x: torch.Tensor, idx: torch.Tensor | None) -> torch.Tensor:
-    """The rows ``idx`` of ``x`` (all of them, in their order, when None)."""
-    return x if idx is None else x[idx]
+    """The rows ``idx`` of ``x`` (all of them, in their order, when None); ``index_select``
+    copies the same rows as ``x[idx]`` at a fraction of its cost on the CPU."""
+    return x if idx is None else x.index_select(0, idx)
 
 
 def bounds_excess(agent: ActorCritic, dist: object) -> torch.Tensor | None:
@@ -132,10 +133,10 @@ class Sequences:
     def time_major(self, x: torch.Tensor, steps: torch.Tensor | None) -> torch.Tensor:
         """Rows ``[C * L, ...]`` -> the sequences ``steps`` (all when None), ``[L, B, ...]``."""
         x = x.reshape(-1, self.length, *x.shape[1:])
-        return (x if steps is None else x[steps]).transpose(0, 1)
+        return take(x, steps).transpose(0, 1)
 
     def select(self, x: torch.Tensor, steps: torch.Tensor | None) -> torch.Tensor:
-        return x if steps is None else x[steps]
+        return take(x, steps)
 
 
 def row_major(x: torch.Tensor) -> torch.Tensor:
@@ -177,7 +178,7 @@ class Batch:
             v, _ = agent.value_sequence(seq.time_major(self.critic_in, steps),
                                         seq.select(seq.critic_state, steps), None)
             return row_major(v)
-        v = agent.value(self.critic_in if steps is None else self.critic_in[steps])
+        v = agent.value(take(self.critic_in, steps))
         k = self.critic_shared
         return v if k == 1 else v.unsqueeze(-1).expand(-1, k).reshape(-1)
 
