@@ -415,3 +415,23 @@ def test_an_env_copy_pickled_before_the_fast_paths_steps_as_a_new_one() -> None:
         for name in ("obs", "state", "reward", "truncated", "final_obs", "final_state"):
             assert np.array_equal(getattr(got, name), getattr(want, name)), name
     assert got.done and want.done
+
+
+def test_a_snapshot_reuses_a_spaces_bytes_until_it_has_drawn_samples() -> None:
+    """Spaces that have never sampled are pickled once and their bytes reused; one that has
+    drawn samples is pickled as it stands, so that a snapshot's copy draws what it would
+    have drawn next."""
+    import pickle
+
+    from ppo_cli.envs import vector
+
+    box, discrete = gym.spaces.Box(-1.0, 1.0, (3,)), gym.spaces.Discrete(4)
+    first = vector.dumps_state({"box": box, "discrete": discrete})
+    assert vector._space_bytes[id(box)][0]() is box
+    assert vector.dumps_state({"box": box, "discrete": discrete}) == first
+    copy_ = pickle.loads(first)
+    assert copy_["box"] == box and copy_["discrete"] == discrete
+    discrete.seed(3)
+    discrete.sample()
+    again = pickle.loads(vector.dumps_state({"discrete": discrete}))["discrete"]
+    assert [again.sample() for _ in range(20)] == [discrete.sample() for _ in range(20)]

@@ -14,10 +14,12 @@ import multiprocessing as mp
 import os
 import pickle
 import traceback
+import weakref
 from collections.abc import Callable, Sequence
 from multiprocessing.connection import Connection
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from gymnasium.utils import EzPickle
 
@@ -123,13 +125,35 @@ def _rebuild(cls: Any, state: dict[str, Any]) -> Any:
     return obj
 
 
+# the pickled bytes of each space that has no random generator yet, by id (with a weak
+# reference to tell a later object at the same address apart)
+_space_bytes: dict[int, tuple[weakref.ref[Any], bytes]] = {}
+_LEAF_SPACES = (gym.spaces.Box, gym.spaces.Discrete, gym.spaces.MultiDiscrete,
+                gym.spaces.MultiBinary)
+
+
+def _pickled_space(space: Any) -> bytes:
+    key = id(space)
+    held = _space_bytes.get(key)
+    if held is None or held[0]() is not space:
+        blob = pickle.dumps(space, protocol=pickle.HIGHEST_PROTOCOL)
+        _space_bytes[key] = (weakref.ref(space, lambda _: _space_bytes.pop(key, None)), blob)
+        return blob
+    return held[1]
+
+
 class _StatePickler(pickle.Pickler):
     """Pickles objects as they stand: an env that pickles as its constructor's arguments
     (Gymnasium's ``EzPickle``: mpe2's scenarios, Box2D and MuJoCo envs) is kept with its
     attributes instead, so that the copy is in the same episode at the same step (a render
-    surface it holds is left out: training does not render)."""
+    surface it holds is left out: training does not render). A space that has never drawn a
+    sample (no random generator: nothing in it changes) is pickled once and its bytes reused,
+    as the envs are pickled at each iteration's end and their spaces cost more than their
+    state."""
 
     def reducer_override(self, obj: Any) -> Any:
+        if isinstance(obj, _LEAF_SPACES) and getattr(obj, "_np_random", 0) is None:
+            return pickle.loads, (_pickled_space(obj),)
         if isinstance(obj, EzPickle) and hasattr(obj, "__dict__"):
             state = {k: None if _is_display(v) else v for k, v in vars(obj).items()}
             return _rebuild, (type(obj), state)
