@@ -2,6 +2,8 @@
 
     python benchmarks/vmas_bench.py throughput             # raw VMAS vs MAPPO training, env steps/s
     python benchmarks/vmas_bench.py compare --frames 300000 --seeds 0 1
+    python benchmarks/vmas_bench.py compare --frames 96000 --variant "" \
+        --variant "env.num_envs=480 algo.num_steps=25"   # two of ours beside each BenchMARL run
                                                      # BenchMARL's MAPPO vs ours, same task,
                                                      # frames and seeds (needs the benchmarl
                                                      # extra)
@@ -76,41 +78,56 @@ OURS = ["algo=mappo", "env=vmas_simple_spread", "env.num_envs=120", "algo.update
         "env.kwargs.continuous_actions=true", "eval.every=0"]
 
 
-def compare(tmp: Path, frames: int, seeds: list[int], threads: int) -> list[dict[str, Any]]:
+def compare(tmp: Path, frames: int, seeds: list[int], threads: int,
+            variants: list[list[str]] | None = None, repeats: int = 1
+            ) -> list[dict[str, Any]]:
     """BenchMARL's MAPPO (its defaults) and ours on VMAS simple_spread, the same frames and
-    seeds, one after the other. Returns per agent (VMAS gives each agent the shared reward),
-    deterministic evaluation."""
+    seeds, one after the other; ours once per variant (overrides added to ``OURS``), beside
+    one BenchMARL run per seed. Returns per agent (VMAS gives each agent the shared reward),
+    deterministic evaluation. Ours takes seconds where BenchMARL takes minutes, so one run
+    of ours can fall into a slow minute of a machine whose speed drifts: with ``repeats``,
+    ours is trained that many times (the same seed gives the same run) and its frames/s is
+    the median."""
     from benchmarl_runner import run_benchmarl
 
     rows = []
     for seed in seeds:
-        t0 = time.time()
-        s = train(config([*OURS, f"total_timesteps={frames}", f"seed={seed}",
-                          f"torch_threads={threads}"]), tmp / f"ours{seed}")
-        ours = {"frames": s["total_timesteps"], "wall_s": time.time() - t0,
-                "fps": s["sps"],
-                "final_eval_return": s["final_eval"]["episode_return_mean"]["mean"],
-                "random_return": s["random_policy"]["episode_return_mean"]["mean"],
-                "eval_episodes": s["final_eval"]["episodes"]}
+        runs = []
+        for k, extra in enumerate(variants or [[]]):
+            t0 = time.time()
+            fps = []
+            for rep in range(repeats):
+                s = train(config([*OURS, *extra, f"total_timesteps={frames}", f"seed={seed}",
+                                  f"torch_threads={threads}"]), tmp / f"ours{seed}_{k}_{rep}")
+                fps.append(s["sps"])
+            runs.append({"variant": " ".join(extra) or "-", "frames": s["total_timesteps"],
+                         "wall_s": (time.time() - t0) / repeats,
+                         "fps": statistics.median(fps), "fps_runs": fps,
+                         "final_eval_return": s["final_eval"]["episode_return_mean"]["mean"],
+                         "final_sampled_return":
+                             s["final_eval_sampled"]["episode_return_mean"]["mean"],
+                         "random_return": s["random_policy"]["episode_return_mean"]["mean"],
+                         "eval_episodes": s["final_eval"]["episodes"]})
         bm = run_benchmarl("simple_spread", frames, seed, tmp / f"bm{seed}", threads=threads)
-        ours["final_sampled_return"] = s["final_eval_sampled"]["episode_return_mean"]["mean"]
-        row = {"seed": seed, "ours": ours, "benchmarl": {k: bm[k] for k in (
-            "frames", "wall_s", "fps", "final_eval_return", "final_train_return",
-            "n_evaluations", "error")}}
-        rows.append(row)
-        print(json.dumps(row), flush=True)
-    print("\n| seed | frames (ours / BenchMARL) | frames/s ours | frames/s BenchMARL | speed-up "
-          "| final return ours, deterministic (sampled) | BenchMARL: last evaluation, "
-          "deterministic (last training batch) | random |\n|---|---|---|---|---|---|---|---|")
+        for ours in runs:
+            row = {"seed": seed, "ours": ours, "benchmarl": {k: bm[k] for k in (
+                "frames", "wall_s", "fps", "final_eval_return", "final_train_return",
+                "n_evaluations", "error")}}
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    print("\n| seed | ours: extra overrides | frames (ours / BenchMARL) | frames/s ours "
+          "| frames/s BenchMARL | speed-up | final return ours, deterministic (sampled) "
+          "| BenchMARL: last evaluation, deterministic (last training batch) | random |"
+          "\n|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         o, b = r["ours"], r["benchmarl"]
         bm_eval = "-" if b["final_eval_return"] is None else f"{b['final_eval_return']:.1f}"
         bm_train = "-" if b["final_train_return"] is None else f"{b['final_train_return']:.1f}"
         note = f" [{b['error']}]" if b["error"] else ""
-        print(f"| {r['seed']} | {o['frames']} / {b['frames']} | {o['fps']:.0f} | {b['fps']:.0f} "
-              f"| {o['fps'] / b['fps']:.1f}x | {o['final_eval_return']:.1f} "
-              f"({o['final_sampled_return']:.1f}) | {bm_eval} ({bm_train}){note} | "
-              f"{o['random_return']:.1f} |")
+        print(f"| {r['seed']} | {o['variant']} | {o['frames']} / {b['frames']} | "
+              f"{o['fps']:.0f} | {b['fps']:.0f} | {o['fps'] / b['fps']:.1f}x | "
+              f"{o['final_eval_return']:.1f} ({o['final_sampled_return']:.1f}) | "
+              f"{bm_eval} ({bm_train}){note} | {o['random_return']:.1f} |")
     return rows
 
 
@@ -145,15 +162,23 @@ def main() -> None:
     p.add_argument("--threshold", type=float, default=0.9, help="solve: success share")
     p.add_argument("--threads", type=int, default=2, help="compare: torch threads, both")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    p.add_argument("--repeats", type=int, default=1,
+                   help="compare: runs of ours per seed and variant (median frames/s)")
+    p.add_argument("--variant", action="append", default=None,
+                   help="compare: overrides added to ours, space-separated (repeat the flag "
+                        "for several variants beside the same BenchMARL runs)")
     args = p.parse_args()
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         if args.what == "throughput":
             throughput(tmp, args.iterations)
         elif args.what == "compare":
-            rows = compare(tmp, args.frames, args.seeds, args.threads)
-            speedups = [r["ours"]["fps"] / r["benchmarl"]["fps"] for r in rows]
-            print(f"\nspeed-up: mean {statistics.mean(speedups):.1f}x")
+            variants = [v.split() for v in args.variant] if args.variant else None
+            rows = compare(tmp, args.frames, args.seeds, args.threads, variants, args.repeats)
+            for v in sorted({r["ours"]["variant"] for r in rows}):
+                speedups = [r["ours"]["fps"] / r["benchmarl"]["fps"] for r in rows
+                            if r["ours"]["variant"] == v]
+                print(f"speed-up ({v}): mean {statistics.mean(speedups):.1f}x")
         else:
             solve(tmp, args.seeds, args.steps, args.threshold)
 
