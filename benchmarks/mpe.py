@@ -153,27 +153,36 @@ def raw_env_sps(steps: int = 20_000, fast: bool = False) -> float:
     return steps / (time.time() - t0)
 
 
-def throughput(tmp: Path, steps: int, rounds: int) -> None:
+def throughput(tmp: Path, steps: int, rounds: int,
+               vectorizations: tuple[str, ...] = ("sync", "subprocess")) -> None:
     """The raw env and MAPPO training, taking turns for ``rounds`` rounds, so that a machine
-    whose speed drifts (these vary by a fifth from one minute to the next) slows both alike;
-    each round's training figure is divided by the same round's raw figure, and the table
-    gives the medians over rounds."""
-    rows: dict[str, list[float]] = {"raw": [], "fast": [], "sync": [], "subprocess": []}
+    whose speed drifts (these vary by a fifth, on some machines by 2x, from one minute to
+    the next) slows both alike: each training is divided by the mean of the raw env's
+    figures just before and just after it, and the table gives the medians over rounds."""
+    rows: dict[str, list[float]] = {"raw": [], "fast": [], **{v: [] for v in vectorizations}}
+    per: dict[str, list[float]] = {v: [] for v in vectorizations}
     for r in range(rounds):
-        rows["raw"].append(raw_env_sps())
         rows["fast"].append(raw_env_sps(fast=True))
-        for vec in ("sync", "subprocess"):
+        before = raw_env_sps()
+        rows["raw"].append(before)
+        for vec in vectorizations:
             s = train(config(["env=simple_spread", "algo=mappo", f"env.vectorization={vec}",
                               f"total_timesteps={steps}", "eval.every=0",
                               "eval.final_episodes=10"]), tmp / f"{vec}{r}")
+            after = raw_env_sps()
             rows[vec].append(s["sps"])
+            per[vec].append(s["sps"] / ((before + after) / 2))
+            before = after
         print(f"round {r + 1}: " + ", ".join(f"{k} {v[-1]:.0f}" for k, v in rows.items()),
               flush=True)
 
     def ratio(name: str) -> str:
-        per = [x / raw for x, raw in zip(rows[name], rows["raw"], strict=True)]
-        return (f"{statistics.median(per):.0%} (rounds: {min(per):.0%}-{max(per):.0%})"
-                if rounds > 1 else f"{per[0]:.0%}")
+        if name == "fast":
+            shares = [x / raw for x, raw in zip(rows["fast"], rows["raw"], strict=True)]
+        else:
+            shares = per[name]
+        return (f"{statistics.median(shares):.0%} (rounds: {min(shares):.0%}-"
+                f"{max(shares):.0%})" if rounds > 1 else f"{shares[0]:.0%}")
 
     names = {
         "raw": "raw simple_spread parallel_env(), random actions, one process",
@@ -183,8 +192,8 @@ def throughput(tmp: Path, steps: int, rounds: int) -> None:
     }
     print(f"| what | env steps/s (median of {rounds}) | of the raw parallel_env, same round |")
     print("|---|---|---|")
-    for k, label in names.items():
-        print(f"| {label} | {statistics.median(rows[k]):.0f} | "
+    for k in rows:
+        print(f"| {names[k]} | {statistics.median(rows[k]):.0f} | "
               f"{'100%' if k == 'raw' else ratio(k)} |")
 
 
@@ -200,13 +209,15 @@ def main() -> None:
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     p.add_argument("--rounds", type=int, default=3,
                    help="throughput: rounds of raw env and training, taking turns")
+    p.add_argument("--vectorization", nargs="+", default=["sync", "subprocess"],
+                   choices=["sync", "subprocess"], help="throughput: which trainings")
     p.add_argument("--as-tuned", action="store_true",
                    help="transfer: MAPPO's tuned values as they are, not TRANSFER_PINNED")
     args = p.parse_args()
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         if args.what == "throughput":
-            throughput(tmp, args.steps or 30_000, args.rounds)
+            throughput(tmp, args.steps or 30_000, args.rounds, tuple(args.vectorization))
         elif args.what == "paper":
             print("PPO on simple, 25k env steps (100 iterations x 10 episodes):")
             simple = [run(["env=simple", "algo=ppo", f"seed={s}"], tmp / f"simple{s}")

@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import gc
 import os
 import shutil
 import subprocess
@@ -28,6 +29,11 @@ def pytest_configure(config: pytest.Config) -> None:
     import torch
 
     torch.set_num_threads(1)
+    # a tenth of the collector's full passes: each scans the whole heap of a test process
+    # (torch, Hydra, the envs' modules, well over a million objects), about 0.1-0.3 s; with
+    # the default (one per 10 passes of the middle generation) they took 12-16 s of each
+    # xdist worker's 296 s, and their objects still go when a full pass comes
+    gc.set_threshold(700, 10, 100)
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
