@@ -2,11 +2,11 @@
 
     python benchmarks/vmas_bench.py throughput             # raw VMAS vs MAPPO training, env steps/s
     python benchmarks/vmas_bench.py compare --frames 300000 --seeds 0 1
-    python benchmarks/vmas_bench.py compare --frames 96000 --variant "" \
-        --variant "env.num_envs=480 algo.num_steps=25"   # two of ours beside each BenchMARL run
                                                      # BenchMARL's MAPPO vs ours, same task,
                                                      # frames and seeds (needs the benchmarl
                                                      # extra)
+    python benchmarks/vmas_bench.py compare --frames 96000 --repeats 3 --variant "" \
+        --variant "env.num_envs=480 algo.num_steps=25"   # two of ours beside each BenchMARL run
     python benchmarks/vmas_bench.py solve --seeds 0 1 2    # navigation: wall time to 90% success
 
 Install: ``pip install torch==2.13.0 -e '.[vmas]'`` (``.[benchmarl]`` for compare). Every

@@ -5,7 +5,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 from pathlib import Path
-from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -17,6 +16,7 @@ from pettingzoo.utils.conversions import aec_to_parallel_wrapper
 from ppo_cli import learner as learner_module
 from ppo_cli.config import EnvConfig
 from ppo_cli.envs import make_env, make_vector_env
+from ppo_cli.envs.spaces import sample_action
 from ppo_cli.errors import ConfigError
 from ppo_cli.networks import ActorCritic
 from ppo_cli.train import train
@@ -366,7 +366,9 @@ def test_the_mpe2_adapter_in_lists_equals_the_one_over_parallel_env(
     monkeypatch.setattr(pz, "raw_env_class", lambda env_id: None)
     ref = pz.PettingZooEnv(env_id, kwargs, state=state)
     assert not ref._by_rows
-    rng = np.random.default_rng(7)
+    spaces = [copy.deepcopy(sp) for sp in fast.action_spaces.values()]
+    for i, sp in enumerate(spaces):
+        sp.seed(7 + i)
     fields = ("obs", "state", "alive", "reward", "terminated", "truncated", "done",
               "final_obs", "final_state")
     ends = 0
@@ -375,7 +377,7 @@ def test_the_mpe2_adapter_in_lists_equals_the_one_over_parallel_env(
             assert np.array_equal(x, y)
         done = False
         while not done:
-            actions = [sample_action_of(sp, rng) for sp in fast.action_spaces.values()]
+            actions = [sample_action(sp) for sp in spaces]
             got, want = fast.step(actions), ref.step(actions)
             for name in fields:
                 g, w = getattr(got, name), getattr(want, name)
@@ -386,13 +388,6 @@ def test_the_mpe2_adapter_in_lists_equals_the_one_over_parallel_env(
             done = want.done
         ends += 1
     assert ends == 6
-
-
-def sample_action_of(space: Any, rng: np.random.Generator) -> np.ndarray:
-    """A random action in the trainer's form (a 0-based index, or an unclipped sample)."""
-    if isinstance(space, gym.spaces.Discrete):
-        return np.asarray(rng.integers(int(space.n)))
-    return rng.normal(size=space.shape).astype(np.float32)
 
 
 def test_an_env_copy_pickled_before_the_fast_paths_steps_as_a_new_one() -> None:
