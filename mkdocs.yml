@@ -43,6 +43,7 @@ nav:
           - CartPole: seeds/cartpole.md
           - CartPole, one gradient norm: seeds/cartpole_joint_clip.md
           - MAPPO, Simple Spread: seeds/spread_mappo.md
+          - MAPPO, Simple Spread, minibatches of agent rows: seeds/spread_mappo_agent_rows.md
           - MAPPO, Simple Spread, no time column: seeds/spread_mappo_no_time.md
           - rMAPPO, Simple Spread: seeds/spread_rmappo.md
           - MAPPO, Simple Spread, 2 torchrun ranks: seeds/spread_mappo_2ranks.md

@@ -95,8 +95,10 @@ class AlgoConfig:
     # for a global critic without agent ids and a group of several agents: draw minibatches
     # as whole env steps (every agent of a step together) rather than as agent rows, so that
     # the critic runs once per step instead of once per agent (a full batch,
-    # num_minibatches=1, does so either way); no effect otherwise. The VMAS presets set it
-    minibatch_by_step: bool = False
+    # num_minibatches=1, does so either way); no effect otherwise. null: whole env steps for
+    # a feed-forward policy, and a recurrent one's sequences (which true refuses), as the
+    # VMAS, pistonball and simple_spread MAPPO presets set it
+    minibatch_by_step: bool | None = False
     # recurrent policies (model.recurrent) train on sequences of at most this many steps of one
     # agent in one env copy (the official MAPPO code's data_chunk_length), cut where an episode
     # starts and padded; each starts from the state stored at its first step (zeros at an
@@ -538,7 +540,7 @@ def _check_recurrent(cfg: TrainConfig) -> None:
             f"algo.num_minibatches={a.num_minibatches}: a recurrent policy's minibatches hold "
             f"whole sequences; at most env.num_envs * algo.num_steps / chunk length "
             f"= {sequences}")
-    if a.minibatch_by_step:
+    if a.minibatch_by_step is True:
         raise ConfigError(f"algo.minibatch_by_step=true: a recurrent policy "
                           f"(model.recurrent={cfg.model.recurrent}) draws whole sequences, not "
                           f"env steps; set it false")

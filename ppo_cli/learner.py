@@ -382,7 +382,7 @@ class GroupLearner:
             n = mask.shape[0]
             # a global critic without agent ids reads the same state for each agent of a
             # step: where minibatches hold whole steps, the update runs it once per step
-            by_step = a.num_minibatches == 1 or a.minibatch_by_step
+            by_step = a.num_minibatches == 1 or a.minibatch_by_step is not False
             shared = (len(self.rows) if by_step and self.agent.global_critic
                       and not self.agent.agent_id and len(self.rows) > 1
                       and not self.recurrent else 1)

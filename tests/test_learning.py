@@ -39,12 +39,14 @@ def do_nothing_return(cfg: TrainConfig, action: object = 0) -> EvalResult:
 
 
 def test_mappo_simple_spread_improves_over_random(tmp_path: Path) -> None:
-    # the truncation bootstrapped, lambda 0.95, no time column: the values these bars were
-    # measured with (the tuned file's Monte Carlo advantages learned more slowly at first:
-    # -73.6 / -69.8 / -72.8 at this budget, seeds 1 / 2 / 3, too close to doing nothing)
+    # the truncation bootstrapped, lambda 0.95, no time column, minibatches of rows and each
+    # agent's own reward: the values these bars were measured with (the tuned file's Monte
+    # Carlo advantages learned more slowly at first: -73.6 / -69.8 / -72.8 at this budget,
+    # seeds 1 / 2 / 3, too close to doing nothing)
     cfg = compose_cfg(["env=simple_spread", "algo=mappo", "total_timesteps=30000",
                        "progress=false", "eval.every=0", "algo.bootstrap_truncated=true",
-                       "algo.gae_lambda=0.95", "env.time_feature=false"])
+                       "algo.gae_lambda=0.95", "env.time_feature=false",
+                       "algo.minibatch_by_step=false", "algo.reward=individual"])
     summary = train(cfg, tmp_path / "run")
     final, rand = summary["final_eval"], summary["random_policy"]
     idle = do_nothing_return(cfg).mean

@@ -246,8 +246,17 @@ def test_recurrent_config_errors_are_one_line() -> None:
                          "env.num_envs": 4, "algo.num_steps": 24, "algo.chunk_length": 12})
     with pytest.raises(ConfigError, match=r"algo.minibatch_by_step=true"):
         tiny_cartpole(**{"model.recurrent": "lstm", "algo.minibatch_by_step": True})
+    # null (the presets that draw whole env steps) leaves a recurrent policy its sequences
+    assert tiny_cartpole(**{"model.recurrent": "lstm", "algo.minibatch_by_step": None})
     with pytest.raises(ConfigError, match=r"model.recurrent='rnn': must be one of null, gru"):
         tiny_cartpole(**{"model.recurrent": "rnn"})
+
+
+@pytest.mark.parametrize("env", ["simple_spread", "vmas_navigation"])
+def test_a_preset_of_whole_step_minibatches_takes_a_recurrent_model(env: str) -> None:
+    cfg = compose_cfg(["algo=mappo", f"env={env}", "model=gru"])
+    assert cfg.algo.minibatch_by_step is None and cfg.model.recurrent == "gru"
+    assert compose_cfg(["algo=mappo", f"env={env}"]).algo.minibatch_by_step is None
 
 
 def test_rmappo_is_mappo_with_a_gru_on_chunks_of_10() -> None:

@@ -435,6 +435,7 @@ def _global_learner(agents: int, **algo: object) -> GroupLearner:
     (3, {"num_minibatches": 2, "minibatch_by_step": True}, 3),
     (2, {"num_minibatches": 2, "minibatch_by_step": True}, 2),
     (3, {"num_minibatches": 2, "minibatch_by_step": False}, 1),  # minibatches of rows
+    (3, {"num_minibatches": 2, "minibatch_by_step": None}, 3),  # null: steps, feed-forward
     (3, {"num_minibatches": 1, "agent_id": True}, 1),  # the state differs per agent
     (1, {"num_minibatches": 1}, 1),  # one agent: nothing to share
 ])

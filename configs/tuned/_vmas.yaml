@@ -13,7 +13,7 @@ algo:
   update_epochs: 4
   gamma: 0.9
   # minibatches of whole steps: the centralised critic runs once per step, not per agent
-  minibatch_by_step: true
+  minibatch_by_step: null  # whole env steps; a recurrent policy's sequences
 torch_threads: 2
 total_timesteps: 1024000
 eval:

@@ -20,7 +20,7 @@ algo:
   lr: 1e-3
   num_steps: 125
   num_minibatches: 5
-  minibatch_by_step: true
+  minibatch_by_step: null  # whole env steps; a recurrent policy's sequences
   update_epochs: 4
   ent_coef: 0.0
   gae_lambda: 0.8

@@ -4,12 +4,15 @@
 # steps) with the GRU on chunks of 10 steps (algo=rmappo), and the truncation bootstrapped
 # with lambda 0.95, as its seed table was measured (MAPPO's file ends the return at the time
 # limit since; the GRU did not collapse with the bootstrap on seeds 0-4), and without the
-# time column that MAPPO's file adds (env.time_feature), as its table was measured
+# time column that MAPPO's file adds (env.time_feature), as its table was measured; and with
+# each agent's own reward (MAPPO's file sums the reward since; its minibatches of whole env
+# steps become the GRU's sequences of steps, as they were when the table was measured)
 defaults:
   - mappo_simple_spread
   - _self_
 algo:
   bootstrap_truncated: true
   gae_lambda: 0.95
+  reward: individual
 env:
   time_feature: false
