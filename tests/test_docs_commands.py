@@ -226,3 +226,20 @@ def test_torchrun_lines_are_checked_from_their_ppo_train_part() -> None:
     found = [c for c in commands_in(ROOT / "docs" / "distributed.md")]
     assert "ppo-train algo=mappo env=simple_spread env.num_envs=64" in [c.text for c in found]
     assert all(c.text.startswith("ppo-train ") for c in found) and len(found) >= 3
+
+
+def test_the_config_reference_shows_types_and_pipes_as_written() -> None:
+    """docs/hooks/config_reference.py's tables: a type with a pipe reads as in the schema
+    (no escape inside its code span), and a pipe in a key's meaning outside backticks is
+    escaped, so that it does not split the row."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "config_reference", ROOT / "docs" / "hooks" / "config_reference.py")
+    assert spec is not None and spec.loader is not None
+    hook = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hook)
+    text = hook.reference()
+    assert "| `env.max_episode_steps` | `int | None` | `null` |" in text
+    assert "| `algo.minibatch_by_step` | `bool | None` | `false` |" in text
+    assert hook._cell("mse|huber, `a|b`") == "mse\\|huber, `a|b`"

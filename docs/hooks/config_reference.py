@@ -70,7 +70,10 @@ def _render(value: Any) -> str:
 
 
 def _cell(text: str) -> str:
-    return text.replace("|", "\\|")
+    """A table cell's text: a pipe outside a code span escaped (Python-Markdown's tables keep
+    the pipes inside backticks as they are, and would show an escape there)."""
+    pieces = text.split("`")
+    return "`".join(p if i % 2 else p.replace("|", "\\|") for i, p in enumerate(pieces))
 
 
 def reference() -> str:
@@ -105,8 +108,7 @@ def reference() -> str:
                 meaning += f" (one of: {config.choices(allowed)})"
             if key in config.POSITIVE:
                 meaning += " (must be positive)"
-            parts.append(f"| `{key}` | `{_cell(annotation)}` | `{_cell(_render(value))}` | "
-                         f"{_cell(meaning)} |")
+            parts.append(f"| `{key}` | `{annotation}` | `{_render(value)}` | {_cell(meaning)} |")
         parts.append("")
     return "\n".join(parts)
 
