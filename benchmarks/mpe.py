@@ -160,11 +160,12 @@ def throughput(tmp: Path, steps: int, rounds: int,
     the next) slows both alike: each training is divided by the mean of the raw env's
     figures just before and just after it, and the table gives the medians over rounds."""
     rows: dict[str, list[float]] = {"raw": [], "fast": [], **{v: [] for v in vectorizations}}
-    per: dict[str, list[float]] = {v: [] for v in vectorizations}
+    per: dict[str, list[float]] = {"fast": [], **{v: [] for v in vectorizations}}
     for r in range(rounds):
         rows["fast"].append(raw_env_sps(fast=True))
         before = raw_env_sps()
         rows["raw"].append(before)
+        per["fast"].append(rows["fast"][-1] / before)
         for vec in vectorizations:
             s = train(config(["env=simple_spread", "algo=mappo", f"env.vectorization={vec}",
                               f"total_timesteps={steps}", "eval.every=0",
@@ -177,10 +178,7 @@ def throughput(tmp: Path, steps: int, rounds: int,
               flush=True)
 
     def ratio(name: str) -> str:
-        if name == "fast":
-            shares = [x / raw for x, raw in zip(rows["fast"], rows["raw"], strict=True)]
-        else:
-            shares = per[name]
+        shares = per[name]
         return (f"{statistics.median(shares):.0%} (rounds: {min(shares):.0%}-"
                 f"{max(shares):.0%})" if rounds > 1 else f"{shares[0]:.0%}")
 
