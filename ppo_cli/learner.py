@@ -21,6 +21,7 @@ from ppo_cli.envs.spaces import action_shape, state_space
 from ppo_cli.groups import Group
 from ppo_cli.networks import CategoricalHead, MultiCategorical, SDEHead, StateDependentNormal
 from ppo_cli.normalization import RunningMeanStd
+from ppo_cli.optim import Adam
 from ppo_cli.policy import Array, GroupPolicy, as_tensor
 from ppo_cli.update import (
     Batch,
@@ -120,7 +121,7 @@ class GroupLearner:
         if a.critic_lr is not None:
             params = [{"params": self.agent.actor_parameters(), "scale": 1.0},
                       {"params": self.agent.critic_parameters(), "scale": a.critic_lr / a.lr}]
-        self.optimizer = torch.optim.Adam(params, lr=a.lr, eps=a.adam_eps, fused=True)
+        self.optimizer = Adam(params, lr=a.lr, eps=a.adam_eps, fused=True)
         # the minibatch step's forward passes and loss, compiled where algo.compile asks
         self.loss_fn = compiled_loss(device) if a.compile else minibatch_loss
         self.value_norm = RunningMeanStd() if a.value_norm else None
