@@ -102,7 +102,11 @@ def main() -> None:
     model = ModelConfig()
     agent = ActorCritic(args.obs, args.state or args.obs, args.agents,
                         gym.spaces.Discrete(args.actions), model, critic=algo.critic)
-    optimizer = torch.optim.Adam(agent.parameters(), lr=2.5e-4, eps=1e-5, fused=True)
+    try:  # the learner's Adam (torch's, without the torch._dynamo import)
+        from ppo_cli.optim import Adam
+    except ImportError:  # an older ppo_cli: torch's own
+        Adam = torch.optim.Adam  # type: ignore[misc,assignment]
+    optimizer = Adam(agent.parameters(), lr=2.5e-4, eps=1e-5, fused=True)
     n = args.rows * args.minibatches
     obs = torch.randn(n, args.obs)
     critic_in = torch.randn(n // shared, args.state) if args.state else obs
