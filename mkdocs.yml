@@ -45,6 +45,7 @@ nav:
           - MAPPO, Simple Spread: seeds/spread_mappo.md
           - MAPPO, Simple Spread, minibatches of agent rows: seeds/spread_mappo_agent_rows.md
           - MAPPO, Simple Spread, no time column: seeds/spread_mappo_no_time.md
+          - MAPPO, Simple Spread, the critic at 3x the rate: seeds/spread_mappo_critic_lr.md
           - rMAPPO, Simple Spread: seeds/spread_rmappo.md
           - MAPPO, Simple Spread, 2 torchrun ranks: seeds/spread_mappo_2ranks.md
           - MAPPO, Simple Spread, 2 torchrun ranks of 8 copies: seeds/spread_mappo_2ranks_x8.md
