@@ -95,7 +95,21 @@ TRANSFER_PINNED = ["algo.bootstrap_truncated=true", "algo.gae_lambda=0.95",
 VARIANTS = {"copy": [], "head_fresh": ["transfer.head=fresh"],
             "head_fresh_critic_fresh": ["transfer.head=fresh", "transfer.critic=fresh"],
             "first_layer": ["transfer.layers=first"],
-            "first_layer_critic_fresh": ["transfer.layers=first", "transfer.critic=fresh"]}
+            "first_layer_critic_fresh": ["transfer.layers=first", "transfer.critic=fresh"],
+            # Simple's landmark columns on every landmark of the target, not landmark 0 alone:
+            # the copied first layer then reads the landmarks' sum, singling none out
+            "every_landmark_critic_fresh": ["transfer.layers=first", "transfer.critic=fresh"]}
+
+
+def variant_overrides(variant: str, n: int) -> list[str]:
+    """The overrides of ``variant`` for simple_spread with ``n`` agents (and landmarks)."""
+    extra = []
+    if variant.startswith("every_landmark"):
+        for i in range(1, n):
+            if i > 2:   # the preset names landmarks 0-2 (N=3); a larger N places the others
+                extra.append(f'+env.obs_features.landmark_{i}="{4 + 2 * i}:{6 + 2 * i}"')
+            extra.append(f"transfer.obs_map.landmark_{i}=landmark")
+    return [*VARIANTS[variant], *extra]
 
 
 def transfer_table(tmp: Path, seeds: list[int], agents: list[int], variants: list[str],
@@ -116,7 +130,7 @@ def transfer_table(tmp: Path, seeds: list[int], agents: list[int], variants: lis
             s = run(base, tmp / f"scratch{n}_{seed}")
             got = {"scratch": s["final_eval"]["return_mean"]}
             for v in variants:
-                t = run([*base, f"init_from={source}", *TRANSFER_MAPS, *VARIANTS[v]],
+                t = run([*base, f"init_from={source}", *TRANSFER_MAPS, *variant_overrides(v, n)],
                         tmp / f"{v}{n}_{seed}")
                 got[v] = t["final_eval"]["return_mean"]
             for k, x in got.items():
