@@ -46,6 +46,7 @@ nav:
           - MAPPO, Simple Spread, minibatches of agent rows: seeds/spread_mappo_agent_rows.md
           - MAPPO, Simple Spread, no time column: seeds/spread_mappo_no_time.md
           - MAPPO, Simple Spread, the critic at 3x the rate: seeds/spread_mappo_critic_lr.md
+          - MAPPO, Simple Spread, one minibatch: seeds/spread_mappo_1minibatch.md
           - rMAPPO, Simple Spread: seeds/spread_rmappo.md
           - MAPPO, Simple Spread, 2 torchrun ranks: seeds/spread_mappo_2ranks.md
           - MAPPO, Simple Spread, 2 torchrun ranks of 8 copies: seeds/spread_mappo_2ranks_x8.md
