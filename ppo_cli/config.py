@@ -227,7 +227,8 @@ class EvalConfig:
     # the headline evaluation: greedy actions (argmax / mean) instead of sampling; the final
     # evaluation of the last policy is also run the other way (summary.json keeps both)
     deterministic: bool = True
-    # env copies stepped side by side during evaluation
+    # env copies stepped side by side during evaluation (VMAS and env.vectorization=native
+    # evaluate on one batch of 100 copies instead)
     num_envs: int = 10
     # an evaluation episode that reaches this many steps is cut there (not terminated): an env
     # without a step limit of its own (gymnasium's CliffWalking-v1, with env.max_episode_steps

@@ -165,16 +165,20 @@ def evaluate(policy: Policy, envs: Sequence[AgentEnv], episodes: int, seed: int,
 
 
 def evaluate_batch(policy: Policy, venv: Any, episodes: int, seed: int, first: int = 0,
-                   check: Callable[[], None] | None = None) -> EvalResult:
-    """Episodes ``first .. first + episodes - 1`` on a batched env (VMAS) of ``B`` copies:
-    episode ``j`` is the first episode of copy ``j % B`` after the batch is reset with seed
-    ``seed + j // B``, so that it is the same episode whichever call plays it. The copies of
-    a block step as one batch; a copy's later episodes are not counted."""
+                   check: Callable[[], None] | None = None, max_steps: int | None = None
+                   ) -> EvalResult:
+    """Episodes ``first .. first + episodes - 1`` on a batched env (VMAS, or a Gymnasium env's
+    own vectorized implementation) of ``B`` copies: episode ``j`` is the first episode of copy
+    ``j % B`` after the batch is reset with seed ``seed + j // B``, so that it is the same
+    episode whichever call plays it. The copies of a block step as one batch; a copy's later
+    episodes are not counted. An episode still running after ``max_steps`` steps is cut there
+    (counted in :attr:`EvalResult.cut`)."""
     B, A = venv.num_envs, venv.num_agents
     memory = memory_of(policy)
     returns = np.zeros((episodes, A))
     lengths = np.zeros(episodes, dtype=np.int64)
     terminated = np.zeros(episodes, dtype=bool)
+    cut = 0
     for block in range(first // B, (first + episodes - 1) // B + 1):
         # this block's episodes: copy i plays episode block * B + i
         pending = {j - block * B for j in range(max(first, block * B),
@@ -183,10 +187,15 @@ def evaluate_batch(policy: Policy, venv: Any, episodes: int, seed: int, first: i
         if memory is not None:
             memory.begin(B)
             memory.acting(range(B))
+        steps = 0
+        running: Any = None  # a pending copy's return so far (its first episode's)
         while pending:
             if check is not None:
                 check()
             step = venv.step(policy(obs, None))
+            steps += 1
+            if max_steps is not None:  # on the env's own device: no copy to the host per step
+                running = step.reward if running is None else running + step.reward
             if memory is not None:  # the copies that ended began their next episode
                 memory.restart([e.index for e in step.episodes])
             for e in step.episodes:
@@ -194,8 +203,16 @@ def evaluate_batch(policy: Policy, venv: Any, episodes: int, seed: int, first: i
                     pending.discard(e.index)
                     j = block * B + e.index - first
                     returns[j], lengths[j], terminated[j] = e.returns, e.length, e.terminated
+            if max_steps is not None and steps >= max_steps and pending:
+                so_far = np.asarray(running.cpu() if hasattr(running, "cpu") else running,
+                                    dtype=np.float64)  # a tensor (VMAS) or numpy
+                for i in sorted(pending):
+                    j = block * B + i - first
+                    returns[j], lengths[j] = so_far[i], steps
+                cut += len(pending)
+                pending = set()
             obs = step.obs
-    return EvalResult.of(returns, lengths, terminated)
+    return EvalResult.of(returns, lengths, terminated, cut)
 
 
 # copies of a batched evaluation env: episodes are played in blocks of this many
@@ -204,17 +221,18 @@ EVAL_BLOCK = 100
 
 class Evaluator:
     """Seeded evaluation episodes of one env config: ``copies`` env copies stepping side by side
-    (:func:`evaluate`, episode ``j`` reset with ``seed + j``), or, for a batched family (VMAS),
-    one batch of ``EVAL_BLOCK`` copies on ``device`` (:func:`evaluate_batch`, whose env
-    requires a step limit of its own). ``max_steps``: where :func:`evaluate` cuts an episode
-    that the env has not ended (``eval.max_episode_steps``)."""
+    (:func:`evaluate`, episode ``j`` reset with ``seed + j``), or, where the env evaluates in
+    a batch (:func:`~ppo_cli.envs.evaluates_in_batch`: VMAS, ``env.vectorization=native``),
+    one vector env of ``EVAL_BLOCK`` copies on ``device`` (:func:`evaluate_batch`).
+    ``max_steps``: where an episode that the env has not ended is cut
+    (``eval.max_episode_steps``)."""
 
     def __init__(self, env_cfg: Any, copies: int, device: Any = "cpu",
                  max_steps: int | None = None):
-        from ppo_cli.envs import is_batched, make_env, make_vector_env
+        from ppo_cli.envs import evaluates_in_batch, make_env, make_vector_env
 
-        self.batch = (make_vector_env(env_cfg, EVAL_BLOCK, device) if is_batched(env_cfg)
-                      else None)
+        self.batch = (make_vector_env(env_cfg, EVAL_BLOCK, device)
+                      if evaluates_in_batch(env_cfg) else None)
         self.copies = [] if self.batch is not None else [make_env(env_cfg)
                                                            for _ in range(copies)]
         first = self.batch if self.batch is not None else self.copies[0]
@@ -227,7 +245,8 @@ class Evaluator:
     def __call__(self, policy: Policy, episodes: int, seed: int, first: int = 0) -> EvalResult:
         """Episodes ``first .. first + episodes - 1`` of the evaluation seeded with ``seed``."""
         if self.batch is not None:
-            return evaluate_batch(policy, self.batch, episodes, seed, first, self.check)
+            return evaluate_batch(policy, self.batch, episodes, seed, first, self.check,
+                                  self.max_steps)
         return evaluate(policy, self.copies, episodes, seed + first, self.check, self.max_steps)
 
     def close(self) -> None:

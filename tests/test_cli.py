@@ -20,11 +20,10 @@ from omegaconf import OmegaConf
 
 from ppo_cli import checkpoint
 from ppo_cli import learner as learner_module
-from ppo_cli.config import AlgoConfig, EnvConfig, ModelConfig, from_omegaconf
-from ppo_cli.envs import make_env
-from ppo_cli.evaluate import Policy, evaluate
+from ppo_cli.config import AlgoConfig, ModelConfig, from_omegaconf
+from ppo_cli.evaluate import Evaluator, Policy
 from ppo_cli.networks import ActorCritic
-from ppo_cli.runs import read_scalars, read_summary
+from ppo_cli.runs import read_scalars, read_summary, run_config
 from ppo_cli.session import best_on_disk
 from ppo_cli.train import train
 from ppo_cli.update import Batch, ppo_update
@@ -146,8 +145,10 @@ def test_run_writes_events_checkpoints_and_summary(tmp_path: Path) -> None:
     assert best_ckpt["iteration"] == best["step"] // 256
     assert best_ckpt["progress"]["best"] == best
     assert best_ckpt["progress"]["evals"][-1]["step"] == best["step"]
-    envs = [make_env(EnvConfig()) for _ in range(3)]  # CartPole-v1, as the run's eval envs
-    again = evaluate(checkpoint_policy(best_ckpt), envs, 4, 0)  # eval.best_episodes, eval.seed
+    # the run's own evaluation envs: CartPole-v1's numpy vector env, as its preset trains on
+    evaluator = Evaluator(run_config(best_ckpt).env, 3)
+    assert evaluator.batch is not None
+    again = evaluator(checkpoint_policy(best_ckpt), 4, 0)  # eval.best_episodes, eval.seed
     assert again.mean == best["return_mean"]
     # its evaluation's own figure is the first eval.episodes of those episodes
     assert best_ckpt["progress"]["evals"][-1]["return_mean"] == np.mean(again.return_sum[:2])
@@ -155,10 +156,10 @@ def test_run_writes_events_checkpoints_and_summary(tmp_path: Path) -> None:
     best_final = summary["best_final_eval"]
     assert best_final["step"] == best["step"] and best_final["mode"] == "greedy"
     assert set(best_final) == EVAL_KEYS | {"mode", "step"} and best_final["episodes"] == 3
-    assert evaluate(checkpoint_policy(best_ckpt), envs, 3, 0).mean == best_final["return_mean"]
+    assert evaluator(checkpoint_policy(best_ckpt), 3, 0).mean == best_final["return_mean"]
     assert f"best policy (env step {best['step']}) {best_final['return_mean']:.2f}" in out.stdout
     # and last.pt's weights are those of the final evaluation
-    assert evaluate(checkpoint_policy(last), envs, 3, 0).mean == final["return_mean"]
+    assert evaluator(checkpoint_policy(last), 3, 0).mean == final["return_mean"]
 
     scalars = read_scalars(run)
     for tag in ("charts/episode_return_sum", "charts/episode_length", "losses/policy_loss",

@@ -121,6 +121,58 @@ def test_native_next_step_autoreset_is_masked() -> None:
     assert all(e.return_sum == 4.0 for s in steps for e in s.episodes)
 
 
+def balancing(obs: np.ndarray, masks: object) -> list[np.ndarray]:
+    """A deterministic CartPole policy that keeps the pole up for 130-300 steps: push the
+    way the pole turns."""
+    return [(obs[:, 0, 3] > 0).astype(np.int64)]
+
+
+def test_native_episodes_name_their_copy_and_how_they_ended() -> None:
+    venv = make_vector_env(EnvConfig(id="CartPole-v1", num_envs=3, vectorization="native",
+                                     max_episode_steps=30))
+    obs = venv.reset([0, None, None])[0]
+    kinds = set()
+    for _ in range(70):  # copy 0 pushes right and falls; copies 1 and 2 reach the limit
+        step = venv.step([np.concatenate([[1], balancing(obs[1:], None)[0]])])
+        done = np.flatnonzero(step.done)
+        assert [e.index for e in step.episodes] == done.tolist()
+        assert [e.terminated for e in step.episodes] == step.terminated[done, 0].tolist()
+        kinds |= {(e.index > 0, e.terminated, e.length) for e in step.episodes}
+        obs = step.obs
+    assert (True, False, 30) in kinds and any(not far and t for far, t, _ in kinds)
+
+
+def test_a_native_env_evaluates_in_one_batch_and_replays_its_episodes() -> None:
+    """CartPole's numpy vector env evaluates as VMAS does: episode j is the first episode of
+    copy j % 100 of the batch reset with seed + j // 100, whichever call plays it."""
+    from ppo_cli.evaluate import EVAL_BLOCK, Evaluator
+
+    ev = Evaluator(EnvConfig(id="CartPole-v1", vectorization="native"), copies=10)
+    assert ev.batch is not None and ev.batch.num_envs == EVAL_BLOCK and not ev.copies
+    whole = ev(balancing, 150, seed=5)
+    assert len(set(whole.length)) > 10 and whole.return_sum == [float(n) for n in whole.length]
+    assert all(whole.terminated) and whole.cut == 0
+    for first, n in ((20, 10), (90, 30), (120, 30)):
+        part = ev(balancing, n, seed=5, first=first)
+        assert part.return_sum == whole.return_sum[first:first + n], (first, n)
+    assert ev(balancing, 10, seed=6).return_sum != whole.return_sum[:10]
+    # copies of a single env (env.vectorization=sync) keep their own seeding: episode j reset
+    # with seed + j
+    assert Evaluator(EnvConfig(id="CartPole-v1"), copies=10).batch is None
+    ev.close()
+
+
+def test_a_batched_evaluation_cuts_episodes_at_max_steps() -> None:
+    from ppo_cli.evaluate import Evaluator
+
+    ev = Evaluator(EnvConfig(id="CartPole-v1", vectorization="native"), copies=1, max_steps=200)
+    res = ev(balancing, 50, seed=0)
+    cut = [n == 200 and not t for n, t in zip(res.length, res.terminated, strict=True)]
+    assert res.cut == sum(cut) > 0 and max(res.length) == 200 and not all(cut)
+    assert res.return_sum == [float(n) for n in res.length]  # 1 a step, cut ones too
+    ev.close()
+
+
 def test_user_env_class_with_kwargs_trains(tmp_path, tiny) -> None:
     from ppo_cli.train import train
 

@@ -165,14 +165,19 @@ def test_ppo_eval_stopped_leaves_no_report(tmp_path: Path, monkeypatch: pytest.M
     run = tmp_path / "run"
     assert run_cli([*RUN, "total_timesteps=256", f"hydra.run.dir={run}"],
                    cwd=tmp_path).returncode == 0
-    real, calls = evaluate.evaluate, []
+    calls = []
 
-    def stepped(*args, **kwargs):  # type: ignore[no-untyped-def]
-        calls.append(1)
-        os.kill(os.getpid(), signal.SIGTERM)  # in the first evaluation, before its first step
-        return real(*args, **kwargs)
+    def stopped_in(real):  # type: ignore[no-untyped-def]
+        def stepped(*args, **kwargs):  # type: ignore[no-untyped-def]
+            calls.append(1)
+            os.kill(os.getpid(), signal.SIGTERM)  # in the first evaluation, before its first step
+            return real(*args, **kwargs)
+        return stepped
 
-    monkeypatch.setattr(evaluate, "evaluate", stepped)
+    # CartPole's preset evaluates on its numpy vector env (evaluate_batch); copies of a
+    # single env go through evaluate
+    for name in ("evaluate", "evaluate_batch"):
+        monkeypatch.setattr(evaluate, name, stopped_in(getattr(evaluate, name)))
     out = run_tool("ppo-eval", [str(run), "episodes=5"], tmp_path)
     assert out.returncode == 143 and "Traceback" not in out.stderr
     assert "ppo-eval: stopped (SIGTERM); nothing partial was written" in out.stderr

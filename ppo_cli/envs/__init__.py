@@ -57,6 +57,14 @@ def is_batched(cfg: EnvConfig) -> bool:
     return cfg.family == "vmas"
 
 
+def evaluates_in_batch(cfg: EnvConfig) -> bool:
+    """Evaluation runs on one vector env whose copies step as one batch: a batched family
+    (VMAS), or a Gymnasium env that trains on its own vectorized implementation
+    (``env.vectorization=native``, e.g. CartPole's numpy ``CartPoleVectorEnv``), where one
+    batched step costs about what one step of a single copy does."""
+    return is_batched(cfg) or cfg.vectorization == "native"
+
+
 def make_vector_env(cfg: EnvConfig, num_envs: int | None = None,
                     device: Any = "cpu") -> VectorEnv:
     """``num_envs`` (default ``env.num_envs``) copies of the configured env; a VMAS batch
@@ -82,5 +90,5 @@ def make_vector_env(cfg: EnvConfig, num_envs: int | None = None,
     return SyncVectorEnv([make_env(cfg) for _ in range(n)])
 
 
-__all__ = ["AgentEnv", "SubprocVectorEnv", "SyncVectorEnv", "VectorEnv", "is_batched",
-           "make_env", "make_vector_env"]
+__all__ = ["AgentEnv", "SubprocVectorEnv", "SyncVectorEnv", "VectorEnv", "evaluates_in_batch",
+           "is_batched", "make_env", "make_vector_env"]

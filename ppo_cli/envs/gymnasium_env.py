@@ -232,7 +232,8 @@ class GymnasiumNativeVectorEnv:
         self._returns += reward
         self._lengths += valid
         episodes = [Episode(float(self._returns[i]), float(self._returns[i]),
-                            int(self._lengths[i]), self._returns[i:i + 1].copy())
+                            int(self._lengths[i]), self._returns[i:i + 1].copy(), index=int(i),
+                            terminated=bool(term[i]))
                     for i in np.flatnonzero(done)]
         self._returns[done] = 0.0
         self._lengths[done] = 0
