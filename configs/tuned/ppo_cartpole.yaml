@@ -5,7 +5,8 @@
 # the critic's gradients are clipped each on its own: with one norm over both, the critic's
 # (in return units, norm 3-4 against the actor's 0.1) sets the actor's step size, which then
 # grows to full size once the critic fits at 500, and the policy drifted away from 500 on 3
-# of seeds 0-9 (benchmarks/seeds.py: last policy >= 475 on 7 of 10 seeds, 10 of 10 with it).
+# of seeds 0-9 (benchmarks/seeds.py: last policy >= 475 on 7 of 10 seeds, 9 of 10 with it;
+# 10 of 10 when the evaluations ran on single env copies).
 env:
   vectorization: native
   num_envs: 64
