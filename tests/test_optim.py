@@ -48,6 +48,33 @@ def test_adam_takes_torchs_steps_and_state_through_a_state_dict(fused: bool) -> 
     assert all(p.grad is None for p in ours_net.parameters())
 
 
+def test_fused_steps_skip_torchs_python_and_take_its_steps(monkeypatch: pytest.MonkeyPatch
+                                                            ) -> None:
+    from ppo_cli import optim
+
+    calls = []
+    step = optim._STEP
+    monkeypatch.setattr(optim, "_STEP", lambda *a: calls.append(1) or step(*a))
+    ours_net, torch_net = _pair(2)
+    kw = {"lr": 0.05, "eps": 1e-5, "fused": True, "weight_decay": 0.01, "betas": (0.8, 0.99)}
+    ours = Adam(ours_net.parameters(), **kw)
+    theirs = torch.optim.Adam(torch_net.parameters(), **kw)
+    g = torch.Generator().manual_seed(3)
+    for i in range(8):
+        x = torch.randn(16, 4, generator=g)
+        for net, opt in ((ours_net, ours), (torch_net, theirs)):
+            opt.param_groups[0]["lr"] = 0.05 * (1 - i / 8)  # an annealed rate
+            opt.zero_grad()
+            # step 5: the last layer's bias has no gradient (torch's step skips it)
+            out = net[2](net[1](net[0](x))) if i != 5 else (net[1](net[0](x)) @ net[2].weight.T)
+            out.pow(2).mean().backward()
+            opt.step()
+    assert calls == [1, 1], "torch's step: the first one, and the one with a gradient missing"
+    for p, q in zip(ours_net.parameters(), torch_net.parameters(), strict=True):
+        assert torch.equal(p, q)
+    assert str(ours.state_dict()) == str(theirs.state_dict())
+
+
 @pytest.mark.e2e
 def test_a_run_imports_no_dynamo(tmp_path: Path) -> None:
     # a process of its own: this one imported torch._dynamo long ago (torch.compile tests)
