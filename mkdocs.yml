@@ -42,6 +42,7 @@ nav:
       - Every seed:
           - CartPole: seeds/cartpole.md
           - CartPole, one gradient norm: seeds/cartpole_joint_clip.md
+          - CartPole, ReLU: seeds/cartpole_relu.md
           - MAPPO, Simple Spread: seeds/spread_mappo.md
           - MAPPO, Simple Spread, minibatches of agent rows: seeds/spread_mappo_agent_rows.md
           - MAPPO, Simple Spread, no time column: seeds/spread_mappo_no_time.md
