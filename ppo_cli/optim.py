@@ -10,8 +10,9 @@ the decorator does; where a torch release drops that attribute, it calls the dec
 
 A fused step also skips torch's per-step Python: once torch's own step has made a group's
 state, later steps hand the group's lists (kept from that step) to the same fused kernel that
-torch's step ends in (``torch._fused_adam_``, after adding 1 to the step counts), the same
-values to the bit. On CartPole's shapes that is about a tenth of a minibatch step.
+torch's step ends in (``torch._fused_adam_``, after adding 1 to the step counts, which are
+views of one tensor so that one add counts them all), the same values to the bit. On
+CartPole's shapes that is about a tenth of a minibatch step.
 """
 
 from __future__ import annotations
@@ -36,8 +37,10 @@ _STATE_DICT = _plain(torch.optim.Optimizer.state_dict)
 _LOAD_STATE_DICT = _plain(torch.optim.Optimizer.load_state_dict)
 
 
-# a group's tensors for the fused kernel: params, exp_avgs, exp_avg_sqs, step counts
-_Lists = tuple[list[torch.Tensor], list[torch.Tensor], list[torch.Tensor], list[torch.Tensor]]
+# a group's tensors for the fused kernel: params, exp_avgs, exp_avg_sqs, step counts, and
+# the one tensor that the step counts are views of
+_Lists = tuple[list[torch.Tensor], list[torch.Tensor], list[torch.Tensor], list[torch.Tensor],
+               torch.Tensor]
 
 
 def _plain_fused(group: dict[str, Any]) -> bool:
@@ -72,8 +75,13 @@ class Adam(torch.optim.Adam):
                 {(p.device, p.dtype) for p in params}) != 1:
             return None
         states = [self.state[p] for p in params]
+        # the step counts as views of one tensor, so that one add counts a step for all (a
+        # foreach add of 0-dim tensors is a loop on the CPU: 12 of them took 19 us, one add 2)
+        counts = torch.stack([s["step"] for s in states])
+        for i, state in enumerate(states):
+            state["step"] = counts[i]
         return (list(params), [s["exp_avg"] for s in states],
-                [s["exp_avg_sq"] for s in states], [s["step"] for s in states])
+                [s["exp_avg_sq"] for s in states], [s["step"] for s in states], counts)
 
     def _fused_step(self, lists: list[_Lists | None]) -> bool:
         """torch's fused step of each group, from its kept lists; False (nothing done) where
@@ -86,9 +94,9 @@ class Adam(torch.optim.Adam):
             if len(grads) < len(kept[0]):
                 return False
             work.append((group, kept, grads))
-        for group, (params, exp_avgs, exp_avg_sqs, steps), grads in work:
+        for group, (params, exp_avgs, exp_avg_sqs, steps, counts), grads in work:
             beta1, beta2 = group["betas"]
-            torch._foreach_add_(steps, 1)
+            counts.add_(1)  # torch's step: torch._foreach_add_(steps, 1)
             torch._fused_adam_(params, grads, exp_avgs, exp_avg_sqs, [], steps, amsgrad=False,
                                lr=group["lr"], beta1=float(beta1), beta2=float(beta2),
                                weight_decay=group["weight_decay"], eps=group["eps"],
