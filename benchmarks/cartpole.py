@@ -62,6 +62,7 @@ def run_sb3(seed: int, eval_every_steps: int, total: int) -> dict[str, Any]:
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.logger import Logger
 
     def linear(start: float):
         return lambda progress_remaining: progress_remaining * start
@@ -103,6 +104,7 @@ def run_sb3(seed: int, eval_every_steps: int, total: int) -> dict[str, Any]:
     model = PPO("MlpPolicy", env, n_steps=32, batch_size=256, gamma=0.98, gae_lambda=0.8,
                 n_epochs=20, ent_coef=0.0, learning_rate=linear(1e-3), clip_range=linear(0.2),
                 seed=seed, device="cpu", verbose=0)
+    model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-<date> dir in /tmp
     cb = Eval()
     t0 = time.time()
     model.learn(total, callback=cb)

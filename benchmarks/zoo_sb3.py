@@ -69,6 +69,7 @@ def run(name: str, seed: int, steps: int, norm_reward: bool, episodes: int) -> d
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.vec_env import VecNormalize
 
     torch.set_num_threads(1)
@@ -77,6 +78,7 @@ def run(name: str, seed: int, steps: int, norm_reward: bool, episodes: int) -> d
     venv = VecNormalize(make_vec_env(spec["id"], n_envs=spec["n_envs"], seed=seed),
                         norm_obs=True, norm_reward=norm_reward, gamma=gamma)
     model = PPO("MlpPolicy", venv, seed=seed, device="cpu", **spec["ppo"])
+    model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-<date> dir in /tmp
     start = time.time()
     model.learn(total_timesteps=steps)
     wall = time.time() - start

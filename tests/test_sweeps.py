@@ -178,7 +178,13 @@ def launcher_sweep(tmp_path: Path, launcher: list[str]) -> tuple[subprocess.Comp
 def test_launchers_run_every_job_and_isolate_failures(tmp_path: Path, launcher, module) -> None:
     if not plugin(module):
         pytest.skip(f"{module} not installed (the test extra installs it)")
-    p, sweep = launcher_sweep(tmp_path, launcher)
+    # Ray's temp dir is outside tmp_path (its socket paths must be short): removed after
+    temp = [o.split("=", 1)[1] for o in launcher if "._temp_dir=" in o]
+    try:
+        p, sweep = launcher_sweep(tmp_path, launcher)
+    finally:
+        for d in temp:
+            shutil.rmtree(d, ignore_errors=True)
     assert p.returncode == 1, p.stderr  # the lr=-1 job failed; the other one finished
     status = jobs(sweep)
     assert len(status) == 2
