@@ -54,17 +54,22 @@ def _plain_fused(group: dict[str, Any]) -> bool:
 class Adam(torch.optim.Adam):
     """``torch.optim.Adam`` with the same arguments, state and steps (see the module)."""
 
-    # per group, its tensors for the fused kernel (None: torch's step; kept after it)
+    # per group, its tensors for the fused kernel (None: torch's step; kept after it), and
+    # the state they were taken from with its size (a state replaced or cleared: torch's step)
     _lists: list[_Lists | None] | None = None
+    _kept_state: tuple[Any, int] | None = None
 
     @torch.no_grad()
     def step(self, closure: Callable[[], float] | None = None) -> Any:
-        lists = self._lists
-        if (closure is None and lists is not None and getattr(self, "grad_scale", None) is None
+        lists, kept = self._lists, self._kept_state
+        if (closure is None and lists is not None and kept is not None
+                and kept[0] is self.state and kept[1] == len(self.state)
+                and getattr(self, "grad_scale", None) is None
                 and getattr(self, "found_inf", None) is None and self._fused_step(lists)):
             return None
         loss = _STEP(self, closure)
         self._lists = [self._lists_of(group) for group in self.param_groups]
+        self._kept_state = (self.state, len(self.state))
         return loss
 
     def _lists_of(self, group: dict[str, Any]) -> _Lists | None:

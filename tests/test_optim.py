@@ -73,6 +73,16 @@ def test_fused_steps_skip_torchs_python_and_take_its_steps(monkeypatch: pytest.M
     for p, q in zip(ours_net.parameters(), torch_net.parameters(), strict=True):
         assert torch.equal(p, q)
     assert str(ours.state_dict()) == str(theirs.state_dict())
+    # a cleared state starts again from torch's step, as torch's Adam does
+    x = torch.randn(16, 4, generator=g)
+    for net, opt in ((ours_net, ours), (torch_net, theirs)):
+        opt.state.clear()
+        opt.zero_grad()
+        net(x).pow(2).mean().backward()
+        opt.step()
+    assert calls == [1, 1, 1]
+    for p, q in zip(ours_net.parameters(), torch_net.parameters(), strict=True):
+        assert torch.equal(p, q)
 
 
 @pytest.mark.e2e
