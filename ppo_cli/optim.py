@@ -91,7 +91,7 @@ class Adam(torch.optim.Adam):
     def _fused_step(self, lists: list[_Lists | None]) -> bool:
         """torch's fused step of each group, from its kept lists; False (nothing done) where
         a group has none, a gradient is missing or sparse, or a setting changed."""
-        work: list = []
+        work: list[tuple[dict[str, Any], _Lists, list[torch.Tensor]]] = []
         for group, kept in zip(self.param_groups, lists, strict=True):
             if kept is None or not _plain_fused(group):
                 return False
