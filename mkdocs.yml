@@ -44,11 +44,13 @@ nav:
           - CartPole, one gradient norm: seeds/cartpole_joint_clip.md
           - CartPole, ReLU: seeds/cartpole_relu.md
           - MAPPO, Simple Spread: seeds/spread_mappo.md
+          - MAPPO, Simple Spread, world order: seeds/spread_mappo_world_order.md
           - MAPPO, Simple Spread, minibatches of agent rows: seeds/spread_mappo_agent_rows.md
           - MAPPO, Simple Spread, no time column: seeds/spread_mappo_no_time.md
           - MAPPO, Simple Spread, the critic at 3x the rate: seeds/spread_mappo_critic_lr.md
           - MAPPO, Simple Spread, one minibatch: seeds/spread_mappo_1minibatch.md
           - rMAPPO, Simple Spread: seeds/spread_rmappo.md
+          - rMAPPO, Simple Spread, world order: seeds/spread_rmappo_world_order.md
           - MAPPO, Simple Spread, 2 torchrun ranks: seeds/spread_mappo_2ranks.md
           - MAPPO, Simple Spread, 2 torchrun ranks of 8 copies: seeds/spread_mappo_2ranks_x8.md
           - MAPPO, Simple Spread, 16 copies: seeds/spread_mappo_16envs.md
@@ -87,6 +89,7 @@ nav:
           - PPO self-play, connect four: seeds/connect_four.md
           - PPO self-play, Leduc hold'em: seeds/leduc_holdem.md
           - IPPO, Simple Spread: seeds/spread_ippo.md
+          - IPPO, Simple Spread, world order: seeds/spread_ippo_world_order.md
           - IPPO, Simple Spread, no time column: seeds/spread_ippo_no_time.md
           - IPPO, Simple Spread, the truncation bootstrapped: seeds/spread_ippo_bootstrap.md
           - IPPO, Simple Spread, MAPPO's values: seeds/spread_ippo_mappo_values.md

@@ -84,9 +84,9 @@ def envs_table(tmp: Path, names: list[str], seeds: list[int], steps: int | None)
 # the feature maps of docs/transfer.md (Simple's velocity and landmark into agent 0's
 # velocity and first landmark), then what each variant changes
 TRANSFER_MAPS = ["transfer.checkpoint=last", "transfer.obs_map.self_vel=self_vel",
-                 "transfer.obs_map.landmark_0=landmark",
+                 "transfer.obs_map.nearest_landmark=landmark",
                  "transfer.state_map.agent_0_self_vel=self_vel",
-                 "transfer.state_map.agent_0_landmark_0=landmark"]
+                 "transfer.state_map.agent_0_nearest_landmark=landmark"]
 # the MAPPO simple_spread values the transfer table of docs/transfer.md was measured with:
 # the truncation bootstrapped and lambda 0.95 (the tuned file before its horizon fix), and no
 # time column (the tuned file before env.time_feature)
@@ -96,7 +96,7 @@ VARIANTS = {"copy": [], "head_fresh": ["transfer.head=fresh"],
             "head_fresh_critic_fresh": ["transfer.head=fresh", "transfer.critic=fresh"],
             "first_layer": ["transfer.layers=first"],
             "first_layer_critic_fresh": ["transfer.layers=first", "transfer.critic=fresh"],
-            # Simple's landmark columns on every landmark of the target, not landmark 0 alone:
+            # Simple's landmark columns on every landmark of the target, not the nearest alone:
             # the copied first layer then reads the landmarks' sum, singling none out
             "every_landmark_critic_fresh": ["transfer.layers=first", "transfer.critic=fresh"]}
 
@@ -105,9 +105,8 @@ def variant_overrides(variant: str, n: int) -> list[str]:
     """The overrides of ``variant`` for simple_spread with ``n`` agents (and landmarks)."""
     extra = []
     if variant.startswith("every_landmark"):
-        for i in range(1, n):
-            if i > 2:   # the preset names landmarks 0-2 (N=3); a larger N places the others
-                extra.append(f'+env.obs_features.landmark_{i}="{4 + 2 * i}:{6 + 2 * i}"')
+        for i in range(1, n):  # the i-th nearest landmark's slot (the preset names the first)
+            extra.append(f'+env.obs_features.landmark_{i}="{4 + 2 * i}:{6 + 2 * i}"')
             extra.append(f"transfer.obs_map.landmark_{i}=landmark")
     return [*VARIANTS[variant], *extra]
 
@@ -147,10 +146,11 @@ def transfer_table(tmp: Path, seeds: list[int], agents: list[int], variants: lis
 
 def raw_env_sps(steps: int = 20_000, fast: bool = False) -> float:
     """simple_spread alone, random actions: its ``parallel_env()``, or (``fast``) the raw env
-    stepped for all agents at once, as the adapter runs it (ppo_cli.envs.mpe2_fast)."""
+    stepped for all agents at once, as the adapter runs it (ppo_cli.envs.mpe2_fast); with
+    the preset's kwargs (its nearest-first observations)."""
     from mpe2 import simple_spread_v4
 
-    kwargs = {"N": 3, "max_cycles": 25, "continuous_actions": False}
+    kwargs = config(["env=simple_spread", "algo=mappo"]).env.kwargs
     if fast:
         from ppo_cli.envs.mpe2_fast import FastMpe2Env
 

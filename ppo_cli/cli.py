@@ -51,8 +51,9 @@ def register_schema() -> None:
     from hydra.core.config_store import ConfigStore
     from omegaconf import OmegaConf
 
-    from ppo_cli.config import TrainConfig
+    from ppo_cli.config import TrainConfig, register_resolvers
 
+    register_resolvers()  # for what resolves the composed config (--cfg job --resolve)
     store = ConfigStore.instance()
     if "base_config.yaml" in store.repo:  # once per process: it never changes
         return

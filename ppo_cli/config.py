@@ -734,8 +734,26 @@ def _missing(data: Any, prefix: str = "") -> list[str]:
     return [prefix[:-1]] if data == "???" else []
 
 
+def _others(n: Any) -> int | None:
+    """``${ppo_cli.others:N}``: how many other agents each of N agents has, N - 1, and null
+    where there are none (simple_spread's ``num_agent_neighbors`` follows ``N`` so)."""
+    try:
+        others = int(n) - 1
+    except (TypeError, ValueError):
+        raise ValueError(f"ppo_cli.others takes a number of agents, not {n!r}") from None
+    return others if others > 0 else None
+
+
+def register_resolvers() -> None:
+    """The interpolations the presets use beyond OmegaConf's own (``${ppo_cli.others:...}``);
+    registered once per process, before anything resolves a composed config."""
+    if not OmegaConf.has_resolver("ppo_cli.others"):
+        OmegaConf.register_new_resolver("ppo_cli.others", _others)
+
+
 def from_omegaconf(cfg: DictConfig | dict[str, Any]) -> TrainConfig:
     """Check a composed config against the schema and turn it into a :class:`TrainConfig`."""
+    register_resolvers()
     raw = OmegaConf.to_container(cfg) if isinstance(cfg, DictConfig) else cfg
     for key in _missing(raw):
         env = raw.get("env", {}) if isinstance(raw, dict) else {}

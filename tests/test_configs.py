@@ -192,6 +192,29 @@ def test_env_kwargs_accept_new_keys_without_plus() -> None:
     assert cfg.env.kwargs["N"] == 4 and cfg.env.kwargs["max_cycles"] == 25
 
 
+def test_simple_spread_sees_every_landmark_and_agent_nearest_first_for_any_n() -> None:
+    """The neighbour caps of env=simple_spread follow N (N landmarks, N - 1 other agents, none
+    for one agent alone), so that no N hides an entity; null gives mpe2's world order back."""
+    for n in (2, 3, 5):
+        kwargs = compose_cfg(["env=simple_spread", f"env.kwargs.N={n}"]).env.kwargs
+        assert (kwargs["num_landmark_neighbors"], kwargs["num_agent_neighbors"]) == (n, n - 1)
+    kwargs = compose_cfg(["env=simple_spread", "env.kwargs.N=1"]).env.kwargs
+    assert (kwargs["num_landmark_neighbors"], kwargs["num_agent_neighbors"]) == (1, None)
+    kwargs = compose_cfg(["env=simple_spread", "env.kwargs.num_landmark_neighbors=null",
+                          "env.kwargs.num_agent_neighbors=null"]).env.kwargs
+    assert kwargs["num_landmark_neighbors"] is None and kwargs["num_agent_neighbors"] is None
+
+
+def test_a_bad_value_under_an_interpolation_is_one_line(capsys: pytest.CaptureFixture) -> None:
+    from ppo_cli.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["env=simple_spread", "algo=mappo", "env.kwargs.N=three"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "env.kwargs" in err[0] and "'three'" in err[0], err
+
+
 # the seed paper's budgets in env steps (its iterations x episodes x episode length)
 PAPER = {"paper_cartpole_ppo": ("cartpole_v0", "ppo", 200_000),
          "paper_cartpole_a2c": ("cartpole_v0", "a2c", 200_000),

@@ -255,6 +255,9 @@ def test_subprocess_vector_env_matches_sync() -> None:
 
 MPE2_SCENARIOS = [
     ("mpe2.simple_spread_v4", {"N": 3, "max_cycles": 25}),
+    # the preset's: every landmark and other agent, nearest first
+    ("mpe2.simple_spread_v4", {"N": 4, "max_cycles": 25, "num_landmark_neighbors": 4,
+                               "num_agent_neighbors": 3}),
     ("mpe2.simple_spread_v4", {"N": 2, "max_cycles": 10, "continuous_actions": True}),
     ("mpe2.simple_tag_v4", {"max_cycles": 25}),
     ("mpe2.simple_speaker_listener_v4", {"max_cycles": 25}),

@@ -20,7 +20,7 @@ from tests.conftest import compose_cfg, run_cli
 
 TINY = ["progress=false", "eval.every=0", "eval.final_episodes=2", "eval.num_envs=2",
         "checkpoint.every=0"]
-MAPS = ["transfer.obs_map.self_vel=self_vel", "transfer.obs_map.landmark_0=landmark",
+MAPS = ["transfer.obs_map.self_vel=self_vel", "transfer.obs_map.nearest_landmark=landmark",
         "transfer.state_map.agent_1_self_vel=self_vel"]
 
 
@@ -69,7 +69,7 @@ def test_copies_exactly_the_mapped_weights_and_leaves_the_rest_fresh(simple_run:
     w, sw, fw = got["actor_body.0.weight"], src["actor_body.0.weight"], fresh["actor_body.0.weight"]
     assert w.shape == (64, 18) and sw.shape == (64, 4)
     assert torch.equal(w[:, 0:2], sw[:, 0:2])  # self_vel <- self_vel
-    assert torch.equal(w[:, 4:6], sw[:, 2:4])  # landmark_0 <- landmark
+    assert torch.equal(w[:, 4:6], sw[:, 2:4])  # nearest_landmark <- landmark
     rest = [c for c in range(18) if c not in (0, 1, 4, 5)]
     assert torch.equal(w[:, rest], fw[:, rest])  # every other column as freshly initialised
     assert not torch.equal(w, fw)
@@ -246,13 +246,18 @@ def test_preset_feature_names_match_the_mpe_observations() -> None:
         for i, agent in enumerate(world.agents):
             f = {k: parse_slice(k, cfg.obs_features, env.obs_dim, "t") for k in cfg.obs_features}
             np.testing.assert_allclose(obs[i, f["self_vel"]], agent.state.p_vel, atol=1e-6)
-            first = "landmark" if preset == "simple" else "landmark_0"
-            np.testing.assert_allclose(obs[i, f[first]],
-                                       world.landmarks[0].state.p_pos - agent.state.p_pos,
-                                       atol=1e-6)
+            # simple_spread's agents see the landmarks nearest first
+            offsets = [lm.state.p_pos - agent.state.p_pos for lm in world.landmarks]
+            nearest = min(offsets, key=lambda d: float(np.linalg.norm(d)))
+            first = "landmark" if preset == "simple" else "nearest_landmark"
+            np.testing.assert_allclose(obs[i, f[first]], nearest, atol=1e-6)
             if preset == "simple_spread":
                 np.testing.assert_allclose(obs[i, f["self_pos"]], agent.state.p_pos, atol=1e-6)
-                for k in ("agent", "agent_self_vel", "agent_landmark_0"):
+                dists = np.linalg.norm(obs[i, f["landmarks"]].reshape(-1, 2), axis=1)
+                assert np.all(np.diff(dists) >= 0)
+                others = np.linalg.norm(obs[i, f["other_agents"]].reshape(-1, 2), axis=1)
+                assert np.all(np.diff(others) >= 0) and np.all(others > 0)
+                for k in ("agent", "agent_self_vel", "agent_nearest_landmark"):
                     name = k.replace("agent", f"agent_{i}", 1)
                     s = parse_slice(name, cfg.state_features, env.state_dim, "s")
                     local = k.removeprefix("agent").removeprefix("_") or None

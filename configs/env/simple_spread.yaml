@@ -1,5 +1,10 @@
 # MPE Simple Spread (mpe2): N cooperating agents cover N landmarks without colliding;
 # 25 steps per episode, discrete actions. Global state: env.state() (all agents' observations).
+# Each agent sees every landmark and every other agent, nearest first (mpe2's neighbour caps
+# set to all of them, so nothing is hidden; they follow env.kwargs.N): slot 0 is whichever
+# landmark is nearest to it. In mpe2's default world order the same seeds end at -58.65
+# (MAPPO) rather than -45 (docs/benchmarks.md, "Every seed"); give
+# env.kwargs.num_landmark_neighbors=null env.kwargs.num_agent_neighbors=null for that order.
 name: simple_spread
 family: pettingzoo
 id: mpe2.simple_spread_v4
@@ -8,26 +13,26 @@ kwargs:
   local_ratio: 0.5
   max_cycles: 25
   continuous_actions: false
+  num_landmark_neighbors: ${.N}
+  num_agent_neighbors: ${ppo_cli.others:${.N}}
 # what each observation feature is (mpe2's simple_spread scenario with N=3; other N shift
 # them), for transfer maps: own velocity and position, the landmarks' and the other agents'
-# positions relative to the agent, the other agents' communication
+# positions relative to the agent (nearest first), the other agents' communication
 obs_features:
   self_vel: "0:2"
   self_pos: "2:4"
   landmarks: "4:10"
-  landmark_0: "4:6"
-  landmark_1: "6:8"
-  landmark_2: "8:10"
+  nearest_landmark: "4:6"
   other_agents: "10:14"
   comm: "14:18"
 # env.state(): the three agents' observations one after another (18 features each)
 state_features:
   agent_0: "0:18"
   agent_0_self_vel: "0:2"
-  agent_0_landmark_0: "4:6"
+  agent_0_nearest_landmark: "4:6"
   agent_1: "18:36"
   agent_1_self_vel: "18:20"
-  agent_1_landmark_0: "22:24"
+  agent_1_nearest_landmark: "22:24"
   agent_2: "36:54"
   agent_2_self_vel: "36:38"
-  agent_2_landmark_0: "40:42"
+  agent_2_nearest_landmark: "40:42"

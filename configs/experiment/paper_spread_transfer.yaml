@@ -17,11 +17,11 @@ transfer:
   checkpoint: last
   obs_map:
     self_vel: self_vel
-    landmark_0: landmark
+    nearest_landmark: landmark
   critic: copy
   state_map:
     agent_0_self_vel: self_vel
-    agent_0_landmark_0: landmark
+    agent_0_nearest_landmark: landmark
 eval:
   every: 5
 hydra:
