@@ -2,8 +2,8 @@
 # 25 steps per episode, discrete actions. Global state: env.state() (all agents' observations).
 # Each agent sees every landmark and every other agent, nearest first (mpe2's neighbour caps
 # set to all of them, so nothing is hidden; they follow env.kwargs.N): slot 0 is whichever
-# landmark is nearest to it. In mpe2's default world order the same seeds end at -58.65
-# (MAPPO) rather than -45 (docs/benchmarks.md, "Every seed"); give
+# landmark is nearest to it. MAPPO's preset ends at -46.20 over seeds 0-9 this way, -58.65
+# in mpe2's default world order (docs/benchmarks.md, "Every seed"); give
 # env.kwargs.num_landmark_neighbors=null env.kwargs.num_agent_neighbors=null for that order.
 name: simple_spread
 family: pettingzoo

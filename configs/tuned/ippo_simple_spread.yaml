@@ -10,6 +10,9 @@
 # every agent off the landmarks (-142.64 and -156.12 at 150k) while the critic still fits
 # (explained variance 0.95); halving lr, entropy 0.03 or agent ids did not stop it, and
 # neither did algo=mappo's loss values, observation normalization or target_kl=0.01 before.
+# With env=simple_spread's nearest-first observations -45.69 +- 1.39 over seeds 0-9, no seed
+# below -48.36 (docs/seeds/spread_ippo.md); in mpe2's world order -58.15 +- 1.02, what the
+# lines above were measured in (docs/seeds/spread_ippo_world_order.md).
 # Measured: docs/benchmarks.md, "Every seed", and docs/seeds/spread_ippo.md.
 defaults:
   - _mpe_150k

@@ -6,9 +6,11 @@
 # 25-step horizon is the task's end (no bootstrap from the critic at the time limit, as the
 # official code), and the share of it used so far is in the observations and the state
 # (env.time_feature), so that the critic can tell how many steps are left and lambda 0.95 is
-# unbiased: -58.65 +- 0.69 over seeds 0-9 (with minibatches of agent rows and each agent's
+# unbiased. With env=simple_spread's nearest-first observations: -46.20 +- 1.15 over seeds
+# 0-9 (docs/seeds/spread_mappo.md); in mpe2's world order -58.65 +- 0.69
+# (docs/seeds/spread_mappo_world_order.md; with minibatches of agent rows and each agent's
 # own reward, -58.77 +- 0.57, docs/seeds/spread_mappo_agent_rows.md, at a lower env steps/s
-# on the same seeds). Without the time column lambda 1 was needed
+# on the same seeds). In world order, without the time column lambda 1 was needed
 # (-62.44 +- 1.14, docs/seeds/spread_mappo_no_time.md); with the truncation bootstrapped and
 # lambda 0.95, seed 2 learned to drive the agents off the landmarks (-108.94 at 150k, worse
 # than random). Measured: docs/benchmarks.md, "Every seed", and docs/seeds/spread_mappo.md.
