@@ -71,9 +71,13 @@ def _presets(path: Path, overrides: dict[str, str]) -> dict[str, str]:
 
 @functools.lru_cache(maxsize=256)
 def _composed(path: Path) -> Any:
-    """The run's composed config (``.hydra/config.yaml``), None without one."""
+    """The run's composed config (``.hydra/config.yaml``, whose interpolations resolve as the
+    run's did), None without one."""
     from omegaconf import OmegaConf
 
+    from ppo_cli.config import register_resolvers
+
+    register_resolvers()
     cfg_file = path / ".hydra" / "config.yaml"
     return OmegaConf.load(cfg_file) if cfg_file.is_file() else None
 
