@@ -40,9 +40,8 @@ def do_nothing_return(cfg: TrainConfig, action: object = 0) -> EvalResult:
 
 def test_mappo_simple_spread_improves_over_random(tmp_path: Path) -> None:
     # the truncation bootstrapped, lambda 0.95, no time column, minibatches of rows and each
-    # agent's own reward: the values these bars were measured with (the tuned file's Monte
-    # Carlo advantages learned more slowly at first: -73.6 / -69.8 / -72.8 at this budget,
-    # seeds 1 / 2 / 3, too close to doing nothing)
+    # agent's own reward: the values these bars were measured with (the tuned file's values
+    # learn more slowly at first, too close to doing nothing at this budget; below)
     cfg = compose_cfg(["env=simple_spread", "algo=mappo", "total_timesteps=30000",
                        "progress=false", "eval.every=0", "algo.bootstrap_truncated=true",
                        "algo.gae_lambda=0.95", "env.time_feature=false",
@@ -54,8 +53,10 @@ def test_mappo_simple_spread_improves_over_random(tmp_path: Path) -> None:
     assert final["episode_length_mean"] == 25
     # measured on these 100 episodes: random -83.6 / -82.3 / -82.0 (seeds 1 / 2 / 3), agents
     # that never move (action 0) -74.7, the untrained greedy policy -123.5 (seed 1), trained
-    # at this budget -65.9 / -63.9 / -65.2 (greedy; sampled -66.5 / -63.4 / -64.9); the bar
-    # -70 is 4.7 above doing nothing and 4.1 below the worst trained run
+    # at this budget with the preset's nearest-first observations -64.0 / -56.2 / -61.9
+    # (greedy; sampled -63.4 / -59.0 / -60.2; in world order -65.9 / -63.9 / -65.2); the bar
+    # -70 is 4.7 above doing nothing and 6.0 below the worst trained run. The tuned file's
+    # values as they are learn more slowly at first: -71.8 / -68.7 / -60.6 here
     assert idle == pytest.approx(-74.7, abs=0.1) and rand["return_mean"] < idle
     assert final["return_mean"] > -70.0, (final, rand, idle)
     assert final["return_mean"] > max(rand["return_mean"], idle) + 4.5, (final, rand, idle)

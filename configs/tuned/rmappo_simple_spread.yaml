@@ -7,6 +7,8 @@
 # time column that MAPPO's file adds (env.time_feature), as its table was measured; and with
 # each agent's own reward (MAPPO's file sums the reward since; its minibatches of whole env
 # steps become the GRU's sequences of steps, as they were when the table was measured)
+# With env=simple_spread's nearest-first observations: -49.11 +- 1.00 over seeds 0-4
+# (docs/seeds/spread_rmappo.md; world order: -58.28, docs/seeds/spread_rmappo_world_order.md).
 defaults:
   - mappo_simple_spread
   - _self_
