@@ -238,3 +238,18 @@ def test_a_run_without_a_record_of_its_presets_is_named_by_its_overrides(tmp_pat
     assert labels([a, b]) == ["env=pendulum", "env=cartpole"]
     c = fake_run(tmp_path, "c", {}, {})
     assert labels([c]) == ["all runs"]
+
+
+def test_a_runs_config_value_resolves_the_presets_interpolations(tmp_path: Path) -> None:
+    """``.hydra/config.yaml`` keeps simple_spread's neighbour caps as interpolations; --by
+    reads them resolved, in a process where nothing composed a config before."""
+    from omegaconf import OmegaConf
+
+    from ppo_cli.plot_cli import _composed, _config_value
+
+    (tmp_path / ".hydra").mkdir()
+    (tmp_path / ".hydra" / "config.yaml").write_text(
+        "env:\n  kwargs:\n    N: 4\n    num_agent_neighbors: ${ppo_cli.others:${.N}}\n")
+    OmegaConf.clear_resolver("ppo_cli.others")
+    _composed.cache_clear()
+    assert _config_value(tmp_path, "env.kwargs.num_agent_neighbors") == "3"
