@@ -92,6 +92,8 @@ TRANSFER_MAPS = ["transfer.checkpoint=last", "transfer.obs_map.self_vel=self_vel
 # time column (the tuned file before env.time_feature)
 TRANSFER_PINNED = ["algo.bootstrap_truncated=true", "algo.gae_lambda=0.95",
                    "env.time_feature=false"]
+# simple_spread's observations in mpe2's world order (the preset sorts them nearest first)
+WORLD_ORDER = ["env.kwargs.num_landmark_neighbors=null", "env.kwargs.num_agent_neighbors=null"]
 VARIANTS = {"copy": [], "head_fresh": ["transfer.head=fresh"],
             "head_fresh_critic_fresh": ["transfer.head=fresh", "transfer.critic=fresh"],
             "first_layer": ["transfer.layers=first"],
@@ -112,12 +114,13 @@ def variant_overrides(variant: str, n: int) -> list[str]:
 
 
 def transfer_table(tmp: Path, seeds: list[int], agents: list[int], variants: list[str],
-                   steps: int, as_tuned: bool = False) -> None:
+                   steps: int, as_tuned: bool = False, world_order: bool = False) -> None:
     """Per seed: PPO on Simple (its preset, 25k env steps), then MAPPO on simple_spread with N
     agents for ``steps`` env steps from scratch and from Simple's last weights (each variant);
     one Markdown row per N and seed, and the mean over seeds. The simple_spread runs pin
     TRANSFER_PINNED (the values the docs' first table was measured with), or with
-    ``as_tuned`` take MAPPO's tuned file as it is (its time column included)."""
+    ``as_tuned`` take MAPPO's tuned file as it is (its time column included); ``world_order``
+    lists simple_spread's landmarks and agents in mpe2's order, not nearest first."""
     finals: dict[tuple[int, str], list[float]] = {}
     rows = []
     for seed in seeds:
@@ -125,7 +128,8 @@ def transfer_table(tmp: Path, seeds: list[int], agents: list[int], variants: lis
         run(["env=simple", "algo=ppo", f"seed={seed}"], source)
         for n in agents:
             base = ["env=simple_spread", "algo=mappo", f"env.kwargs.N={n}", f"seed={seed}",
-                    f"total_timesteps={steps}", *([] if as_tuned else TRANSFER_PINNED)]
+                    f"total_timesteps={steps}", *([] if as_tuned else TRANSFER_PINNED),
+                    *(WORLD_ORDER if world_order else [])]
             s = run(base, tmp / f"scratch{n}_{seed}")
             got = {"scratch": s["final_eval"]["return_mean"]}
             for v in variants:
@@ -225,6 +229,9 @@ def main() -> None:
                    choices=["sync", "subprocess"], help="throughput: which trainings")
     p.add_argument("--as-tuned", action="store_true",
                    help="transfer: MAPPO's tuned values as they are, not TRANSFER_PINNED")
+    p.add_argument("--world-order", action="store_true",
+                   help="transfer: simple_spread's observations in mpe2's world order (the "
+                        "preset's neighbour caps off), as docs/transfer.md's older tables")
     args = p.parse_args()
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
@@ -255,7 +262,7 @@ def main() -> None:
             envs_table(tmp, args.envs, args.seeds, args.steps)
         elif args.what == "transfer":
             transfer_table(tmp, args.seeds, args.agents, args.variants, args.steps or 150_000,
-                           args.as_tuned)
+                           args.as_tuned, args.world_order)
         else:
             steps = args.steps or 1_000_000
             for s in args.seeds:
