@@ -98,6 +98,10 @@ VARIANTS = {"copy": [], "head_fresh": ["transfer.head=fresh"],
             "head_fresh_critic_fresh": ["transfer.head=fresh", "transfer.critic=fresh"],
             "first_layer": ["transfer.layers=first"],
             "first_layer_critic_fresh": ["transfer.layers=first", "transfer.critic=fresh"],
+            # every layer copied, the head a quarter the source's (logits toward uniform)
+            "head_quarter_critic_fresh": ["transfer.head_share=0.25", "transfer.critic=fresh"],
+            "head_half_critic_fresh": ["transfer.head_share=0.5", "transfer.critic=fresh"],
+            "head_tenth_critic_fresh": ["transfer.head_share=0.1", "transfer.critic=fresh"],
             # Simple's landmark columns on every landmark of the target, not the nearest alone:
             # the copied first layer then reads the landmarks' sum, singling none out
             "every_landmark_critic_fresh": ["transfer.layers=first", "transfer.critic=fresh"]}
@@ -114,13 +118,15 @@ def variant_overrides(variant: str, n: int) -> list[str]:
 
 
 def transfer_table(tmp: Path, seeds: list[int], agents: list[int], variants: list[str],
-                   steps: int, as_tuned: bool = False, world_order: bool = False) -> None:
+                   steps: int, as_tuned: bool = False, world_order: bool = False,
+                   scratch: bool = True) -> None:
     """Per seed: PPO on Simple (its preset, 25k env steps), then MAPPO on simple_spread with N
     agents for ``steps`` env steps from scratch and from Simple's last weights (each variant);
     one Markdown row per N and seed, and the mean over seeds. The simple_spread runs pin
     TRANSFER_PINNED (the values the docs' first table was measured with), or with
     ``as_tuned`` take MAPPO's tuned file as it is (its time column included); ``world_order``
-    lists simple_spread's landmarks and agents in mpe2's order, not nearest first."""
+    lists simple_spread's landmarks and agents in mpe2's order, not nearest first; without
+    ``scratch`` the runs from scratch are left out (a table that has them already)."""
     finals: dict[tuple[int, str], list[float]] = {}
     rows = []
     for seed in seeds:
@@ -130,22 +136,25 @@ def transfer_table(tmp: Path, seeds: list[int], agents: list[int], variants: lis
             base = ["env=simple_spread", "algo=mappo", f"env.kwargs.N={n}", f"seed={seed}",
                     f"total_timesteps={steps}", *([] if as_tuned else TRANSFER_PINNED),
                     *(WORLD_ORDER if world_order else [])]
-            s = run(base, tmp / f"scratch{n}_{seed}")
-            got = {"scratch": s["final_eval"]["return_mean"]}
+            s = run(base, tmp / f"scratch{n}_{seed}") if scratch else None
+            got = {"scratch": s["final_eval"]["return_mean"]} if s else {}
             for v in variants:
                 t = run([*base, f"init_from={source}", *TRANSFER_MAPS, *variant_overrides(v, n)],
                         tmp / f"{v}{n}_{seed}")
                 got[v] = t["final_eval"]["return_mean"]
+                s = s or t
             for k, x in got.items():
                 finals.setdefault((n, k), []).append(x)
+            assert s is not None
             rows.append(f"| {n} | {seed} | " + " | ".join(f"{got[k]:.2f}" for k in got)
                         + f" | {s['random_policy']['return_mean']:.2f} |")
-    print(f"| N | seed | scratch | {' | '.join(variants)} | random |")
-    print("|---|---|---" + "|---" * len(variants) + "|---|")
+    cols = ["scratch", *variants] if scratch else variants
+    print(f"| N | seed | {' | '.join(cols)} | random |")
+    print("|---|---" + "|---" * len(cols) + "|---|")
     print("\n".join(rows))
     for n in agents:
         print(f"| {n} | **mean** | " + " | ".join(
-            f"{statistics.mean(finals[(n, k)]):.2f}" for k in ("scratch", *variants)) + " | |")
+            f"{statistics.mean(finals[(n, k)]):.2f}" for k in cols) + " | |")
 
 
 def raw_env_sps(steps: int = 20_000, fast: bool = False) -> float:
@@ -232,6 +241,9 @@ def main() -> None:
     p.add_argument("--world-order", action="store_true",
                    help="transfer: simple_spread's observations in mpe2's world order (the "
                         "preset's neighbour caps off), as docs/transfer.md's older tables")
+    p.add_argument("--no-scratch", action="store_true",
+                   help="transfer: leave out the runs from scratch (the same seed gives the "
+                        "same run, so an earlier table's column stands)")
     args = p.parse_args()
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
@@ -262,7 +274,7 @@ def main() -> None:
             envs_table(tmp, args.envs, args.seeds, args.steps)
         elif args.what == "transfer":
             transfer_table(tmp, args.seeds, args.agents, args.variants, args.steps or 150_000,
-                           args.as_tuned, args.world_order)
+                           args.as_tuned, args.world_order, not args.no_scratch)
         else:
             steps = args.steps or 1_000_000
             for s in args.seeds:

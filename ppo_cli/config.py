@@ -277,6 +277,11 @@ class TransferConfig:
     # "fresh": left as initialised, so the run starts from the source's features with a
     # near-uniform policy (its full entropy) instead of the source's near-deterministic actions
     head: str = "copy"
+    # with head=copy, the share of the source's head: the copied head starts at head_share x
+    # the source's + (1 - head_share) x its fresh initialisation, so that below 1 the run
+    # keeps the source's preferred actions with more of the entropy (a categorical head's
+    # logits scaled toward uniform, a Gaussian's log-std toward model.log_std_init)
+    head_share: float = 1.0
     # which layers: "all" (the first through the maps, every later one where the shapes
     # match) or "first" (the first layer of actor and critic alone, through the maps: the
     # source's input features, and nothing of what it learned to do with them)
@@ -600,6 +605,12 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         value = getattr(a, key)
         if value < 0:
             raise ConfigError(f"algo.{key}={value!r}: must be non-negative")
+    share = cfg.transfer.head_share
+    if not 0.0 <= share <= 1.0:
+        raise ConfigError(f"transfer.head_share={share!r}: must be in [0, 1]")
+    if share != 1.0 and cfg.transfer.head == "fresh":
+        raise ConfigError(f"transfer.head_share={share!r}: needs transfer.head=copy (a fresh "
+                          "head takes nothing of the source's)")
     if cfg.batch_size % a.num_minibatches != 0:
         raise ConfigError(
             f"algo.num_minibatches={a.num_minibatches}: must divide the batch "

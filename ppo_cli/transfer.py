@@ -10,7 +10,8 @@ source group (same name, ``transfer.groups``, or the source's only group):
   other column keeps the fresh initialisation; with no map the input widths must match;
 - every later layer of the actor, its recurrent layer (``model.recurrent``) and its action
   head: copied where the shapes match, else left fresh (both listed in the report); with
-  ``transfer.head=fresh`` the head keeps its initialisation (a near-uniform policy); with
+  ``transfer.head=fresh`` the head keeps its initialisation (a near-uniform policy), and with
+  ``transfer.head_share`` below 1 it starts between the source's and its initialisation; with
   ``transfer.layers=first`` only the first layers are copied (mapped), every later one of
   actor and critic keeps its initialisation;
 - the critic likewise (``transfer.critic=copy``), its first layer through
@@ -153,7 +154,8 @@ def initializer(cfg: TrainConfig) -> Callable[[Sequence[GroupLearner]], dict[str
                                   f"(groups: {', '.join(sources)})")
         report: dict[str, Any] = {"checkpoint": str(path.resolve()),
                                   "source_env": src_cfg.env.id, "source_algo": src_cfg.algo.name,
-                                  "groups": {}, "copied": [], "mapped": {}, "fresh": []}
+                                  "groups": {}, "copied": [], "mapped": {}, "fresh": [],
+                                  "mixed": {}}
         for learner in learners:
             name = learner.group.name
             src = tr.groups.get(name) or (name if name in sources else
@@ -171,8 +173,14 @@ def initializer(cfg: TrainConfig) -> Callable[[Sequence[GroupLearner]], dict[str
                            if tr.obs_map else None)
                 actor = ("actor_body.", "actor_memory.", "head.")
                 later = tr.layers == "all"
+                head_fresh = {k: v.clone() for k, v in target.items() if k.startswith("head.")}
                 copy_part(target, source, actor if tr.head == "copy" else actor[:2], obs_map,
                           name, report, later)
+                if tr.head == "copy" and tr.head_share != 1.0:
+                    for k, v in head_fresh.items():
+                        if f"{name}/{k}" in report["copied"]:
+                            target[k].mul_(tr.head_share).add_(v, alpha=1.0 - tr.head_share)
+                            report["mixed"][f"{name}/{k}"] = tr.head_share
                 if tr.head == "fresh":
                     report["fresh"] += [f"{name}/{k}" for k in target if k.startswith("head.")]
                 if tr.critic == "copy":

@@ -115,6 +115,38 @@ def test_head_fresh_keeps_the_initial_head_and_copies_the_body(simple_run: Path)
     assert torch.equal(got["actor_body.0.weight"][:, 4:6], src["actor_body.0.weight"][:, 2:4])
 
 
+def test_head_share_starts_the_head_between_the_source_and_its_initialisation(
+        simple_run: Path) -> None:
+    fresh, got, src, report, learners = transferred(simple_run, *MAPS,
+                                                    "transfer.head_share=0.25")
+    for key in ("head.logits.weight", "head.logits.bias"):
+        assert torch.allclose(got[key], 0.25 * src[key] + 0.75 * fresh[key], atol=1e-7), key
+        assert not torch.allclose(got[key], src[key])
+        assert report["mixed"][f"agent/{key}"] == 0.25
+    # the body is copied as with the whole head
+    assert torch.equal(got["actor_body.2.weight"], src["actor_body.2.weight"])
+    # the same body with a flatter head: higher entropy on the same observations
+    _, whole, _, report_whole, whole_learners = transferred(simple_run, *MAPS)
+    obs = torch.randn(64, 3, 18)
+    entropy = {name: ls[0].agent.dist(ls[0].agent.actor_input(obs)).entropy().mean().item()
+               for name, ls in (("mixed", learners), ("whole", whole_learners))}
+    assert entropy["mixed"] > entropy["whole"] + 0.05, entropy
+    assert report_whole["mixed"] == {}
+    assert torch.equal(whole["head.logits.weight"], src["head.logits.weight"])
+
+
+@pytest.mark.parametrize("extra,line", [
+    (["transfer.head_share=1.5"], "transfer.head_share=1.5: must be in [0, 1]"),
+    (["transfer.head_share=-0.1"], "transfer.head_share=-0.1: must be in [0, 1]"),
+    (["transfer.head_share=0.5", "transfer.head=fresh"],
+     "transfer.head_share=0.5: needs transfer.head=copy"),
+])
+def test_a_bad_head_share_is_one_line(simple_run: Path, extra, line) -> None:
+    with pytest.raises(ConfigError) as e:
+        spread_cfg(simple_run, *MAPS, *extra)
+    assert str(e.value).startswith(line)
+
+
 def test_layers_first_copies_the_first_layers_alone(simple_run: Path) -> None:
     fresh, got, src, report, _ = transferred(simple_run, *MAPS, "transfer.layers=first")
     assert torch.equal(got["actor_body.0.weight"][:, 4:6], src["actor_body.0.weight"][:, 2:4])
