@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import math
 import typing
 from collections.abc import Iterator
@@ -762,6 +763,13 @@ def register_resolvers() -> None:
         OmegaConf.register_new_resolver("ppo_cli.others", _others)
 
 
+@functools.cache
+def _structured_schema() -> DictConfig:
+    """The schema as an OmegaConf node, built once per process (about half of a config's
+    check); ``OmegaConf.merge`` copies it rather than changing it."""
+    return OmegaConf.structured(TrainConfig)
+
+
 def from_omegaconf(cfg: DictConfig | dict[str, Any]) -> TrainConfig:
     """Check a composed config against the schema and turn it into a :class:`TrainConfig`."""
     register_resolvers()
@@ -773,7 +781,7 @@ def from_omegaconf(cfg: DictConfig | dict[str, Any]) -> TrainConfig:
         raise ConfigError(f"{key}: required{where}; give {form}")
     _check_keys(raw, TrainConfig)
     try:
-        merged = OmegaConf.merge(OmegaConf.structured(TrainConfig), cfg)
+        merged = OmegaConf.merge(_structured_schema(), cfg)
         obj = OmegaConf.to_object(merged)
     except OmegaConfBaseException as e:
         key = getattr(e, "full_key", None) or "config"

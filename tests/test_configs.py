@@ -260,3 +260,14 @@ def test_transfer_experiment_maps_name_real_features() -> None:
         s = parse_slice(src, source.env.obs_features, 4, "s")
         assert t.stop - t.start == s.stop - s.start
     assert cfg.model == source.model  # hidden layers that copy one to one
+
+
+def test_checking_one_config_leaves_the_next_its_own_defaults() -> None:
+    """from_omegaconf merges into one schema node built once per process: a check must not
+    change it, or one run's values would leak into the next config checked."""
+    from ppo_cli.config import TrainConfig, from_omegaconf
+
+    first = from_omegaconf({"algo": {"lr": 0.5}, "env": {"num_envs": 3, "kwargs": {"N": 7}}})
+    assert first.algo.lr == 0.5 and first.env.num_envs == 3 and first.env.kwargs == {"N": 7}
+    second = from_omegaconf({})
+    assert second.to_dict() == TrainConfig().to_dict()
