@@ -51,8 +51,10 @@ nav:
           - MAPPO, Simple Spread, one minibatch: seeds/spread_mappo_1minibatch.md
           - rMAPPO, Simple Spread: seeds/spread_rmappo.md
           - rMAPPO, Simple Spread, world order: seeds/spread_rmappo_world_order.md
-          - MAPPO, Simple Spread, 2 torchrun ranks: seeds/spread_mappo_2ranks.md
-          - MAPPO, Simple Spread, 2 torchrun ranks of 8 copies: seeds/spread_mappo_2ranks_x8.md
+          - MAPPO, Simple Spread, 2 torchrun ranks: seeds/spread_mappo_2ranks_nearest.md
+          - MAPPO, Simple Spread, 2 torchrun ranks of 8 copies: seeds/spread_mappo_2ranks_x8_nearest.md
+          - MAPPO, Simple Spread, 2 torchrun ranks, world order: seeds/spread_mappo_2ranks.md
+          - MAPPO, Simple Spread, 2 torchrun ranks of 8 copies, world order: seeds/spread_mappo_2ranks_x8.md
           - MAPPO, Simple Spread, 16 copies: seeds/spread_mappo_16envs.md
           - PPO, Acrobot: seeds/acrobot.md
           - PPO with gSDE, Pendulum: seeds/pendulum.md
