@@ -278,7 +278,7 @@ class TransferConfig:
     # "fresh": left as initialised, so the run starts from the source's features with a
     # near-uniform policy (its full entropy) instead of the source's near-deterministic actions
     head: str = "copy"
-    # with head=copy, the share of the source's head: the copied head starts at head_share x
+    # with head=copy and layers=all, the share of the source's head: it starts at head_share x
     # the source's + (1 - head_share) x its fresh initialisation, so that below 1 the run
     # keeps the source's preferred actions with more of the entropy (a categorical head's
     # logits scaled toward uniform, a Gaussian's log-std toward model.log_std_init)
@@ -612,6 +612,9 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     if share != 1.0 and cfg.transfer.head == "fresh":
         raise ConfigError(f"transfer.head_share={share!r}: needs transfer.head=copy (a fresh "
                           "head takes nothing of the source's)")
+    if share != 1.0 and cfg.transfer.layers == "first":
+        raise ConfigError(f"transfer.head_share={share!r}: needs transfer.layers=all "
+                          "(transfer.layers=first leaves the head as initialised)")
     if cfg.batch_size % a.num_minibatches != 0:
         raise ConfigError(
             f"algo.num_minibatches={a.num_minibatches}: must divide the batch "

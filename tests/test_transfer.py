@@ -140,6 +140,8 @@ def test_head_share_starts_the_head_between_the_source_and_its_initialisation(
     (["transfer.head_share=-0.1"], "transfer.head_share=-0.1: must be in [0, 1]"),
     (["transfer.head_share=0.5", "transfer.head=fresh"],
      "transfer.head_share=0.5: needs transfer.head=copy"),
+    (["transfer.head_share=0.5", "transfer.layers=first"],
+     "transfer.head_share=0.5: needs transfer.layers=all"),
 ])
 def test_a_bad_head_share_is_one_line(simple_run: Path, extra, line) -> None:
     with pytest.raises(ConfigError) as e:
