@@ -173,7 +173,8 @@ def initializer(cfg: TrainConfig) -> Callable[[Sequence[GroupLearner]], dict[str
                            if tr.obs_map else None)
                 actor = ("actor_body.", "actor_memory.", "head.")
                 later = tr.layers == "all"
-                head_fresh = {k: v.clone() for k, v in target.items() if k.startswith("head.")}
+                head_fresh = ({k: v.clone() for k, v in target.items() if k.startswith("head.")}
+                              if tr.head_share != 1.0 else {})
                 copy_part(target, source, actor if tr.head == "copy" else actor[:2], obs_map,
                           name, report, later)
                 if tr.head == "copy" and tr.head_share != 1.0:

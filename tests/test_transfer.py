@@ -135,6 +135,24 @@ def test_head_share_starts_the_head_between_the_source_and_its_initialisation(
     assert torch.equal(whole["head.logits.weight"], src["head.logits.weight"])
 
 
+@pytest.mark.slow
+def test_head_share_mixes_a_gaussian_heads_log_std_toward_its_initialisation(
+        tmp_path: Path) -> None:
+    source = tmp_path / "simple_continuous"
+    train(compose_cfg(["env=simple", "env.kwargs.continuous_actions=true",
+                       "total_timesteps=400", "env.num_envs=2", "algo.num_steps=100", *TINY]),
+          source)
+    extra = [*MAPS[:2], "transfer.critic=fresh", "env.kwargs.continuous_actions=true",
+             "transfer.head_share=0.5"]
+    fresh, got, src, report, _ = transferred(source, *extra)
+    heads = [k for k in got if k.startswith("head.")]
+    assert "head.log_std" in heads
+    assert not torch.allclose(src["head.log_std"], fresh["head.log_std"])  # it learned
+    for key in heads:
+        assert torch.allclose(got[key], 0.5 * src[key] + 0.5 * fresh[key], atol=1e-7), key
+        assert report["mixed"][f"agent/{key}"] == 0.5
+
+
 @pytest.mark.parametrize("extra,line", [
     (["transfer.head_share=1.5"], "transfer.head_share=1.5: must be in [0, 1]"),
     (["transfer.head_share=-0.1"], "transfer.head_share=-0.1: must be in [0, 1]"),
