@@ -136,18 +136,16 @@ def transfer_table(tmp: Path, seeds: list[int], agents: list[int], variants: lis
             base = ["env=simple_spread", "algo=mappo", f"env.kwargs.N={n}", f"seed={seed}",
                     f"total_timesteps={steps}", *([] if as_tuned else TRANSFER_PINNED),
                     *(WORLD_ORDER if world_order else [])]
-            s = run(base, tmp / f"scratch{n}_{seed}") if scratch else None
-            got = {"scratch": s["final_eval"]["return_mean"]} if s else {}
+            runs = {"scratch": run(base, tmp / f"scratch{n}_{seed}")} if scratch else {}
             for v in variants:
-                t = run([*base, f"init_from={source}", *TRANSFER_MAPS, *variant_overrides(v, n)],
-                        tmp / f"{v}{n}_{seed}")
-                got[v] = t["final_eval"]["return_mean"]
-                s = s or t
+                runs[v] = run([*base, f"init_from={source}", *TRANSFER_MAPS,
+                               *variant_overrides(v, n)], tmp / f"{v}{n}_{seed}")
+            got = {k: r["final_eval"]["return_mean"] for k, r in runs.items()}
             for k, x in got.items():
                 finals.setdefault((n, k), []).append(x)
-            assert s is not None
+            random = next(iter(runs.values()))["random_policy"]["return_mean"]  # same episodes
             rows.append(f"| {n} | {seed} | " + " | ".join(f"{got[k]:.2f}" for k in got)
-                        + f" | {s['random_policy']['return_mean']:.2f} |")
+                        + f" | {random:.2f} |")
     cols = ["scratch", *variants] if scratch else variants
     print(f"| N | seed | {' | '.join(cols)} | random |")
     print("|---|---" + "|---" * len(cols) + "|---|")

@@ -504,6 +504,19 @@ def is_turn_based(env: EnvConfig) -> bool:
     return env.family == "aec"
 
 
+def _check_head_share(tr: TransferConfig) -> None:
+    """transfer.head_share: in [0, 1], and below 1 only where the head is copied."""
+    share = tr.head_share
+    if not 0.0 <= share <= 1.0:
+        raise ConfigError(f"transfer.head_share={share!r}: must be in [0, 1]")
+    if share != 1.0 and tr.head == "fresh":
+        raise ConfigError(f"transfer.head_share={share!r}: needs transfer.head=copy (a fresh "
+                          "head takes nothing of the source's)")
+    if share != 1.0 and tr.layers == "first":
+        raise ConfigError(f"transfer.head_share={share!r}: needs transfer.layers=all "
+                          "(transfer.layers=first leaves the head as initialised)")
+
+
 def _check_selfplay(cfg: TrainConfig) -> None:
     """The selfplay section: for turn-based games only, chances in [0, 1]."""
     sp, default = cfg.selfplay, SelfPlayConfig()
@@ -606,15 +619,6 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         value = getattr(a, key)
         if value < 0:
             raise ConfigError(f"algo.{key}={value!r}: must be non-negative")
-    share = cfg.transfer.head_share
-    if not 0.0 <= share <= 1.0:
-        raise ConfigError(f"transfer.head_share={share!r}: must be in [0, 1]")
-    if share != 1.0 and cfg.transfer.head == "fresh":
-        raise ConfigError(f"transfer.head_share={share!r}: needs transfer.head=copy (a fresh "
-                          "head takes nothing of the source's)")
-    if share != 1.0 and cfg.transfer.layers == "first":
-        raise ConfigError(f"transfer.head_share={share!r}: needs transfer.layers=all "
-                          "(transfer.layers=first leaves the head as initialised)")
     if cfg.batch_size % a.num_minibatches != 0:
         raise ConfigError(
             f"algo.num_minibatches={a.num_minibatches}: must divide the batch "
@@ -628,6 +632,7 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     if is_turn_based(cfg.env):
         _check_turns(cfg)
     _check_selfplay(cfg)
+    _check_head_share(cfg.transfer)
     if cfg.model.recurrent is not None:
         _check_recurrent(cfg)
     if cfg.env.wrappers:

@@ -173,15 +173,15 @@ def initializer(cfg: TrainConfig) -> Callable[[Sequence[GroupLearner]], dict[str
                            if tr.obs_map else None)
                 actor = ("actor_body.", "actor_memory.", "head.")
                 later = tr.layers == "all"
+                # a share below 1 needs the head copied (config.validate): its fresh values
                 head_fresh = ({k: v.clone() for k, v in target.items() if k.startswith("head.")}
                               if tr.head_share != 1.0 else {})
                 copy_part(target, source, actor if tr.head == "copy" else actor[:2], obs_map,
                           name, report, later)
-                if tr.head == "copy" and tr.head_share != 1.0:
-                    for k, v in head_fresh.items():
-                        if f"{name}/{k}" in report["copied"]:
-                            target[k].mul_(tr.head_share).add_(v, alpha=1.0 - tr.head_share)
-                            report["mixed"][f"{name}/{k}"] = tr.head_share
+                for k, v in head_fresh.items():
+                    if f"{name}/{k}" in report["copied"]:  # shapes that differ stay fresh
+                        target[k].mul_(tr.head_share).add_(v, alpha=1.0 - tr.head_share)
+                        report["mixed"][f"{name}/{k}"] = tr.head_share
                 if tr.head == "fresh":
                     report["fresh"] += [f"{name}/{k}" for k in target if k.startswith("head.")]
                 if tr.critic == "copy":
