@@ -198,13 +198,15 @@ class GroupLearner:
         """The env's next observation (training data: normalizer statistics are updated).
         ``ended [E, A_all]``: the agents whose episode ended at the step before (None: every
         episode starts here, after a reset); a recurrent policy starts their state anew, and
-        that of agents not present."""
+        that of agents not present and of agents present again after a step absent (the
+        first real step after a numpy vector env's autoreset step)."""
+        was_absent = self.next_alive == 0
         self.next_obs, self.next_state = self.inputs(obs, state, alive)
         self.next_alive = as_tensor(alive, self.device)[:, self.sel].float()
         self.next_mask = self.legal(mask)
         if self.recurrent:
             absent = self.next_alive == 0
-            self.next_start = (absent | ended[:, self.sel]) if ended is not None else (
+            self.next_start = (absent | was_absent | ended[:, self.sel]) if ended is not None else (
                 torch.ones_like(absent))
 
     def carry(self) -> dict[str, Any]:

@@ -126,6 +126,23 @@ def test_the_state_starts_anew_after_each_episode_end() -> None:
     assert learner.actor_states[1:4].abs().sum() > 0
 
 
+def test_after_a_native_autoreset_step_the_new_episode_starts_from_a_fresh_state() -> None:
+    """gymnasium's numpy vector env resets a copy on the step after its episode's last (that
+    row is absent: its action is not taken). The first real step of the new episode starts
+    the state anew, as the first step of the rollout does: not from what the absent row
+    computed from the old episode's last observation."""
+    learner, cfg = learner_on("CartPole-v1", **{"env.vectorization": "native",
+                                                "algo.num_steps": 64})
+    roll(learner, cfg)
+    alive, starts = learner.alive[:, :, 0] > 0, learner.starts[:, :, 0]
+    back = ~alive[:-1] & alive[1:]  # present again after the autoreset row
+    assert back.sum() >= 2  # random CartPole episodes are far shorter than 64 steps
+    assert starts[1:][back].all()  # the memory resets its state there (tested above)
+    # inside an episode the state is carried
+    inside = alive[1:] & alive[:-1]
+    assert not starts[1:][inside].any()
+
+
 def update_watching(learner: GroupLearner, watch: Callable[..., None]) -> None:
     """One update of ``learner``'s 16 x 2 rollout at lr 0 (the weights stay the rollout's),
     zero rewards, with ``watch(batch, agent, steps, idx, out)`` called on each
