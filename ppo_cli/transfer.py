@@ -132,6 +132,31 @@ def _map(spec: dict[str, str], target_features: dict[str, str], target_width: in
     return pairs
 
 
+def _check_recurrent_first(cfg: TrainConfig, src_cfg: TrainConfig) -> None:
+    """With ``model.recurrent_first``, a network's observations (the critic's, the state) go
+    into its recurrent layer, and the first Linear layer reads that layer's outputs: the maps
+    and ``transfer.layers=first``, which take the first Linear layer as the one that reads
+    the inputs, would write into the wrong layer; and a source whose layers read other inputs
+    has no layer to copy into the same place."""
+    mine, theirs = cfg.model.recurrent_first, src_cfg.model.recurrent_first
+    if not (mine or theirs):
+        return
+    tr = cfg.transfer
+    which = "this run" if mine else "the source"
+    uses = [k for k, on in (("transfer.obs_map", tr.obs_map), ("transfer.state_map", tr.state_map),
+                            ("transfer.layers=first", tr.layers == "first")) if on]
+    if uses:
+        raise ConfigError(f"{uses[0]}: not with model.recurrent_first=true in {which} (its "
+                          "observations go into the recurrent layer, which the maps and "
+                          "transfer.layers=first do not reach); transfer between runs of the "
+                          "same inputs with transfer.layers=all, or use "
+                          "model.recurrent_first=false")
+    if mine != theirs:
+        raise ConfigError(f"model.recurrent_first={str(mine).lower()}: the source was trained "
+                          f"with model.recurrent_first={str(theirs).lower()}, so its layers "
+                          "read other inputs than this run's; train both the same way")
+
+
 def initializer(cfg: TrainConfig) -> Callable[[Sequence[GroupLearner]], dict[str, Any]]:
     """The seam :func:`ppo_cli.train.train` calls once its networks are built: loads the source
     (raising before any training where it cannot be used) and returns a function that copies
@@ -141,6 +166,7 @@ def initializer(cfg: TrainConfig) -> Callable[[Sequence[GroupLearner]], dict[str
     path = source_checkpoint(cfg.init_from, tr.checkpoint)
     data = runs.load_checkpoint(path)
     src_cfg = runs.run_config(data)
+    _check_recurrent_first(cfg, src_cfg)
 
     def apply(learners: Sequence[GroupLearner]) -> dict[str, Any]:
         names = [g.group.name for g in learners]

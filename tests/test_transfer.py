@@ -218,6 +218,11 @@ def test_summary_records_the_transfer(simple_run: Path, tmp_path: Path) -> None:
                                           "features, this run 54; give transfer.state_map"),
     ([*MAPS, "transfer.groups.agent=adversary"], "the source has no group 'adversary'"),
     ([*MAPS, "transfer.groups.blue=agent"], "transfer.groups.blue: no group 'blue'"),
+    # the observations go into the GRU there: the maps would write into the layer after it
+    ([*MAPS, "model=gru", "model.recurrent_first=true"],
+     "transfer.obs_map: not with model.recurrent_first=true in this run"),
+    (["model=gru", "model.recurrent_first=true", "transfer.critic=fresh"],
+     "model.recurrent_first=true: the source was trained with model.recurrent_first=false"),
 ])
 @pytest.mark.slow
 def test_transfers_that_cannot_be_done_name_the_layer_or_feature(simple_run: Path, extra,
