@@ -38,7 +38,8 @@ class EnvConfig:
     # passed to the env constructor
     kwargs: dict[str, Any] = field(default_factory=dict)
     # episode step limit added on top of the env's own (gymnasium TimeLimit); null = env's own;
-    # vmas: the scenario's horizon (VMAS max_steps), required
+    # vmas: the scenario's horizon (VMAS max_steps), required; pettingzoo and aec: refused
+    # (their envs keep their own limit, such as env.kwargs.max_cycles)
     max_episode_steps: int | None = None
     # parallel env copies for training rollouts
     num_envs: int = 4
@@ -576,6 +577,21 @@ def horizon_of(cfg: EnvConfig) -> int | None:
     return None if cycles is None else int(cycles)
 
 
+def _check_step_limit(env: EnvConfig) -> None:
+    """env.max_episode_steps: positive, and only where it is applied (gymnasium's TimeLimit,
+    VMAS's max_steps); PettingZoo envs keep their own limit."""
+    limit = env.max_episode_steps
+    if limit is None:
+        return
+    if limit < 1:
+        raise ConfigError(f"env.max_episode_steps={limit!r}: must be positive or null")
+    if env.family in ("pettingzoo", "aec"):
+        raise ConfigError(f"env.max_episode_steps={limit}: not applied to env.family="
+                          f"{env.family} (a PettingZoo env ends its episodes by its own limit); "
+                          "set the env's own, such as env.kwargs.max_cycles for MPE, SISL and "
+                          "Butterfly")
+
+
 def _check_time_feature(env: EnvConfig) -> None:
     """env.time_feature: a family whose copies are single envs, and a known step limit."""
     _check_own_copies(env, "env.time_feature=true", "for env.family gymnasium or pettingzoo")
@@ -652,10 +668,7 @@ def validate(cfg: TrainConfig) -> TrainConfig:
                           "to keep every iter_<n>.pt")
     if cfg.env.num_workers is not None and cfg.env.num_workers < 1:
         raise ConfigError(f"env.num_workers={cfg.env.num_workers!r}: must be positive or null")
-    if cfg.env.max_episode_steps is not None and cfg.env.max_episode_steps < 1:
-        raise ConfigError(
-            f"env.max_episode_steps={cfg.env.max_episode_steps!r}: must be positive or null"
-        )
+    _check_step_limit(cfg.env)
     for key in ("model.actor_hidden", "model.critic_hidden"):
         sizes = _get(cfg, key)
         if not sizes or any(s < 1 for s in sizes):

@@ -59,6 +59,15 @@ def error_line(argv: list[str]) -> str:
     return lines[0].removeprefix("ppo-train: error: ")
 
 
+@pytest.mark.parametrize("argv", [["env=simple_spread"], ["env=tictactoe"]])
+def test_a_step_limit_that_a_pettingzoo_env_would_not_apply_is_one_line(argv: list[str]
+                                                                         ) -> None:
+    # PettingZoo envs end their episodes by their own limit: the key is refused, not ignored
+    line = error_line([*argv, "env.max_episode_steps=5"])
+    assert line.startswith("env.max_episode_steps=5: not applied to env.family=")
+    assert "env.kwargs.max_cycles" in line
+
+
 @pytest.mark.parametrize("argv,expected", [
     (["algo.lrr=1e-3"], "algo.lrr: unknown key; did you mean algo.lr?"),
     (["+algo.lrr=1e-3"], "algo.lrr: unknown key; did you mean algo.lr?"),
