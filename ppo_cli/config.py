@@ -151,7 +151,8 @@ class AlgoConfig:
     # running mean/std normalization of value targets (official MAPPO's ValueNorm)
     value_norm: bool = False
     # reward each agent trains on: "individual", or the team reward "sum" / "mean" over its
-    # group's agents (algo.parameter_sharing; refused with none, a group per agent)
+    # group's agents (with parameter_sharing=none: over the agents alike to it, as "group"
+    # would group them)
     reward: str = "individual"
     # normalize observations and the global state by running mean/std of the training data
     # (statistics saved in checkpoints, used at evaluation), then clip to +-clip_obs
@@ -506,16 +507,6 @@ def is_turn_based(env: EnvConfig) -> bool:
     return env.family == "aec"
 
 
-def _check_team_reward(a: AlgoConfig) -> None:
-    """The team reward (``algo.reward=sum|mean``) is over each group's agents; with a group
-    per agent it would be each agent's own reward, which is not what was asked."""
-    if a.reward != "individual" and a.parameter_sharing == "none":
-        raise ConfigError(f"algo.reward={a.reward}: the team reward is over each group's "
-                          "agents, and algo.parameter_sharing=none makes each agent a group of "
-                          "its own (its team reward would be its own reward); use "
-                          "algo.parameter_sharing=group or all, or algo.reward=individual")
-
-
 def _check_head_share(tr: TransferConfig) -> None:
     """transfer.head_share: in [0, 1], and below 1 only where the head is copied."""
     share = tr.head_share
@@ -659,7 +650,6 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     if is_turn_based(cfg.env):
         _check_turns(cfg)
     _check_selfplay(cfg)
-    _check_team_reward(cfg.algo)
     _check_head_share(cfg.transfer)
     if cfg.model.recurrent is not None:
         _check_recurrent(cfg)

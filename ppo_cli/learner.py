@@ -18,7 +18,7 @@ from ppo_cli.advantages import compute_gae, compute_gae_turns
 from ppo_cli.config import TrainConfig, is_turn_based
 from ppo_cli.distributed import World
 from ppo_cli.envs.spaces import action_shape, state_space
-from ppo_cli.groups import Group
+from ppo_cli.groups import Group, make_groups
 from ppo_cli.networks import CategoricalHead, MultiCategorical, SDEHead, StateDependentNormal
 from ppo_cli.normalization import RunningMeanStd
 from ppo_cli.optim import Adam
@@ -99,7 +99,7 @@ class GroupLearner:
                  action_space: gym.Space[Any], has_action_mask: bool, cfg: TrainConfig,
                  device: torch.device, obs_space: gym.Space[Any] | None = None,
                  state_space: gym.Space[Any] | None = None, num_envs: int | None = None,
-                 world: World | None = None):
+                 world: World | None = None, team: tuple[int, ...] | None = None):
         a = cfg.algo
         T, E, A = a.num_steps, num_envs or cfg.env.num_envs, len(group.indices)
         self.group, self.algo, self.device = group, a, device
@@ -114,6 +114,10 @@ class GroupLearner:
                                   obs_space, state_space)
         self.agent, self.obs_norm = self.policy.agent, self.policy.obs_norm
         self.rows, self.sel, self.obs_dim = self.policy.rows, self.policy.sel, obs_dim
+        # the agents (env order) whose rewards make this group's team reward (algo.reward
+        # sum|mean), where they are not the group's own: None for the group itself
+        self.team = (list(team) if team is not None and a.reward != "individual"
+                     and tuple(team) != tuple(group.indices) else None)
         # fused Adam: one kernel for all parameters (CPU and CUDA, torch >= 2.4); with
         # algo.critic_lr, the actor's and the critic's parameters are its two groups, each
         # with its own rate (``scale``: its share of algo.lr, which the schedule anneals)
@@ -208,6 +212,18 @@ class GroupLearner:
             absent = self.next_alive == 0
             self.next_start = (absent | was_absent | ended[:, self.sel]) if ended is not None else (
                 torch.ones_like(absent))
+
+    def _team_reward(self, rewards: torch.Tensor, present: Array | None) -> torch.Tensor:
+        """What this group's agents train on, ``[T, E, A_g]``, of the rollout's ``[T, E,
+        A_all]`` rewards: their own (``algo.reward=individual``), or their team's summed or
+        averaged over its present agents."""
+        if self.team is None:
+            return team_reward(rewards[:, :, self.sel], self.alive, self.algo.reward)
+        assert present is not None, "a team of other groups' agents needs who was present"
+        team = team_reward(rewards[:, :, self.team],
+                           as_tensor(present, self.device)[:, :, self.team].float(),
+                           self.algo.reward)
+        return team[..., :1].expand(*team.shape[:-1], len(self.group.indices))
 
     def carry(self) -> dict[str, Any]:
         """The last observation as received (normalized), which the next rollout starts from,
@@ -337,15 +353,18 @@ class GroupLearner:
     def update(self, rewards: Array, terminated: Array, truncated: Array,
                done: Array, lr: float, clip_coef: float | None,
                generator: torch.Generator,
-               check: Callable[[], None] | None = None) -> dict[str, float]:
+               check: Callable[[], None] | None = None,
+               present: Array | None = None) -> dict[str, float]:
         """GAE and the PPO epochs on this group's rows of the rollout's ``[T, E, A_all]``
         rewards and flags (``done [T, E]``). Returns the update's statistics. ``check`` is
-        called before each minibatch step (a stop asked raises there)."""
+        called before each minibatch step (a stop asked raises there). ``present [T, E,
+        A_all]``: the agents acting at each step, which a team of other groups' agents
+        (:attr:`team`) averages its reward over."""
         a, dev = self.algo, self.device
         for param_group in self.optimizer.param_groups:
             param_group["lr"] = lr * param_group.get("scale", 1.0)
         with torch.no_grad():
-            rew = team_reward(as_tensor(rewards, dev)[:, :, self.sel], self.alive, a.reward)
+            rew = self._team_reward(as_tensor(rewards, dev), present)
             term = as_tensor(terminated, dev)[:, :, self.sel]
             trunc = as_tensor(truncated, dev)[:, :, self.sel]
             episode_end = term | trunc | as_tensor(done, dev)[..., None]
@@ -440,8 +459,22 @@ def make_learners(envs: Any, groups: list[Group], cfg: TrainConfig, device: torc
     observation sizes, and its number of copies; ``world``: the ranks of a data-parallel
     run)."""
     state = state_space(envs)
+    teams = reward_teams(envs, groups, cfg)
     return [GroupLearner(g, envs.obs_dims[g.indices[0]], envs.state_dim,
                          envs.action_spaces[g.agents[0]], envs.has_action_mask, cfg, device,
                          envs.observation_spaces[g.agents[0]], state,
-                         num_envs=getattr(envs, "num_envs", None), world=world)
-            for g in groups]
+                         num_envs=getattr(envs, "num_envs", None), world=world, team=team)
+            for g, team in zip(groups, teams, strict=True)]
+
+
+def reward_teams(envs: Any, groups: list[Group], cfg: TrainConfig) -> list[tuple[int, ...]]:
+    """Per group, the agents whose rewards make its team reward (``algo.reward=sum|mean``):
+    the group itself; under ``algo.parameter_sharing=none``, where each agent is a group of
+    its own, the agents that ``group`` sharing would put with it (alike spaces and name
+    prefix: every agent of LBF or RWARE, a side of simple_tag), as EPyMARL's common reward
+    without parameter sharing."""
+    if cfg.algo.parameter_sharing != "none" or cfg.algo.reward == "individual":
+        return [g.indices for g in groups]
+    alike = make_groups(envs.agents, envs.observation_spaces, envs.action_spaces, "group")
+    team_of = {i: g.indices for g in alike for i in g.indices}
+    return [team_of[g.indices[0]] for g in groups]

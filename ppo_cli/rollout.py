@@ -30,6 +30,10 @@ class Rollout:
         self.terms = torch.zeros((T, E, A), dtype=torch.bool, device=device)
         self.truncs = torch.zeros((T, E, A), dtype=torch.bool, device=device)
         self.dones = torch.zeros((T, E), dtype=torch.bool, device=device)
+        # the agents acting at each step, kept where a group's team reward takes in other
+        # groups' agents (GroupLearner.team: algo.parameter_sharing=none); else None
+        self.present = (torch.zeros((T, E, A), dtype=torch.bool, device=device)
+                        if any(g.team is not None for g in run.learners) else None)
         self.alive: Any = None
         self.obs: Any = None  # the envs' last observations, as they gave them
         self._snapshot: tuple[int, dict[str, Any] | None] | None = None  # (env step, snapshot)
@@ -107,6 +111,8 @@ class Rollout:
             except Exception as e:
                 raise run.env_failed(e, "step()") from e
             run.global_step += run.cfg.env.num_envs  # every rank's copies stepped
+            if self.present is not None:
+                self.present[t] = as_tensor(self.alive, run.device)
             self._store(t, step)
             episodes += step.episodes
         run.merge_rollout_statistics()

@@ -110,7 +110,7 @@ def loop(run: Run, events: Callback) -> bool:
         lr, clip = run.schedule()
         for learner in run.learners:
             stats = learner.update(*rollout.flags, lr, clip, run.generator,
-                                   run.interrupts.check)
+                                   run.interrupts.check, rollout.present)
             events.on_update(run, learner, stats)
             group = learner.group.name if run.grouped else None
             run.logger.log(update_metrics(stats, group), run.global_step)

@@ -68,13 +68,6 @@ def test_a_step_limit_that_a_pettingzoo_env_would_not_apply_is_one_line(argv: li
     assert "env.kwargs.max_cycles" in line
 
 
-@pytest.mark.parametrize("reward", ["sum", "mean"])
-def test_a_team_reward_over_groups_of_one_agent_is_one_line(reward: str) -> None:
-    line = error_line(["env=lbf", "algo=mappo", f"algo.reward={reward}",
-                       "algo.parameter_sharing=none"])
-    assert line.startswith(f"algo.reward={reward}: the team reward is over each group's agents")
-
-
 @pytest.mark.parametrize("argv,expected", [
     (["algo.lrr=1e-3"], "algo.lrr: unknown key; did you mean algo.lr?"),
     (["+algo.lrr=1e-3"], "algo.lrr: unknown key; did you mean algo.lr?"),

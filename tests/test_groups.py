@@ -329,6 +329,41 @@ def test_groups_train_on_their_team_reward(tmp_path: Path, tiny, monkeypatch, mo
         assert np.allclose(trained_on.numpy(), expected, atol=1e-6), (name, mode)
 
 
+@pytest.mark.parametrize("mode", ["sum", "mean"])
+@pytest.mark.slow
+def test_a_network_per_agent_trains_on_the_team_reward_of_the_agents_alike(
+        tmp_path: Path, tiny, monkeypatch, mode) -> None:
+    """algo.parameter_sharing=none makes each agent a group of its own; its team reward is
+    over the agents alike to it (those ``group`` sharing would put together, as EPyMARL's
+    common reward without parameter sharing): each carrier trains on both carriers'
+    rewards, the scout on its own."""
+    captured: list[tuple[str, np.ndarray, torch.Tensor]] = []
+    original_update, original_gae = GroupLearner.update, learner_module.compute_gae
+
+    def update(self, rewards, *args, **kwargs):
+        captured.append((self.group.name, rewards.numpy().copy(), torch.empty(0)))
+        return original_update(self, rewards, *args, **kwargs)
+
+    def gae(rewards, *args, **kwargs):
+        name, env_rewards, _ = captured[-1]
+        captured[-1] = (name, env_rewards, rewards.clone())
+        return original_gae(rewards, *args, **kwargs)
+
+    monkeypatch.setattr(GroupLearner, "update", update)
+    monkeypatch.setattr(learner_module, "compute_gae", gae)
+    train(tiny(**{"env": MIXED, "algo.reward": mode, "algo.parameter_sharing": "none",
+                  "algo.num_steps": 12, "total_timesteps": 48, "eval.every": 0}), tmp_path)
+    assert [name for name, _, _ in captured] == ["scout_0", "carrier_0", "carrier_1"] * 2
+    for name, env_rewards, trained_on in captured:
+        team = env_rewards[:, :, [0]] if name == "scout_0" else env_rewards[:, :, [1, 2]]
+        # every agent of MixedTeams is present at every step
+        want = team.sum(-1, keepdims=True) / (team.shape[-1] if mode == "mean" else 1)
+        assert trained_on.shape[-1] == 1
+        assert np.allclose(trained_on.numpy(), want, atol=1e-6), (name, mode)
+    carrier = [r for n, _, r in captured if n == "carrier_0"][0]
+    assert not np.allclose(carrier.numpy(), captured[1][1][:, :, [1]])  # not its own alone
+
+
 def test_agent_id_one_hot_on_the_inputs_of_each_group(tmp_path: Path, tiny,
                                                      monkeypatch) -> None:
     """algo.agent_id: a one-hot id of the agent within its group, appended to the actor's
