@@ -127,8 +127,9 @@ def _check_plugins(argv: list[str]) -> None:
                               f"installed; install the extra: pip install 'ppo_cli[{extra}]'")
 
 
-def _compose(overrides: list[str]) -> Any:
-    """A dry compose of the task overrides; one-line ConfigError for what Hydra rejects."""
+def _compose(overrides: list[str], hydra: bool = False) -> Any:
+    """A dry compose of the task overrides (with ``hydra``, Hydra's own part as well); one-line
+    ConfigError for what Hydra rejects."""
     from hydra import compose, initialize_config_dir
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
@@ -136,7 +137,7 @@ def _compose(overrides: list[str]) -> Any:
     register_schema()  # the base config the presets build on (stored once per process)
     try:
         with initialize_config_dir(str(config_dir()), version_base=None):
-            return compose("config", overrides=overrides)
+            return compose("config", overrides=overrides, return_hydra_config=hydra)
     except (HydraException, OmegaConfBaseException, ValueError) as e:
         lines = [line.strip() for line in str(e).splitlines() if line.strip()]
         raise ConfigError(": ".join(lines[:2])) from None
@@ -178,7 +179,8 @@ def preflight(argv: list[str]) -> list[str]:
     resume = next((a.split("=", 1)[1] for a in overrides if a.startswith("resume=")), None)
     if resume is not None and resume != "null":
         return _preflight_resume(resume.strip("'\""), argv, overrides)
-    run_dir = next((a.split("=", 1)[1] for a in argv if a.startswith("hydra.run.dir=")), None)
+    run_dir = next((a.split("=", 1)[1].strip("'\"") for a in argv
+                    if a.startswith("hydra.run.dir=")), None)
     if run_dir is not None:
         from ppo_cli.locks import check_free
 
@@ -191,14 +193,46 @@ def preflight(argv: list[str]) -> list[str]:
         from ppo_cli.config import from_omegaconf
         from ppo_cli.loggers import check_loggers
 
-        cfg = from_omegaconf(_compose(overrides))
+        composed = _compose(overrides, hydra=run_dir is None)
+        default_dir = None if run_dir is not None else _pop_run_dir(composed)
+        cfg = from_omegaconf(composed)
         check_loggers(cfg)
         if cfg.init_from is not None:
             from ppo_cli import runs
             from ppo_cli.transfer import source_checkpoint
 
             runs.load_checkpoint(source_checkpoint(cfg.init_from, cfg.transfer.checkpoint))
+        if default_dir is not None and "'" not in default_dir:  # (a literal quotes it)
+            argv = with_override(argv, f"hydra.run.dir='{claim_run_dir(default_dir)}'")
     return argv
+
+
+def _pop_run_dir(composed: Any) -> str:
+    """The default run dir of a composed config with Hydra's part (``${now:...}`` resolved
+    now), which is then taken out of it."""
+    from omegaconf import open_dict
+
+    run_dir = str(composed.hydra.run.dir)
+    with open_dict(composed):
+        del composed["hydra"]
+    return run_dir
+
+
+def claim_run_dir(pattern: str) -> str:
+    """``pattern`` (the default run dir, of the second the run starts in), made as an empty
+    dir; where that is taken (another run started in the same second with the same env,
+    algo and seed), ``pattern_2``, ``pattern_3``, ...: a new run never writes into another's
+    dir, even one that started beside it. The dir is made here, so that two processes cannot
+    both take it; Hydra then writes into it."""
+    for n in range(1, 1000):
+        candidate = Path(pattern if n == 1 else f"{pattern}_{n}").expanduser()
+        try:
+            candidate.parent.mkdir(parents=True, exist_ok=True)
+            candidate.mkdir()
+        except FileExistsError:
+            continue
+        return str(candidate)
+    raise ConfigError(f"hydra.run.dir={pattern!r}: it and 999 numbered dirs beside it are taken")
 
 
 def _holds_run(run_dir: Path) -> bool:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import copy
 import io
 import json
+import os
 import signal
 import subprocess
 import time
@@ -309,18 +310,45 @@ def test_existing_run_dir_is_not_overwritten_and_finished_run_needs_more_steps(
     before = {p: p.read_bytes() for p in run.rglob("*") if p.is_file()}
     again = run_cli([*TINY, f"hydra.run.dir={run}"], cwd=tmp_path)
     assert again.returncode == 2 and "already holds a run" in again.stderr
+    quoted = run_cli([*TINY, "seed=9", f"hydra.run.dir='{run}'"], cwd=tmp_path)
+    assert quoted.returncode == 2 and "already holds a run" in quoted.stderr
     finished = run_cli([f"resume={run}"], cwd=tmp_path)
     assert finished.returncode == 2 and "total_timesteps=1024" in finished.stderr
     bad = run_cli([f"resume={run}", "total_timesteps=lots"], cwd=tmp_path)
     assert bad.returncode == 2 and "total_timesteps" in bad.stderr
     other = run_cli([f"resume={run}", "algo.lr=0.1"], cwd=tmp_path)
     assert other.returncode == 2 and "'algo.lr'" in other.stderr
-    for out in (again, finished, bad, other):
+    for out in (again, quoted, finished, bad, other):
         assert len(out.stderr.strip().splitlines()) == 1 and "Traceback" not in out.stderr
     assert {p: p.read_bytes() for p in run.rglob("*") if p.is_file()} == before
     longer = run_cli([f"resume={run}", "total_timesteps=2048"], cwd=tmp_path)
     assert longer.returncode == 0, longer.stderr
     assert json.loads((run / "summary.json").read_text())["total_timesteps"] == 2048
+
+
+def test_runs_started_in_the_same_second_get_their_own_default_dirs(tmp_path: Path) -> None:
+    """The default run dir names the second, env, algo and seed; a second run of the same
+    ones in that second (a loop over another key, started in parallel) gets ``_2`` rather
+    than writing its .hydra/ into the first's dir."""
+    from ppo_cli.cli import claim_run_dir, preflight
+
+    pattern = str(tmp_path / "outputs" / "10-00-00_cartpole_ppo_s1")
+    assert claim_run_dir(pattern) == pattern and Path(pattern).is_dir()
+    assert claim_run_dir(pattern) == pattern + "_2"
+    assert claim_run_dir(pattern) == pattern + "_3"
+    # the command line gets the dir as a literal, made already, and new for each command
+    here = os.getcwd()
+    os.chdir(tmp_path)
+    try:
+        argv = [preflight(["algo.lr=0.001"]),
+                preflight(["algo.lr=0.002"])]
+    finally:
+        os.chdir(here)
+    dirs = [[a for a in args if a.startswith("hydra.run.dir=")] for args in argv]
+    assert all(len(d) == 1 for d in dirs)
+    paths = [tmp_path / d[0].split("=", 1)[1].strip("'") for d in dirs]
+    assert paths[0] != paths[1] and all(p.is_dir() for p in paths)
+    assert all(p.parent.parent == tmp_path / "outputs" for p in paths)
 
 
 def test_a_resume_may_turn_compile_on_or_off_and_nothing_else_of_the_algo(tmp_path: Path
