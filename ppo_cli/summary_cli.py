@@ -26,11 +26,12 @@ HIDDEN = ("hydra.", *EXECUTION_KEYS)
 
 
 def job_dirs(sweep: Path) -> list[Path]:
-    """The dirs below ``sweep`` that hold a job: its status or its summary (a job dir may be
+    """The dirs below ``sweep`` that hold a job: its status, its summary, or the record its
+    training writes when it starts (a job killed mid-run has that alone; a job dir may be
     nested where an override value holds a ``/``); not MLflow's local store (``mlruns``,
     whose runs keep a copy of summary.json)."""
-    found = {p.parent for name in ("status.json", "summary.json") for p in sweep.rglob(name)
-             if "mlruns" not in p.relative_to(sweep).parts}
+    found = {p.parent for name in ("status.json", "summary.json", runs.RECORD)
+             for p in sweep.rglob(name) if "mlruns" not in p.relative_to(sweep).parts}
     return sorted(found - {sweep})
 
 

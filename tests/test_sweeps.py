@@ -55,6 +55,16 @@ def test_a_failed_job_is_recorded_and_the_others_finish(tmp_path: Path) -> None:
         table = list(csv.DictReader(f))
     assert [r["status"] for r in table] == ["finished", "failed", "finished"]
     assert float(table[0]["env_steps"]) == 512
+    # a job killed mid-run (kill -9) has neither status.json nor summary.json, only the record
+    # its training wrote at the start: it is a row still, unfinished
+    last = sweep / finished[-1]
+    (last / "status.json").unlink()
+    (last / "summary.json").unlink()
+    assert (last / "run.json").is_file()
+    s = run_tool("ppo-summary", [str(sweep)], tmp_path)
+    with (sweep / "summary.csv").open() as f:
+        table = list(csv.DictReader(f))
+    assert [r["status"] for r in table] == ["finished", "failed", "unfinished"]
 
 
 @pytest.mark.slow
