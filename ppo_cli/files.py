@@ -46,3 +46,11 @@ def write_json(path: Path, data: dict[str, Any]) -> None:
         f.write("\n")
 
     atomic_write(path, dump, binary=False)
+
+
+def output_path(out: Path, suffix: str, own: tuple[str, ...]) -> Path:
+    """``out`` with ``suffix``: a tool's ``--out`` names its files without their suffixes, so
+    ``suffix`` is added (``lr_0.001`` -> ``lr_0.001.png``, not ``lr_0.png``), and replaces
+    only one of the tool's own suffixes ``own`` given with it (``plot.png`` -> ``plot.svg``)."""
+    base = out.with_suffix("") if out.suffix in own else out
+    return base.with_name(base.name + suffix)

@@ -29,6 +29,7 @@ from ppo_cli.commands import argv_of
 from ppo_cli.commands import fail as command_fail
 from ppo_cli.config import EXECUTION_KEYS
 from ppo_cli.errors import ConfigError
+from ppo_cli.files import output_path
 
 # keys that never tell configurations apart
 IGNORED = ("seed", "hydra", *EXECUTION_KEYS)
@@ -37,6 +38,7 @@ IGNORED = ("seed", "hydra", *EXECUTION_KEYS)
 PRESETS = ("algo", "env", "experiment", "hparams_search", "model")
 ALWAYS = ("algo", "env")
 DEFAULT_TAG = "eval/episode_return_sum"
+OWN_SUFFIXES = (".png", ".svg", ".md")  # what --out may name a file of this tool's with
 
 
 @dataclass
@@ -263,7 +265,7 @@ def plot(groups: dict[str, list[Run]], tag: str, x: str, title: str, out: Path,
     out.parent.mkdir(parents=True, exist_ok=True)
     written = []
     for suffix in (".png", ".svg"):
-        path = out.with_suffix(suffix)
+        path = output_path(out, suffix, OWN_SUFFIXES)
         fig.savefig(path)
         written.append(path)
     plt.close(fig)
@@ -312,7 +314,7 @@ def main(argv: list[str] | None = None) -> None:
     what = ("the final evaluation of each run (summary.json)"
             if all(r.random is not None for r in found) else f"the last value of {args.tag}")
     text = "\n".join([f"Final score per configuration: {what}, over seeds.", "", *table, ""])
-    md = out.with_suffix(".md")
+    md = output_path(out, ".md", OWN_SUFFIXES)
     md.write_text(text)
     print(text)
     print(f"wrote {', '.join(str(p) for p in [*written, md])}")

@@ -18,6 +18,7 @@ from typing import Any
 from ppo_cli import runs
 from ppo_cli.commands import argv_of, fail
 from ppo_cli.config import EXECUTION_KEYS
+from ppo_cli.files import output_path
 
 COLUMNS = ("job", "overrides", "status", "final_mean", "final_std", "best_eval", "env_steps",
            "wall_time_s", "sps", "error")
@@ -95,14 +96,16 @@ def main(argv: list[str] | None = None) -> None:
         fail("ppo-summary", f"{args.sweep}: no job dirs (run dirs or status.json)")
     out = args.out or args.sweep / "summary"
     out.parent.mkdir(parents=True, exist_ok=True)
-    with out.with_suffix(".csv").open("w", newline="") as f:
+    csv_path, md_path = (output_path(out, ".csv", (".csv", ".md")),
+                         output_path(out, ".md", (".csv", ".md")))
+    with csv_path.open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows)
     text = "\n".join(tables(rows)) + "\n"
-    out.with_suffix(".md").write_text(text)
+    md_path.write_text(text)
     print(text, end="")
-    print(f"wrote {out.with_suffix('.csv')}, {out.with_suffix('.md')}")
+    print(f"wrote {csv_path}, {md_path}")
 
 
 if __name__ == "__main__":

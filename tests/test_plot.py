@@ -253,3 +253,15 @@ def test_a_runs_config_value_resolves_the_presets_interpolations(tmp_path: Path)
     OmegaConf.clear_resolver("ppo_cli.others")
     _composed.cache_clear()
     assert _config_value(tmp_path, "env.kwargs.num_agent_neighbors") == "3"
+
+
+def test_out_names_the_files_without_their_suffixes() -> None:
+    """``--out lr_0.001`` writes lr_0.001.png (not lr_0.png, which another lr's plot would
+    overwrite); one of the tool's own suffixes given with it is replaced."""
+    from ppo_cli.files import output_path
+
+    own = (".png", ".svg", ".md")
+    assert output_path(Path("pl/lr_0.001"), ".png", own) == Path("pl/lr_0.001.png")
+    assert output_path(Path("pl/lr_0.001"), ".md", own) == Path("pl/lr_0.001.md")
+    assert output_path(Path("pl/fig.png"), ".svg", own) == Path("pl/fig.svg")
+    assert output_path(Path("sum_v1.2"), ".csv", (".csv", ".md")) == Path("sum_v1.2.csv")
