@@ -154,6 +154,23 @@ def ema(values: np.ndarray, weight: float) -> np.ndarray:
     return out
 
 
+def run_seconds(walls: np.ndarray, every_wall: np.ndarray, starts: list[float]
+                ) -> np.ndarray:
+    """The run's own clock at the event times ``walls``: seconds since it started (its first
+    process's start where run.json has it, else its first event of any tag), without the
+    time it lay stopped between a process's last event and the next process's start (a
+    kill and a resume). ``every_wall``: the wall times of all of the run's events."""
+    every_wall = np.sort(every_wall)
+    first = float(every_wall[0]) if every_wall.size else float(walls[0])
+    origin = min(starts[0], first) if starts else first
+    out = walls - origin
+    for start in starts[1:]:
+        before = every_wall[every_wall < start]
+        if before.size:
+            out = out - np.where(walls >= start, start - float(before[-1]), 0.0)
+    return np.maximum(out, 0.0)
+
+
 def load(paths: list[Path], tag: str, x: str, smooth: float) -> list[Run]:
     found = runs.find_runs(paths)
     if not found:
@@ -168,7 +185,9 @@ def load(paths: list[Path], tag: str, x: str, smooth: float) -> list[Run]:
         overrides = _overrides(path)
         run = Run(path, overrides, _presets(path, overrides))
         steps, walls, values = (np.array(v, dtype=float) for v in zip(*events[tag], strict=True))
-        xs = steps if x == "step" else walls - walls[0]
+        xs = steps if x == "step" else run_seconds(
+            walls, np.array([w for series in events.values() for _, w, _ in series]),
+            runs.attempt_starts(path))
         run.series = list(zip(xs.tolist(), ema(values, smooth).tolist(), strict=True))
         run.final = float(values[-1])
         if runs.is_finished(path):  # an interrupted run has no final evaluation

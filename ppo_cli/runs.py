@@ -68,6 +68,21 @@ def read_record(run_dir: Path) -> dict[str, Any] | None:
     return data if data is not None and isinstance(data.get("attempts"), list) else None
 
 
+def attempt_starts(run_dir: Path) -> list[float]:
+    """When each process that trained the run started (run.json's attempts, in order), as
+    POSIX seconds; [] for a run without a record."""
+    from datetime import datetime
+
+    record = read_record(run_dir)
+    out = []
+    for attempt in (record or {}).get("attempts", []):
+        try:
+            out.append(datetime.fromisoformat(str(attempt["started"])).timestamp())
+        except (KeyError, TypeError, ValueError):
+            continue
+    return out
+
+
 def read_presets(run_dir: Path) -> dict[str, str | None]:
     """The preset of each config group the run was composed from (``{"env": "cartpole",
     "algo": "ppo", "model": "mlp", "experiment": None, ...}``; Hydra's own ``hydra/`` groups

@@ -265,3 +265,19 @@ def test_out_names_the_files_without_their_suffixes() -> None:
     assert output_path(Path("pl/lr_0.001"), ".md", own) == Path("pl/lr_0.001.md")
     assert output_path(Path("pl/fig.png"), ".svg", own) == Path("pl/fig.svg")
     assert output_path(Path("sum_v1.2"), ".csv", (".csv", ".md")) == Path("sum_v1.2.csv")
+
+
+def test_the_time_axis_is_the_runs_own_clock() -> None:
+    """``--x time``: seconds since the run started, for every tag alike (an eval tag's first
+    point is not at 0), and without the hours a killed run lay stopped before its resume."""
+    import numpy as np
+
+    from ppo_cli.plot_cli import run_seconds
+
+    every = np.array([100.0, 101.0, 102.0, 103.0, 5000.0, 5001.0])  # killed after 103
+    starts = [99.0, 4999.0]  # the two processes' starts (run.json)
+    evals = np.array([102.0, 5001.0])
+    assert run_seconds(evals, every, starts).tolist() == [3.0, 6.0]
+    assert run_seconds(every, every, starts).tolist() == [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
+    # a run without a record: from its first event of any tag
+    assert run_seconds(evals[:1], every[:4], []).tolist() == [2.0]
