@@ -31,18 +31,33 @@ if TYPE_CHECKING:
 def compose(overrides: Sequence[str] = ()) -> TrainConfig:
     """The typed config that ``ppo-train OVERRIDE...`` would train (presets, tuned files and
     overrides composed by Hydra, then checked against the schema)."""
-    from ppo_cli import cli
     from ppo_cli.config import from_omegaconf
     from ppo_cli.overrides import check_overrides
 
-    checked = check_overrides(list(overrides))
+    return from_omegaconf(_composed(check_overrides(list(overrides)))[0])
+
+
+def _composed(checked: list[str]) -> tuple[Any, dict[str, str | None]]:
+    """The composed config of checked overrides, and the preset of each config group it was
+    composed from (Hydra's ``hydra.runtime.choices``, its own ``hydra/`` groups left out)."""
+    from omegaconf import OmegaConf, open_dict
+
+    from ppo_cli import cli
+
     for arg in checked:
         if arg.lstrip("+").startswith("hydra"):
             raise ConfigError(f"{arg}: Hydra's own keys are for the command line; "
                               "ppo_cli.run takes run_dir")
     cli.register_schema()
     cli._check_presets(checked)
-    return from_omegaconf(cli._compose(checked))
+    composed = cli._compose(checked, hydra=True)
+    choices = OmegaConf.to_container(composed.hydra.runtime.choices)
+    with open_dict(composed):
+        del composed["hydra"]
+    presets = {str(k): None if v is None else str(v)
+               for k, v in (choices if isinstance(choices, dict) else {}).items()
+               if not str(k).startswith("hydra/")}
+    return composed, presets
 
 
 def run(overrides: Sequence[str] = (), run_dir: str | Path | None = None, *,
@@ -82,18 +97,24 @@ def run(overrides: Sequence[str] = (), run_dir: str | Path | None = None, *,
     if cli._holds_run(where):
         raise ConfigError(f"run_dir={str(run_dir)!r}: already holds a run; continue it with "
                           f"resume={run_dir} or choose another directory")
-    cfg = compose(overrides)
+    from ppo_cli.config import from_omegaconf
+
+    composed, presets = _composed(overrides)
+    cfg = from_omegaconf(composed)
     check_loggers(cfg)
     init = None
     if cfg.init_from is not None:
         from ppo_cli.transfer import initializer
 
         init = initializer(cfg)
-    return _train(cfg, where, None, init, callbacks, loggers)
+    # run.json records the presets and overrides, as for a run of the command line: the
+    # tools tell runs apart by them
+    return _train(cfg, where, None, init, callbacks, loggers, origin=(presets, overrides))
 
 
 def _train(cfg: Any, where: Path, data: dict[str, Any] | None, init: Any,
-           callbacks: Sequence[Callback], loggers: Sequence[Logger]) -> dict[str, Any]:
+           callbacks: Sequence[Callback], loggers: Sequence[Logger],
+           origin: tuple[dict[str, str | None], list[str]] | None = None) -> dict[str, Any]:
     """train(), holding the run dir's lock and with the signal handlers of a run."""
     from ppo_cli.interrupts import Interrupts
     from ppo_cli.locks import RunLock
@@ -101,4 +122,4 @@ def _train(cfg: Any, where: Path, data: dict[str, Any] | None, init: Any,
 
     with RunLock(where, f"run_dir={where}"), Interrupts() as stops:
         return train(cfg, where, data, init=init, callbacks=callbacks, loggers=loggers,
-                     interrupts=stops)
+                     interrupts=stops, origin=origin)

@@ -40,7 +40,9 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
           init: Init | None = None, callbacks: Sequence[Callback] = (),
           loggers: Sequence[Logger] = (), sweep: SweepInfo | None = None,
           interrupts: Interrupts | None = None, command: Sequence[str] | None = None,
-          world: World | None = None) -> dict[str, Any]:
+          world: World | None = None,
+          origin: tuple[Mapping[str, str | None], Sequence[str]] | None = None
+          ) -> dict[str, Any]:
     """Train per ``cfg``, writing TensorBoard events, checkpoints and summary.json in ``run_dir``.
 
     ``resume_from``: a loaded checkpoint of this run to continue from; ``init`` (a new run
@@ -51,7 +53,9 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
     is a job of; ``interrupts``: the stop mark (:mod:`ppo_cli.interrupts`) that signal
     handlers set, checked at every env step and minibatch: a stop raises
     :class:`~ppo_cli.interrupts.Interrupted` after last.pt and summary.json are written;
-    ``command``: the command line, for run.json (:mod:`ppo_cli.provenance`); ``world``: this
+    ``command``: the command line, and ``origin``: the presets and overrides the config was
+    composed from (where no Hydra job in ``run_dir`` says), for run.json
+    (:mod:`ppo_cli.provenance`); ``world``: this
     process's rank of a data-parallel run (:mod:`ppo_cli.distributed`; the other ranks get
     none of the caller's callbacks and loggers, and return an empty summary). Returns the
     summary.
@@ -70,7 +74,9 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
         log.info(plan_line(cfg, run.run_dir, run.global_step if run.resumed else None,
                            run.world.size))
         provenance.start(run.run_dir, device=str(run.device), threads=torch.get_num_threads(),
-                         command=command, ranks=run.world.size)
+                         command=command, ranks=run.world.size,
+                         presets=origin[0] if origin else None,
+                         overrides=origin[1] if origin else None)
         events = CallbackList([*default_callbacks(), *callbacks])
         try:
             stopped = loop(run, events)

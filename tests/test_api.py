@@ -16,6 +16,7 @@ from ppo_cli.callbacks import Callback, StopRequest
 from ppo_cli.errors import ConfigError
 from ppo_cli.learner import GroupLearner
 from ppo_cli.runs import read_scalars
+from tests.conftest import run_tool
 
 TINY = ["total_timesteps=1024", "env.num_envs=4", "algo.num_steps=64", "eval.every=2",
         "eval.episodes=2", "eval.final_episodes=3", "eval.best_episodes=2",
@@ -238,3 +239,23 @@ def test_pruning_orders_iteration_checkpoints_by_number(tmp_path: Path) -> None:
     prune_iterations(tmp_path, 1)
     assert {p.name for p in tmp_path.iterdir()} == {"iter_1000000.pt", "last.pt",
                                                     "iter_notes.pt"}
+
+
+@pytest.mark.slow
+def test_an_api_run_records_its_presets_and_overrides_as_the_command_does(tmp_path: Path
+                                                                          ) -> None:
+    """run.json of a run made with ppo_cli.run holds its presets and overrides, which
+    ppo-plot and ppo-summary tell runs apart by: a CartPole and an Acrobot run are two
+    configurations, not one."""
+    from ppo_cli import runs
+
+    ppo_cli.run(TINY, tmp_path / "cartpole")
+    ppo_cli.run(["env=acrobot", *TINY], tmp_path / "acrobot")
+    presets = [runs.read_presets(tmp_path / name) for name in ("cartpole", "acrobot")]
+    assert [(p["env"], p["algo"]) for p in presets] == [("cartpole", "ppo"), ("acrobot", "ppo")]
+    assert runs.read_overrides(tmp_path / "acrobot") == ["env=acrobot", *TINY]
+    out = run_tool("ppo-plot", [str(tmp_path / "cartpole"), str(tmp_path / "acrobot"),
+                                "--out", str(tmp_path / "fig")], tmp_path)
+    assert out.returncode == 0, out.stderr
+    table = (tmp_path / "fig.md").read_text()
+    assert "env=cartpole" in table and "env=acrobot" in table, table
