@@ -83,6 +83,9 @@ def _check_presets(overrides: list[str]) -> None:
             if choice == "null" and group in ("env", "algo", "model"):
                 raise ConfigError(f"{group}=null: a preset is required (available: "
                                   f"{', '.join(known)})")
+            if choice == "null" and group == "tuned":
+                raise ConfigError("tuned=null: the (algo, env) pair's tuned values apply where "
+                                  "their file exists; train without them with ~tuned")
             if choice == "null":
                 raise ConfigError(f"{group}=null: none is the default; leave {group} out")
             if choice not in known and choice != "null":

@@ -68,6 +68,12 @@ def test_a_step_limit_that_a_pettingzoo_env_would_not_apply_is_one_line(argv: li
     assert "env.kwargs.max_cycles" in line
 
 
+def test_tuned_null_names_how_to_leave_the_tuned_values_out() -> None:
+    assert error_line(["tuned=null"]) == ("tuned=null: the (algo, env) pair's tuned values "
+                                          "apply where their file exists; train without them "
+                                          "with ~tuned")
+
+
 @pytest.mark.parametrize("argv,expected", [
     (["algo.lrr=1e-3"], "algo.lrr: unknown key; did you mean algo.lr?"),
     (["+algo.lrr=1e-3"], "algo.lrr: unknown key; did you mean algo.lr?"),

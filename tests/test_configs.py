@@ -95,6 +95,9 @@ def test_tuned_values_apply_to_their_pair_only() -> None:
     assert (ppo.algo.lr, ppo.algo.num_steps, ppo.algo.update_epochs) == (1e-3, 16, 8)
     assert ppo.algo.anneal_clip and (ppo.algo.gamma, ppo.algo.gae_lambda) == (0.98, 0.8)
     assert ppo.eval.target_return == 475
+    # ~tuned: the pair's tuned file left out, the presets' own values
+    untuned = compose_cfg(["env=cartpole", "algo=ppo", "~tuned"])
+    assert (untuned.env.vectorization, untuned.algo.lr) == ("sync", 2.5e-4)
     a2c = compose_cfg(["env=cartpole", "algo=a2c"])  # configs/tuned/a2c_cartpole.yaml
     assert (a2c.env.num_envs, a2c.total_timesteps, a2c.algo.lr) == (8, 200000, 7e-4)
     # a pair with no tuned file: the presets and the schema's defaults
