@@ -179,9 +179,13 @@ def preflight(argv: list[str]) -> list[str]:
     _check_plugins([argv[i] for i in positions])
     overrides = [argv[i] for i in positions if not argv[i].startswith("hydra")]
     _check_presets(overrides)
+    printing = any(a in ("--cfg", "-c") for a in argv)  # Hydra prints the config and stops
+    if printing and is_multirun(argv):
+        raise ConfigError("--cfg: prints the config of one run; leave out -m (and "
+                          "hparams_search), or print one job's with its values")
     resume = next((a.split("=", 1)[1] for a in overrides if a.startswith("resume=")), None)
     if resume is not None and resume != "null":
-        return _preflight_resume(resume.strip("'\""), argv, overrides)
+        return _preflight_resume(resume.strip("'\""), argv, overrides, printing)
     run_dir = next((a.split("=", 1)[1].strip("'\"") for a in argv
                     if a.startswith("hydra.run.dir=")), None)
     if run_dir is not None:
@@ -191,8 +195,10 @@ def preflight(argv: list[str]) -> list[str]:
     if run_dir is not None and _holds_run(Path(run_dir).expanduser()):
         raise ConfigError(f"hydra.run.dir={run_dir!r}: already holds a run; continue it with "
                           f"resume={run_dir} or choose another directory")
-    if not any(a in ("-m", "--multirun") for a in argv) and not any(
-            a.startswith("-") for a in argv):
+    # Hydra's flags other than those that print the config (--cfg job --resolve): no run
+    flags = [a for a in argv if a.startswith("-")
+             and a not in ("--cfg", "-c", "--resolve", "--package", "-p")]
+    if not flags:
         from ppo_cli.config import from_omegaconf
         from ppo_cli.loggers import check_loggers
 
@@ -205,7 +211,7 @@ def preflight(argv: list[str]) -> list[str]:
             from ppo_cli.transfer import source_checkpoint
 
             runs.load_checkpoint(source_checkpoint(cfg.init_from, cfg.transfer.checkpoint))
-        if default_dir is not None and "'" not in default_dir:  # (a literal quotes it)
+        if default_dir is not None and "'" not in default_dir and not printing:
             argv = with_override(argv, f"hydra.run.dir='{claim_run_dir(default_dir)}'")
     return argv
 
@@ -280,7 +286,8 @@ def resume_changes(resume: str, overrides: list[str]) -> dict[str, str]:
     return changes
 
 
-def _preflight_resume(resume: str, argv: list[str], overrides: list[str]) -> list[str]:
+def _preflight_resume(resume: str, argv: list[str], overrides: list[str],
+                      printing: bool = False) -> list[str]:
     from ppo_cli import checkpoint
 
     run_dir = Path(resume).expanduser().resolve()
@@ -292,10 +299,17 @@ def _preflight_resume(resume: str, argv: list[str], overrides: list[str]) -> lis
 
     check_free(run_dir, f"resume={resume}")
     data = checkpoint.load(run_dir / "checkpoints" / "last.pt")
-    _resume_config(data, resume_changes(resume, overrides), run_dir)
-    rest = [a for a in argv if not a.startswith("resume=")]
-    return [*rest, f"resume='{run_dir}'", f"hydra.run.dir='{run_dir}'",
-            "hydra.output_subdir=null"]
+    cfg = _resume_config(data, resume_changes(resume, overrides), run_dir)
+    if printing:  # what the resume trains: the checkpoint's config, not a fresh compose
+        from omegaconf import OmegaConf
+
+        print(OmegaConf.to_yaml(cfg.to_dict()), end="")
+        raise SystemExit(0)
+    out = [a for a in argv if not a.startswith("resume=")]
+    for extra in (f"resume='{run_dir}'", f"hydra.run.dir='{run_dir}'",
+                  "hydra.output_subdir=null"):
+        out = with_override(out, extra)  # in the block of overrides, before any flag
+    return out
 
 
 def run(cfg: Any) -> float:

@@ -68,6 +68,15 @@ def test_a_step_limit_that_a_pettingzoo_env_would_not_apply_is_one_line(argv: li
     assert "env.kwargs.max_cycles" in line
 
 
+@pytest.mark.parametrize("argv,expected", [
+    (["-m", "seed=1,2", "--cfg", "job"], "--cfg: prints the config of one run; leave out -m"),
+    (["--cfg", "job", "algo.num_minibatches=0"], "algo.num_minibatches=0: must be positive"),
+])
+def test_printing_the_config_checks_it_as_a_run_would(argv: list[str], expected: str
+                                                       ) -> None:
+    assert error_line(argv).startswith(expected)
+
+
 def test_tuned_null_names_how_to_leave_the_tuned_values_out() -> None:
     assert error_line(["tuned=null"]) == ("tuned=null: the (algo, env) pair's tuned values "
                                           "apply where their file exists; train without them "
