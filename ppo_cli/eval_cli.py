@@ -129,6 +129,9 @@ def env_config(base: dict[str, Any] | None, preset: str | None, overrides: list[
         if base is not None:  # the preset's env in place of the run's, not merged into it
             env = cfg.env
             cfg = OmegaConf.create(base)
+            # with the run's number of training copies, which its batch was checked with
+            # (an evaluation steps eval.num_envs copies)
+            env.num_envs = cfg.env.num_envs
             cfg.env = env
     else:
         cfg = OmegaConf.create(base)

@@ -319,3 +319,17 @@ def test_episodes_an_env_never_ends_are_cut_at_eval_max_episode_steps(tmp_path: 
     assert "episodes_cut" not in done.summary()
     cut = evaluate(right, envs, 2, 0, max_steps=2)
     assert cut.cut == 2 and cut.length == [2, 2] and cut.terminated == [False, False]
+
+
+def test_a_preset_env_for_evaluation_keeps_the_runs_training_copies() -> None:
+    """env=<preset> replaces the run's env, but not the number of training copies that the
+    run's batch (total_timesteps, algo.num_steps) was checked with: a preset of 64 copies on
+    a run of 4 x 64 steps and 256 in all is an env to evaluate on, not a batch too big."""
+    from ppo_cli.config import TrainConfig
+    from ppo_cli.eval_cli import env_config
+
+    run = TrainConfig(total_timesteps=256, progress=False)
+    run.env.num_envs, run.algo.num_steps = 4, 64
+    cfg = env_config(run.to_dict(), "cartpole_v0", [])
+    assert cfg.env.id == "CartPole-v0" and cfg.env.num_envs == 4
+    assert env_config(run.to_dict(), "cartpole_v0", ["env.num_envs=2"]).env.num_envs == 2
