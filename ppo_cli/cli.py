@@ -499,6 +499,42 @@ def with_sweep_dir(argv: list[str]) -> list[str]:
     return with_override(argv, f"hydra.sweep.dir={sweep.dir}")  # resolved now, with this id
 
 
+NAME_MAX = 255  # bytes in a file name on Linux and macOS file systems
+
+
+def longest_job_name(argv: list[str]) -> int:
+    """The bytes of the longest job dir name a sweep of ``argv`` can make
+    (``<job number>_<key=value,...>``, Hydra's ``override_dirname``: its overrides sorted,
+    the keys of ``config.JOB_NAME_EXCLUDED`` left out), each swept key at its longest
+    value."""
+    items, jobs = [], 1
+    for i in override_positions(argv):
+        key, _, value = argv[i].partition("=")
+        if key.lstrip("+~").startswith("hydra") or key.lstrip("+~") in JOB_NAME_EXCLUDED:
+            continue
+        # a sweep's a,b,c; one value where it is a list, a dict, quoted, or a function
+        values = [value] if "(" in value or value[:1] in "[{'\"" else value.split(",")
+        jobs *= len(values)
+        items.append(max((f"{key}={v}" for v in values), key=lambda t: len(t.encode())))
+    return len(str(max(jobs - 1, 0))) + 1 + len(",".join(sorted(items)).encode())
+
+
+def with_short_job_names(argv: list[str]) -> list[str]:
+    """A multirun whose jobs' dir names would pass the file system's limit (many overrides,
+    long values) names them by number alone, rather than failing when Hydra makes the
+    first one; each job's overrides stay in its ``.hydra/overrides.yaml`` and run.json."""
+    if not is_multirun(argv) or any(argv[i].startswith("hydra.sweep.subdir=")
+                                    for i in override_positions(argv)):
+        return argv
+    longest = longest_job_name(argv)
+    if longest <= NAME_MAX:
+        return argv
+    print(f"ppo-train: the sweep's job dirs are named by number: their overrides make names "
+          f"of up to {longest} bytes, over the {NAME_MAX} a file name may have (each job's "
+          "overrides are in its .hydra/overrides.yaml)", flush=True)
+    return with_override(argv, "hydra.sweep.subdir=${hydra.job.num}")
+
+
 def with_job_name_excluded(argv: list[str]) -> list[str]:
     """The keys a sweep job's dir name leaves out (``config.JOB_NAME_EXCLUDED``), as a Hydra
     override among the others; a user's own ``exclude_keys`` wins."""
@@ -609,6 +645,7 @@ def _main(args: list[str]) -> None:
                               "launcher (hydra/launcher=...) instead")
         args = preflight(args)
         args = with_sweep_dir(args)
+        args = with_short_job_names(args)
     except ConfigError as e:
         fail(str(e))
     saved, sys.argv = sys.argv, [sys.argv[0], *with_job_name_excluded(args)]

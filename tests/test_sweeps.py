@@ -273,3 +273,31 @@ def test_a_job_dir_in_use_is_refused_and_a_released_lock_taken_again(tmp_path: P
             RunLock(tmp_path, "this sweep's job").__enter__()
     with RunLock(tmp_path):
         assert json.loads((tmp_path / ".ppo_cli.lock").read_text())["pid"] == os.getpid()
+
+
+LONG = ["algo.lr=0.00100000000000000002", "algo.ent_coef=0.00000000000000000001",
+        "algo.vf_coef=0.50000000000000000001", "algo.gamma=0.99000000000000000001",
+        "algo.gae_lambda=0.95000000000000000001", "algo.clip_coef=0.20000000000000000001",
+        "algo.max_grad_norm=0.50000000000000000001", "algo.adam_eps=0.00001000000000000001",
+        "eval.target_return=1000000000000000000000", "model.log_std_init=0.0000000000000001",
+        "model.actor_hidden=[64,64]"]
+
+
+def test_job_names_past_the_file_name_limit_are_numbers(tmp_path: Path) -> None:
+    """A sweep whose jobs' override names would pass 255 bytes (many keys, long values)
+    names its job dirs by number (Hydra would fail making the first one); a short sweep
+    keeps the override names."""
+    from ppo_cli.cli import longest_job_name, with_short_job_names
+
+    short = ["-m", "seed=1,2", "algo.lr=1e-3,3e-4"]
+    assert longest_job_name(short) == len("3_algo.lr=1e-3,seed=1")
+    assert with_short_job_names(short) == short
+    long = ["-m", "seed=1,2", *LONG]
+    assert longest_job_name(long) > 255
+    assert "hydra.sweep.subdir=${hydra.job.num}" in with_short_job_names(long)
+    sweep = tmp_path / "sw"
+    p = run_cli([*long, *TINY, f"hydra.sweep.dir={sweep}"], tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert "job dirs are named by number" in p.stdout
+    assert sorted(jobs(sweep)) == ["0", "1"]
+    assert all(s["status"] == "finished" for s in jobs(sweep).values())
