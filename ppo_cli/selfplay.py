@@ -95,8 +95,9 @@ class SelfPlay:
         cfg = self.cfg
         for e in copies:
             u = self.rng.random()
-            if self.pool and u < cfg.opponent_prob:
-                self.opponent[e] = self.pool[int(self.rng.integers(len(self.pool)))]
+            if u < cfg.opponent_prob:  # a past self; the learner itself before the first
+                self.opponent[e] = (self.pool[int(self.rng.integers(len(self.pool)))]
+                                    if self.pool else NONE)
             elif u < cfg.opponent_prob + cfg.random_prob:
                 self.opponent[e] = RANDOM
             else:
@@ -139,7 +140,7 @@ class SelfPlay:
         for s in np.unique(seats):
             mine = seats == s
             actions[s][torch.as_tensor(rows[mine])] = torch.as_tensor(
-                np.asarray(moves[s])[mine]).to(actions[s].dtype)
+                np.asarray(moves[s])[mine]).to(actions[s].device, actions[s].dtype)
 
     # -- checkpoints ----------------------------------------------------------------------------
 

@@ -207,6 +207,30 @@ def test_selfplay_seats_a_snapshot_and_leaves_its_moves_out_of_training(
         assert all(torch.equal(a[k], b[k]) for k in a)
 
 
+def test_before_the_first_snapshot_the_snapshots_share_is_self_play_not_random(
+        tmp_path: Path) -> None:
+    """selfplay.random_prob is the share of episodes against the random policy from the
+    first iteration on: while the pool is empty, the episodes a snapshot would play are the
+    learner's against itself."""
+    import numpy as np
+
+    from ppo_cli.selfplay import NONE, RANDOM
+    from ppo_cli.session import Run
+
+    cfg = tiny_game(**{"selfplay.opponent_prob": 0.5, "selfplay.random_prob": 0.2,
+                       "env.num_envs": 8})
+    with Run(cfg, tmp_path / "run") as run:
+        sp = run.selfplay
+        assert sp.pool == []
+        drawn = []
+        for _ in range(250):
+            sp.draw(range(8))
+            drawn += sp.opponent.tolist()
+    share = np.mean(np.array(drawn) == RANDOM)
+    assert set(drawn) <= {NONE, RANDOM}
+    assert abs(share - 0.2) < 0.04, share  # 2,000 draws: std about 0.009
+
+
 @pytest.mark.slow
 def test_random_openings_are_random_moves_at_every_seat_left_out_of_training(
         tmp_path: Path) -> None:
