@@ -197,7 +197,8 @@ def evaluate_into(args: EvalArgs, cfg: Any, data: dict[str, Any] | None,
                   ckpt_path: Path | None, dest: Path, stamp: str, stops: Any
                   ) -> dict[str, Any]:
     """The evaluation, its video and its JSON report in ``dest``; a stop on a signal
-    (``stops``) raises before the report is written, so nothing partial is left."""
+    (``stops``) raises before the report is written (or, during the video, takes the report
+    back), so nothing partial is left; a video that cannot be made leaves the report."""
     from ppo_cli import runs
     from ppo_cli.config import is_turn_based
     from ppo_cli.evaluate import random_policy
@@ -261,13 +262,26 @@ def evaluate_into(args: EvalArgs, cfg: Any, data: dict[str, Any] | None,
         "games": games,
         "video": None,
     }
-    if args.video:
-        report["video"] = str(record_video(policy, env_cfg, args, dest, name, stamp, stops))
-    stops.check()  # a signal during the video: nothing is written
-    path = exclusive_path(dest / "evals", f"{name}_{stamp}", ".json")
     from ppo_cli.files import write_json
+    from ppo_cli.interrupts import Interrupted
 
+    stops.check()
+    # the evaluation is written before its video, which an env that cannot render would
+    # otherwise take with it; a stop asked during the video takes both (nothing partial)
+    path = exclusive_path(dest / "evals", f"{name}_{stamp}", ".json")
     write_json(path, report)
+    if args.video:
+        try:
+            report["video"] = str(record_video(policy, env_cfg, args, dest, name, stamp,
+                                               stops))
+        except Interrupted:
+            path.unlink(missing_ok=True)
+            raise
+        except Exception as e:
+            what = str(e) if isinstance(e, ConfigError) else f"{type(e).__name__}: {e}"
+            raise ConfigError(f"{what.splitlines()[0]} (the evaluation, without its video: "
+                              f"{path})") from None
+        write_json(path, report)
     report["json"] = str(path)
     return report
 

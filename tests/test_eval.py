@@ -333,3 +333,17 @@ def test_a_preset_env_for_evaluation_keeps_the_runs_training_copies() -> None:
     cfg = env_config(run.to_dict(), "cartpole_v0", [])
     assert cfg.env.id == "CartPole-v0" and cfg.env.num_envs == 4
     assert env_config(run.to_dict(), "cartpole_v0", ["env.num_envs=2"]).env.num_envs == 2
+
+
+def test_a_video_that_cannot_be_made_keeps_the_evaluation(tmp_path: Path) -> None:
+    """An env without rgb_array rendering fails the video in one line; the episodes already
+    played are written (evals/*.json), and the line says where."""
+    p = run_tool("ppo-eval", ["policy=random", "env=gym", "env.id=tests.envs_for_tests:ChainEnv",
+                              "episodes=2", "video=true"], tmp_path)
+    assert p.returncode == 2
+    line = p.stderr.strip()
+    assert "render_mode" in line and "(the evaluation, without its video: " in line, line
+    written = list(tmp_path.rglob("evals/*.json"))
+    assert len(written) == 1 and str(written[0]) in line
+    report = json.loads(written[0].read_text())
+    assert report["result"]["episodes"] == 2 and report["video"] is None
