@@ -28,6 +28,10 @@ def test_layouts_channels_last_or_first_and_the_scale_of_uint8() -> None:
     assert image_layout(box(84, 84, 4)) == ((4, 84, 84), True, 1 / 255)
     assert image_layout(box(4, 84, 84, dtype=np.float32)) == ((4, 84, 84), False, 1.0)
     assert image_layout(box(1, 10, 10, dtype=np.float32)) == ((1, 10, 10), False, 1.0)
+    # more than 4 channels first (8 stacked grey frames), and more than 4 last
+    assert image_layout(box(8, 84, 84)) == ((8, 84, 84), False, 1 / 255)
+    assert image_layout(box(84, 84, 8)) == ((8, 84, 84), True, 1 / 255)
+    assert image_layout(box(6, 7, 2)) == ((2, 6, 7), True, 1 / 255)  # connect four's board
     assert image_layout(box(10, 10, dtype=np.float32)) is None
     assert image_layout(gym.spaces.Discrete(3)) is None
 
