@@ -296,11 +296,9 @@ def test_team_reward() -> None:
                        torch.zeros(1, 2))
 
 
-@pytest.mark.parametrize("mode", ["individual", "sum", "mean"])
-@pytest.mark.slow
-def test_groups_train_on_their_team_reward(tmp_path: Path, tiny, monkeypatch, mode) -> None:
-    """The rewards a group's GAE sees: with algo.reward=sum|mean, its own agents' rewards
-    summed (averaged) over the group, the other groups' rewards left out."""
+def capture_trained_rewards(monkeypatch) -> list[tuple[str, np.ndarray, torch.Tensor]]:
+    """Per update, the group's name, the rollout's env rewards it got and the rewards its GAE
+    read (what the group trains on)."""
     captured: list[tuple[str, np.ndarray, torch.Tensor]] = []
     original_update, original_gae = GroupLearner.update, learner_module.compute_gae
 
@@ -315,6 +313,15 @@ def test_groups_train_on_their_team_reward(tmp_path: Path, tiny, monkeypatch, mo
 
     monkeypatch.setattr(GroupLearner, "update", update)
     monkeypatch.setattr(learner_module, "compute_gae", gae)
+    return captured
+
+
+@pytest.mark.parametrize("mode", ["individual", "sum", "mean"])
+@pytest.mark.slow
+def test_groups_train_on_their_team_reward(tmp_path: Path, tiny, monkeypatch, mode) -> None:
+    """The rewards a group's GAE sees: with algo.reward=sum|mean, its own agents' rewards
+    summed (averaged) over the group, the other groups' rewards left out."""
+    captured = capture_trained_rewards(monkeypatch)
     train(tiny(**{"env": MIXED, "algo.reward": mode, "algo.num_steps": 12,
                   "total_timesteps": 48, "eval.every": 0}), tmp_path)
     assert [name for name, _, _ in captured] == ["scout", "carrier"] * 2
@@ -337,20 +344,7 @@ def test_a_network_per_agent_trains_on_the_team_reward_of_the_agents_alike(
     over the agents alike to it (those ``group`` sharing would put together, as EPyMARL's
     common reward without parameter sharing): each carrier trains on both carriers'
     rewards, the scout on its own."""
-    captured: list[tuple[str, np.ndarray, torch.Tensor]] = []
-    original_update, original_gae = GroupLearner.update, learner_module.compute_gae
-
-    def update(self, rewards, *args, **kwargs):
-        captured.append((self.group.name, rewards.numpy().copy(), torch.empty(0)))
-        return original_update(self, rewards, *args, **kwargs)
-
-    def gae(rewards, *args, **kwargs):
-        name, env_rewards, _ = captured[-1]
-        captured[-1] = (name, env_rewards, rewards.clone())
-        return original_gae(rewards, *args, **kwargs)
-
-    monkeypatch.setattr(GroupLearner, "update", update)
-    monkeypatch.setattr(learner_module, "compute_gae", gae)
+    captured = capture_trained_rewards(monkeypatch)
     train(tiny(**{"env": MIXED, "algo.reward": mode, "algo.parameter_sharing": "none",
                   "algo.num_steps": 12, "total_timesteps": 48, "eval.every": 0}), tmp_path)
     assert [name for name, _, _ in captured] == ["scout_0", "carrier_0", "carrier_1"] * 2
