@@ -216,15 +216,21 @@ def preflight(argv: list[str]) -> list[str]:
     return argv
 
 
-def _pop_run_dir(composed: Any) -> str:
-    """The default run dir of a composed config with Hydra's part (``${now:...}`` resolved
-    now), which is then taken out of it."""
-    from omegaconf import open_dict
+def _pop_run_dir(composed: Any) -> str | None:
+    """The default run dir of a composed config with Hydra's part, where it names the second
+    the run starts in (``${now:...}``, resolved now; None for a fixed dir a preset gives,
+    which is checked as ``hydra.run.dir`` is); Hydra's part is then taken out of it."""
+    from omegaconf import OmegaConf, open_dict
 
+    raw = OmegaConf.to_container(composed.hydra.run, resolve=False)
+    timed = isinstance(raw, dict) and "${now:" in str(raw.get("dir"))
     run_dir = str(composed.hydra.run.dir)
     with open_dict(composed):
         del composed["hydra"]
-    return run_dir
+    if not timed and _holds_run(Path(run_dir).expanduser()):
+        raise ConfigError(f"hydra.run.dir={run_dir!r}: already holds a run; continue it with "
+                          f"resume={run_dir} or choose another directory")
+    return run_dir if timed else None
 
 
 def claim_run_dir(pattern: str) -> str:
