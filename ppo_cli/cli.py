@@ -180,12 +180,14 @@ def preflight(argv: list[str]) -> list[str]:
     overrides = [argv[i] for i in positions if not argv[i].startswith("hydra")]
     _check_presets(overrides)
     printing = any(a in ("--cfg", "-c") for a in argv)  # Hydra prints the config and stops
+    # ``--cfg job`` (the job's config, which a resume takes from its checkpoint)
+    job = any(a in ("--cfg", "-c") and argv[i + 1:i + 2] == ["job"] for i, a in enumerate(argv))
     if printing and is_multirun(argv):
         raise ConfigError("--cfg: prints the config of one run; leave out -m (and "
                           "hparams_search), or print one job's with its values")
     resume = next((a.split("=", 1)[1] for a in overrides if a.startswith("resume=")), None)
     if resume is not None and resume != "null":
-        return _preflight_resume(resume.strip("'\""), argv, overrides, printing)
+        return _preflight_resume(resume.strip("'\""), argv, overrides, job)
     run_dir = next((a.split("=", 1)[1].strip("'\"") for a in argv
                     if a.startswith("hydra.run.dir=")), None)
     if run_dir is not None:
@@ -203,7 +205,7 @@ def preflight(argv: list[str]) -> list[str]:
         from ppo_cli.loggers import check_loggers
 
         composed = _compose(overrides, hydra=run_dir is None)
-        default_dir = None if run_dir is not None else _pop_run_dir(composed)
+        default_dir = None if run_dir is not None else _pop_run_dir(composed, not printing)
         cfg = from_omegaconf(composed)
         check_loggers(cfg)
         if cfg.init_from is not None:
@@ -216,18 +218,23 @@ def preflight(argv: list[str]) -> list[str]:
     return argv
 
 
-def _pop_run_dir(composed: Any) -> str | None:
+def _pop_run_dir(composed: Any, check: bool = True) -> str | None:
     """The default run dir of a composed config with Hydra's part, where it names the second
-    the run starts in (``${now:...}``, resolved now; None for a fixed dir a preset gives,
-    which is checked as ``hydra.run.dir`` is); Hydra's part is then taken out of it."""
+    the run starts in (``${now:...}``, resolved now); None for a fixed dir a preset gives
+    (with ``check``, refused where it holds a run, as ``hydra.run.dir`` is) and for a
+    multirun (a search preset's ``hydra.mode``), whose jobs go to the sweep dir. Hydra's part
+    is then taken out of it."""
     from omegaconf import OmegaConf, open_dict
 
     raw = OmegaConf.to_container(composed.hydra.run, resolve=False)
     timed = isinstance(raw, dict) and "${now:" in str(raw.get("dir"))
+    multirun = "MULTIRUN" in str(composed.hydra.get("mode"))
     run_dir = str(composed.hydra.run.dir)
     with open_dict(composed):
         del composed["hydra"]
-    if not timed and _holds_run(Path(run_dir).expanduser()):
+    if multirun:
+        return None
+    if check and not timed and _holds_run(Path(run_dir).expanduser()):
         raise ConfigError(f"hydra.run.dir={run_dir!r}: already holds a run; continue it with "
                           f"resume={run_dir} or choose another directory")
     return run_dir if timed else None
@@ -265,7 +272,9 @@ def _resume_config(data: dict[str, Any], overrides: dict[str, str], run_dir: Pat
 
     finish = not is_finished(run_dir)
 
-    saved = OmegaConf.create(data["config"])
+    from ppo_cli.config import saved_config
+
+    saved = OmegaConf.create(saved_config(data["config"]))
     for key, value in overrides.items():
         OmegaConf.update(saved, key, value)  # a string; the schema converts it or names the key
     saved.resume = str(run_dir)
@@ -303,7 +312,8 @@ def _preflight_resume(resume: str, argv: list[str], overrides: list[str],
         raise ConfigError(f"resume={resume!r}: a path with a single quote is not supported")
     from ppo_cli.locks import check_free
 
-    check_free(run_dir, f"resume={resume}")
+    if not printing:
+        check_free(run_dir, f"resume={resume}")
     data = checkpoint.load(run_dir / "checkpoints" / "last.pt")
     cfg = _resume_config(data, resume_changes(resume, overrides), run_dir)
     if printing:  # what the resume trains: the checkpoint's config, not a fresh compose
@@ -529,7 +539,9 @@ def with_short_job_names(argv: list[str]) -> list[str]:
     """A multirun whose jobs' dir names would pass the file system's limit (many overrides,
     long values) names them by number alone, rather than failing when Hydra makes the
     first one; each job's overrides stay in its ``.hydra/overrides.yaml`` and run.json."""
-    if not is_multirun(argv) or any(argv[i].startswith("hydra.sweep.subdir=")
+    named = ("hydra.sweep.subdir=", "experiment=", "+experiment=", "hparams_search=",
+             "+hparams_search=")  # a subdir given, or a preset's own (s${seed}, trial_<n>)
+    if not is_multirun(argv) or any(argv[i].startswith(named)
                                     for i in override_positions(argv)):
         return argv
     longest = longest_job_name(argv)

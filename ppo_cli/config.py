@@ -579,6 +579,16 @@ def horizon_of(cfg: EnvConfig) -> int | None:
     return None if cycles is None else int(cycles)
 
 
+def saved_config(config: dict[str, Any]) -> dict[str, Any]:
+    """A checkpoint's config as this version checks it: keys that an older version took
+    without effect and this one refuses are dropped (what the run trained with is the same):
+    ``env.max_episode_steps`` of a PettingZoo env, never applied there."""
+    env = config.get("env") or {}
+    if env.get("family") in ("pettingzoo", "aec") and env.get("max_episode_steps") is not None:
+        return {**config, "env": {**env, "max_episode_steps": None}}
+    return config
+
+
 def _check_step_limit(env: EnvConfig) -> None:
     """env.max_episode_steps: positive, and only where it is applied (gymnasium's TimeLimit,
     VMAS's max_steps); PettingZoo envs keep their own limit."""

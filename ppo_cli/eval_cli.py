@@ -173,10 +173,13 @@ def run(args: EvalArgs) -> dict[str, Any]:
         run_dir = Path(args.run_dir).expanduser().resolve()
         ckpt_path = runs.checkpoint_path(run_dir, args.checkpoint)
         data = runs.load_checkpoint(ckpt_path)
+        from ppo_cli.config import saved_config
+
         own = data["config"]
         if args.checkpoint not in runs.CHECKPOINTS and (run_dir / "checkpoints").is_dir():
             # another file: evaluated on this run's env, which its agents must fit
             own = runs.load_checkpoint(runs.checkpoint_path(run_dir, "last"))["config"]
+        own = saved_config(own)
         cfg = env_config(own, args.env, args.env_overrides)
         dest = Path(args.out).expanduser().resolve() if args.out else run_dir
     else:

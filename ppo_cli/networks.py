@@ -50,16 +50,19 @@ def mlp(in_dim: int, hidden: list[int], activation: str) -> nn.Sequential:
 
 def image_layout(space: gym.Space[Any] | None
                  ) -> tuple[tuple[int, int, int], bool, float] | None:
-    """``((C, H, W), channels_last, scale)`` of an image observation (a 3-D Box: channels
-    first where the first axis is the smallest and below the last, as Stable-Baselines3
-    tells them apart: ``(8, 84, 84)`` of 8 stacked frames too; else channels last; uint8
-    pixels scaled by 1/255); None for any other space."""
+    """``((C, H, W), channels_last, scale)`` of an image observation (a 3-D Box; uint8
+    pixels: channels first where the first axis is the smallest and below the last, as
+    Stable-Baselines3 tells them apart, ``(8, 84, 84)`` of 8 stacked frames too; other boxes
+    (a game's board planes, go's ``(N, N, 17)``): channels first where the first axis is at
+    most 4 and the last is not; else channels last; uint8 pixels scaled by 1/255); None for
+    any other space."""
     if not isinstance(space, gym.spaces.Box) or len(space.shape) != 3:
         return None
     a, b, c = (int(x) for x in space.shape)
-    last = not (a < c and a <= b)
+    pixels = space.dtype == np.uint8
+    last = not (a < c and a <= b) if pixels else not (a <= 4 < c)
     shape = (c, a, b) if last else (a, b, c)
-    return shape, last, (1.0 / 255.0 if space.dtype == np.uint8 else 1.0)
+    return shape, last, (1.0 / 255.0 if pixels else 1.0)
 
 
 class ImageEncoder(nn.Module):

@@ -152,9 +152,9 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
 
 def run_config(data: dict[str, Any]) -> TrainConfig:
     """The resolved config a checkpoint was trained with."""
-    from ppo_cli.config import from_omegaconf
+    from ppo_cli.config import from_omegaconf, saved_config
 
-    return from_omegaconf(data["config"])
+    return from_omegaconf(saved_config(data["config"]))
 
 
 def read_scalars(run_dir: Path) -> dict[str, list[tuple[int, float]]]:

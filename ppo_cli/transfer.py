@@ -138,7 +138,9 @@ def _check_recurrent_first(cfg: TrainConfig, src_cfg: TrainConfig) -> None:
     and ``transfer.layers=first``, which take the first Linear layer as the one that reads
     the inputs, would write into the wrong layer; and a source whose layers read other inputs
     has no layer to copy into the same place."""
-    mine, theirs = cfg.model.recurrent_first, src_cfg.model.recurrent_first
+    # (the flag means nothing without a recurrent layer: the cartpole_novel preset sets it)
+    mine = cfg.model.recurrent is not None and cfg.model.recurrent_first
+    theirs = src_cfg.model.recurrent is not None and src_cfg.model.recurrent_first
     if not (mine or theirs):
         return
     tr = cfg.transfer

@@ -353,8 +353,33 @@ def test_runs_started_in_the_same_second_get_their_own_default_dirs(tmp_path: Pa
     dirs = [[a for a in args if a.startswith("hydra.run.dir=")] for args in argv]
     assert all(len(d) == 1 for d in dirs)
     paths = [tmp_path / d[0].split("=", 1)[1].strip("'") for d in dirs]
-    assert paths[0] != paths[1] and all(p.is_dir() for p in paths)
+    assert all(p.is_dir() for p in paths)
     assert all(p.parent.parent == tmp_path / "outputs" for p in paths)
+    # in the same second, the second command's dir is the first's with _2
+    assert (str(paths[1]) == f"{paths[0]}_2") or paths[1].name[:8] != paths[0].name[:8]
+    # a search (a multirun without -m) and --cfg job make no run dir
+    (tmp_path / "other").mkdir()
+    os.chdir(tmp_path / "other")
+    try:
+        preflight(["hparams_search=cartpole_optuna"])
+        preflight(["--cfg", "job"])
+    finally:
+        os.chdir(here)
+    assert list((tmp_path / "other").iterdir()) == []
+
+
+def test_a_fixed_run_dir_from_a_preset_that_holds_a_run_is_refused(tmp_path: Path) -> None:
+    from ppo_cli.cli import _compose, _pop_run_dir
+    from ppo_cli.errors import ConfigError
+
+    (tmp_path / "run" / "checkpoints").mkdir(parents=True)
+    fixed = _compose([], hydra=True)
+    fixed.hydra.run.dir = str(tmp_path / "run")  # as a preset of the user's would set it
+    with pytest.raises(ConfigError, match="already holds a run"):
+        _pop_run_dir(fixed)
+    fixed = _compose([], hydra=True)
+    fixed.hydra.run.dir = str(tmp_path / "run")
+    assert _pop_run_dir(fixed, check=False) is None  # --cfg job: printed, not refused
 
 
 def test_a_resume_may_turn_compile_on_or_off_and_nothing_else_of_the_algo(tmp_path: Path

@@ -68,6 +68,20 @@ def test_a_step_limit_that_a_pettingzoo_env_would_not_apply_is_one_line(argv: li
     assert "env.kwargs.max_cycles" in line
 
 
+def test_a_run_saved_with_a_step_limit_its_pettingzoo_env_never_applied_still_loads() -> None:
+    # an older version took env.max_episode_steps there without effect: a resume or an
+    # evaluation of such a run reads its config without it
+    from ppo_cli.config import TrainConfig, saved_config
+    from ppo_cli.runs import run_config
+
+    saved = TrainConfig().to_dict()
+    saved["env"].update(family="pettingzoo", id="mpe2.simple_v3", max_episode_steps=25)
+    assert run_config({"config": saved}).env.max_episode_steps is None
+    plain = TrainConfig().to_dict()
+    plain["env"]["max_episode_steps"] = 25
+    assert saved_config(plain) is plain
+
+
 @pytest.mark.parametrize("argv,expected", [
     (["-m", "seed=1,2", "--cfg", "job"], "--cfg: prints the config of one run; leave out -m"),
     (["--cfg", "job", "algo.num_minibatches=0"], "algo.num_minibatches=0: must be positive"),

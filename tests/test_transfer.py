@@ -346,3 +346,14 @@ def test_recurrent_layers_are_copied_from_a_recurrent_source_and_fresh_from_an_m
     assert report["fresh"] == []
     for key in memory:
         assert torch.equal(got[key], src[key]), key
+
+
+@pytest.mark.slow
+def test_recurrent_first_without_a_recurrent_layer_is_an_mlp_to_transfer_into(
+        simple_run: Path) -> None:
+    """model.recurrent_first means nothing without model.recurrent (the cartpole_novel
+    preset sets it): such an MLP run takes the maps as any MLP does."""
+    cfg = spread_cfg(simple_run, *MAPS, "model.recurrent_first=true")
+    assert cfg.model.recurrent is None
+    report = initializer(cfg)(learners_for(cfg))
+    assert "agent/actor_body.0.weight" in report["mapped"]
