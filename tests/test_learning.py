@@ -178,10 +178,10 @@ def test_tictactoe_self_play_beats_the_random_policy(tmp_path: Path) -> None:
     first = summary["games"]["vs_random"]["player_1"]
     # measured on these 200 games per seat (seeds 1 / 2 / 3): random against random -0.05 /
     # 0.10 / 0.025 (its mean return over the seats; as first it wins about 58%); trained
-    # 0.625 / 0.635 / 0.575, as first won 94% / 84.5% / 88.5% (before self-play replaced
-    # the random opponent of the episodes a snapshot plays once there is one: 0.51 / 0.47 /
-    # 0.585 and 85% / 87% / 86%). Bars: 0.3 (0.2 above random's best, 0.275 below the worst
-    # trained) and 70% as first (14.5 below the worst trained)
+    # 0.625 / 0.635 / 0.575, as first won 94% / 84.5% / 88.5% (when the episodes meant for
+    # a snapshot went to the random policy until the first snapshot: 0.51 / 0.47 / 0.585 and
+    # 85% / 87% / 86%). Bars: 0.3 (0.2 above random's best, 0.275 below the worst trained)
+    # and 70% as first (14.5 below the worst trained)
     assert rand["return_mean"] < 0.2
     assert final["return_mean"] > 0.3, (final, rand)
     assert first["won"] > 0.7, first
