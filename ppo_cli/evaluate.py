@@ -54,11 +54,21 @@ class EvalResult:
     terminated: list[bool] = field(default_factory=list)
     # episodes that the evaluation cut at eval.max_episode_steps, the env having not ended them
     cut: int = 0
+    # a turn-based game's evaluation: per episode, the one seat the evaluated policy played
+    # (the others' returns are zero there, not the policy's); None: it played every agent
+    seats: list[int] | None = None
 
     @classmethod
-    def of(cls, returns: np.ndarray, lengths: np.ndarray, terminated: np.ndarray, cut: int = 0
-           ) -> EvalResult:
-        """From per-episode, per-agent returns ``[N, A]``, lengths and terminal flags ``[N]``."""
+    def of(cls, returns: np.ndarray, lengths: np.ndarray, terminated: np.ndarray, cut: int = 0,
+           seats: np.ndarray | None = None) -> EvalResult:
+        """From per-episode, per-agent returns ``[N, A]``, lengths and terminal flags ``[N]``;
+        ``seats [N]``: the seat the evaluated policy played in each episode, whose return is
+        then the episode's, summed and averaged over the policy's agents alike."""
+        if seats is not None:
+            own = returns[np.arange(len(returns)), seats]
+            return cls(return_sum=own.tolist(), return_mean=own.tolist(),
+                       length=lengths.tolist(), agent_returns=returns.tolist(),
+                       terminated=terminated.tolist(), cut=cut, seats=seats.tolist())
         return cls(return_sum=returns.sum(axis=1).tolist(),
                    return_mean=returns.mean(axis=1).tolist(), length=lengths.tolist(),
                    agent_returns=returns.tolist(), terminated=terminated.tolist(), cut=cut)
@@ -70,12 +80,28 @@ class EvalResult:
 
     def __add__(self, other: EvalResult) -> EvalResult:
         """This evaluation's episodes followed by ``other``'s."""
+        seats = (self.seats + other.seats if self.seats is not None and other.seats is not None
+                 else None)
         return EvalResult(self.return_sum + other.return_sum, self.return_mean + other.return_mean,
                           self.length + other.length, self.agent_returns + other.agent_returns,
-                          self.terminated + other.terminated, self.cut + other.cut)
+                          self.terminated + other.terminated, self.cut + other.cut, seats)
+
+    def _group_rows(self, group: Group) -> np.ndarray:
+        """Per episode of the group's, its agents' returns: every episode, or in a game the
+        episodes the policy played at one of the group's seats, that seat's return alone."""
+        per_agent = np.asarray(self.agent_returns)
+        if self.seats is None:
+            return per_agent[:, list(group.indices)]
+        seats = np.asarray(self.seats)
+        mine = np.isin(seats, list(group.indices))
+        return per_agent[mine, seats[mine]][:, None]
 
     def group_returns(self, group: Group) -> dict[str, float]:
-        return group_returns(np.asarray(self.agent_returns), group)
+        if self.seats is None:
+            return group_returns(np.asarray(self.agent_returns), group)
+        r = self._group_rows(group)
+        mean = float(r.mean()) if r.size else float("nan")
+        return {"return_sum": mean, "return_mean": mean}
 
     def summary(self, groups: Sequence[Group] = (), step: int | None = None) -> dict[str, Any]:
         """The one record of an evaluation, wherever it is kept (summary.json's final, best and
@@ -85,6 +111,8 @@ class EvalResult:
         group's returns; ``step``: the env step of a periodic evaluation."""
         def stats(x: Sequence[float]) -> dict[str, float]:
             a = np.asarray(x, dtype=float)
+            if not a.size:  # a game's seat that no episode of this evaluation played
+                return dict.fromkeys(("mean", "std", "min", "max"), float("nan"))
             return {"mean": float(a.mean()), "std": float(a.std()), "min": float(a.min()),
                     "max": float(a.max())}
 
@@ -103,9 +131,8 @@ class EvalResult:
         if self.cut:  # the env ended none of these: they stopped at eval.max_episode_steps
             out["episodes_cut"] = self.cut
         if groups:
-            per_agent = np.asarray(self.agent_returns)
             out["groups"] = {g.name: {**self.group_returns(g), "episode_return_sum": stats(
-                per_agent[:, list(g.indices)].sum(1).tolist())} for g in groups}
+                self._group_rows(g).sum(1).tolist())} for g in groups}
         return out
 
 

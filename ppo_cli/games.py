@@ -78,7 +78,8 @@ class GameEvaluator(Evaluator):
             lengths[row:row + games] = result.length
             terminated[row:row + games] = result.terminated
             row += games
-        return EvalResult.of(returns, lengths, terminated, cut)
+        return EvalResult.of(returns, lengths, terminated, cut,
+                             seats=np.sort(seats, kind="stable"))  # listed seat by seat
 
 
 def outcome_rates(returns: np.ndarray) -> dict[str, float]:

@@ -358,3 +358,31 @@ def test_a_game_env_id_that_is_not_a_module_is_one_line() -> None:
     cfg = compose_cfg(["env=aec", "env.id=pettingzoo.classic.no_such_game_v1"]).env
     with pytest.raises(ConfigError, match="env.id='pettingzoo.classic.no_such_game_v1'"):
         make_env(cfg)
+
+
+def test_a_games_figures_are_the_seat_the_policy_played() -> None:
+    """In a game's evaluation the policy plays one seat per episode; the other seat's return
+    there is not its own. The mean per agent and a seat's group figures (a network per seat)
+    count the policy's seat alone, not zeros from the episodes it played elsewhere."""
+    import numpy as np
+
+    from ppo_cli.evaluate import EvalResult
+    from ppo_cli.groups import Group
+
+    returns = np.array([[1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
+    result = EvalResult.of(returns, np.full(4, 9), np.ones(4, dtype=bool),
+                           seats=np.array([0, 0, 1, 1]))
+    first, second = Group("player_1", ("player_1",), (0,)), Group("player_2", ("player_2",), (1,))
+    both = Group("all", ("player_1", "player_2"), (0, 1))
+    summary = result.summary([first, second, both])
+    assert result.return_mean == result.return_sum == [1.0, 1.0, -1.0, 1.0]
+    assert summary["episode_return_mean"]["mean"] == summary["return_mean"] == 0.5
+    assert summary["groups"]["player_1"]["return_sum"] == 1.0  # not 0.5
+    assert summary["groups"]["player_2"]["return_mean"] == 0.0
+    assert summary["groups"]["all"]["return_sum"] == 0.5
+    assert summary["groups"]["player_1"]["episode_return_sum"]["min"] == 1.0
+    # episodes of one seat alone: the other's figures are not numbers, not zeros
+    alone = EvalResult.of(returns[:2], np.full(2, 9), np.ones(2, dtype=bool),
+                          seats=np.array([0, 0]))
+    assert np.isnan(alone.summary([second])["groups"]["player_2"]["return_sum"])
+    assert (result + alone).seats == [0, 0, 1, 1, 0, 0]
