@@ -43,6 +43,7 @@ def _composed(checked: list[str]) -> tuple[Any, dict[str, str | None]]:
     from omegaconf import OmegaConf, open_dict
 
     from ppo_cli import cli
+    from ppo_cli.provenance import preset_choices
 
     for arg in checked:
         if arg.lstrip("+").startswith("hydra"):
@@ -51,12 +52,9 @@ def _composed(checked: list[str]) -> tuple[Any, dict[str, str | None]]:
     cli.register_schema()
     cli._check_presets(checked)
     composed = cli._compose(checked, hydra=True)
-    choices = OmegaConf.to_container(composed.hydra.runtime.choices)
+    presets = preset_choices(OmegaConf.to_container(composed.hydra.runtime.choices))
     with open_dict(composed):
         del composed["hydra"]
-    presets = {str(k): None if v is None else str(v)
-               for k, v in (choices if isinstance(choices, dict) else {}).items()
-               if not str(k).startswith("hydra/")}
     return composed, presets
 
 
@@ -94,9 +92,7 @@ def run(overrides: Sequence[str] = (), run_dir: str | Path | None = None, *,
         cfg = cli._resume_config(data, cli.resume_changes(str(resume), overrides), where)
         check_loggers(cfg)
         return _train(cfg, where, data, None, callbacks, loggers)
-    if cli._holds_run(where):
-        raise ConfigError(f"run_dir={str(run_dir)!r}: already holds a run; continue it with "
-                          f"resume={run_dir} or choose another directory")
+    cli.refuse_held("run_dir", str(run_dir))
     from ppo_cli.config import from_omegaconf
 
     composed, presets = _composed(overrides)

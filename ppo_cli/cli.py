@@ -194,9 +194,7 @@ def preflight(argv: list[str]) -> list[str]:
         from ppo_cli.locks import check_free
 
         check_free(Path(run_dir).expanduser(), f"hydra.run.dir={run_dir}")
-    if run_dir is not None and _holds_run(Path(run_dir).expanduser()):
-        raise ConfigError(f"hydra.run.dir={run_dir!r}: already holds a run; continue it with "
-                          f"resume={run_dir} or choose another directory")
+        refuse_held("hydra.run.dir", run_dir)
     # Hydra's flags other than those that print the config (--cfg job --resolve): no run
     flags = [a for a in argv if a.startswith("-")
              and a not in ("--cfg", "-c", "--resolve", "--package", "-p")]
@@ -234,9 +232,8 @@ def _pop_run_dir(composed: Any, check: bool = True) -> str | None:
         del composed["hydra"]
     if multirun:
         return None
-    if check and not timed and _holds_run(Path(run_dir).expanduser()):
-        raise ConfigError(f"hydra.run.dir={run_dir!r}: already holds a run; continue it with "
-                          f"resume={run_dir} or choose another directory")
+    if check and not timed:
+        refuse_held("hydra.run.dir", run_dir)
     return run_dir if timed else None
 
 
@@ -259,6 +256,14 @@ def claim_run_dir(pattern: str) -> str:
 
 def _holds_run(run_dir: Path) -> bool:
     return (run_dir / "checkpoints").is_dir() or (run_dir / "summary.json").exists()
+
+
+def refuse_held(key: str, run_dir: str) -> None:
+    """One line where the dir ``key`` gives (``hydra.run.dir``, the API's ``run_dir``)
+    already holds a run: a new run never writes into it."""
+    if _holds_run(Path(run_dir).expanduser()):
+        raise ConfigError(f"{key}={run_dir!r}: already holds a run; continue it with "
+                          f"resume={run_dir} or choose another directory")
 
 
 def _resume_config(data: dict[str, Any], overrides: dict[str, str], run_dir: Path) -> Any:

@@ -579,12 +579,16 @@ def horizon_of(cfg: EnvConfig) -> int | None:
     return None if cycles is None else int(cycles)
 
 
+# families whose envs end their episodes by their own step limit (env.max_episode_steps refused)
+OWN_LIMIT_FAMILIES = ("pettingzoo", "aec")
+
+
 def saved_config(config: dict[str, Any]) -> dict[str, Any]:
     """A checkpoint's config as this version checks it: keys that an older version took
     without effect and this one refuses are dropped (what the run trained with is the same):
     ``env.max_episode_steps`` of a PettingZoo env, never applied there."""
     env = config.get("env") or {}
-    if env.get("family") in ("pettingzoo", "aec") and env.get("max_episode_steps") is not None:
+    if env.get("family") in OWN_LIMIT_FAMILIES and env.get("max_episode_steps") is not None:
         return {**config, "env": {**env, "max_episode_steps": None}}
     return config
 
@@ -597,7 +601,7 @@ def _check_step_limit(env: EnvConfig) -> None:
         return
     if limit < 1:
         raise ConfigError(f"env.max_episode_steps={limit!r}: must be positive or null")
-    if env.family in ("pettingzoo", "aec"):
+    if env.family in OWN_LIMIT_FAMILIES:
         raise ConfigError(f"env.max_episode_steps={limit}: not applied to env.family="
                           f"{env.family} (a PettingZoo env ends its episodes by its own limit); "
                           "set the env's own, such as env.kwargs.max_cycles for MPE, SISL and "

@@ -18,6 +18,7 @@ import difflib
 import os
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -265,18 +266,26 @@ def evaluate_into(args: EvalArgs, cfg: Any, data: dict[str, Any] | None,
         "games": games,
         "video": None,
     }
+    video = (lambda: record_video(policy, env_cfg, args, dest, name, stamp, stops)
+             ) if args.video else None
+    return write_report(report, dest / "evals", f"{name}_{stamp}", video, stops)
+
+
+def write_report(report: dict[str, Any], folder: Path, stem: str,
+                 video: Callable[[], Path] | None, stops: Any) -> dict[str, Any]:
+    """``report`` as ``folder/<stem>.json`` (a name no earlier report has), written before
+    the ``video`` is made, which an env that cannot render would otherwise take with it (its
+    one line then says where the report is); a stop asked during the video takes both, so
+    nothing partial is left. Returns the report with its ``json`` path and ``video``."""
     from ppo_cli.files import write_json
     from ppo_cli.interrupts import Interrupted
 
     stops.check()
-    # the evaluation is written before its video, which an env that cannot render would
-    # otherwise take with it; a stop asked during the video takes both (nothing partial)
-    path = exclusive_path(dest / "evals", f"{name}_{stamp}", ".json")
+    path = exclusive_path(folder, stem, ".json")
     write_json(path, report)
-    if args.video:
+    if video is not None:
         try:
-            report["video"] = str(record_video(policy, env_cfg, args, dest, name, stamp,
-                                               stops))
+            report["video"] = str(video())
         except Interrupted:
             path.unlink(missing_ok=True)
             raise

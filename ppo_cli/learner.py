@@ -114,10 +114,10 @@ class GroupLearner:
                                   obs_space, state_space)
         self.agent, self.obs_norm = self.policy.agent, self.policy.obs_norm
         self.rows, self.sel, self.obs_dim = self.policy.rows, self.policy.sel, obs_dim
-        # the agents (env order) whose rewards make this group's team reward (algo.reward
-        # sum|mean), where they are not the group's own: None for the group itself
-        self.team = (list(team) if team is not None and a.reward != "individual"
-                     and tuple(team) != tuple(group.indices) else None)
+        # the agents (env order) whose rewards make this group's team reward (reward_teams),
+        # where they are not the group's own: None for the group itself
+        self.team = (list(team) if team is not None and tuple(team) != tuple(group.indices)
+                     else None)
         # fused Adam: one kernel for all parameters (CPU and CUDA, torch >= 2.4); with
         # algo.critic_lr, the actor's and the critic's parameters are its two groups, each
         # with its own rate (``scale``: its share of algo.lr, which the schedule anneals)
@@ -356,10 +356,9 @@ class GroupLearner:
                check: Callable[[], None] | None = None,
                present: Array | None = None) -> dict[str, float]:
         """GAE and the PPO epochs on this group's rows of the rollout's ``[T, E, A_all]``
-        rewards and flags (``done [T, E]``). Returns the update's statistics. ``check`` is
-        called before each minibatch step (a stop asked raises there). ``present [T, E,
-        A_all]``: the agents acting at each step, which a team of other groups' agents
-        (:attr:`team`) averages its reward over."""
+        rewards and flags (``done [T, E]``; ``present``: who acted, for a :attr:`team`'s
+        mean). Returns the update's statistics. ``check`` is called before each minibatch
+        step (a stop asked raises there)."""
         a, dev = self.algo, self.device
         for param_group in self.optimizer.param_groups:
             param_group["lr"] = lr * param_group.get("scale", 1.0)

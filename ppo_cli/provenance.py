@@ -162,6 +162,14 @@ def _git(args: list[str], cwd: str) -> str | None:
     return p.stdout if p.returncode == 0 else None
 
 
+def preset_choices(choices: Any) -> dict[str, str | None]:
+    """Hydra's ``hydra.runtime.choices`` (as a container) -> the preset of each of the run's
+    config groups, Hydra's own ``hydra/`` groups left out."""
+    return {str(k): None if v is None else str(v)
+            for k, v in (choices if isinstance(choices, dict) else {}).items()
+            if not str(k).startswith("hydra/")}
+
+
 def _hydra_job(run_dir: Path) -> tuple[dict[str, str | None] | None, list[str] | None]:
     """The presets and task overrides of the Hydra job whose output dir is ``run_dir``;
     (None, None) without one (a run from the Python API, or a Hydra job long finished)."""
@@ -174,10 +182,7 @@ def _hydra_job(run_dir: Path) -> tuple[dict[str, str | None] | None, list[str] |
         hc = HydraConfig.get()
         if Path(hc.runtime.output_dir).resolve() != run_dir.resolve():
             return None, None
-        choices = OmegaConf.to_container(hc.runtime.choices)
-        presets = {str(k): None if v is None else str(v)
-                   for k, v in (choices if isinstance(choices, dict) else {}).items()
-                   if not str(k).startswith("hydra/")}
+        presets = preset_choices(OmegaConf.to_container(hc.runtime.choices))
         return presets, [str(o) for o in hc.overrides.task]
     except Exception as e:  # never fail a run for its record
         log.debug(f"no Hydra job to read the presets from: {e}")

@@ -22,6 +22,7 @@ from ppo_cli.files import output_path
 
 COLUMNS = ("job", "overrides", "status", "final_mean", "final_std", "best_eval", "env_steps",
            "wall_time_s", "sps", "error")
+OWN_SUFFIXES = (".csv", ".md")  # the files it writes, which --out may name with one of them
 # overrides that do not tell configurations apart
 HIDDEN = ("hydra.", *EXECUTION_KEYS)
 
@@ -96,8 +97,7 @@ def main(argv: list[str] | None = None) -> None:
         fail("ppo-summary", f"{args.sweep}: no job dirs (run dirs or status.json)")
     out = args.out or args.sweep / "summary"
     out.parent.mkdir(parents=True, exist_ok=True)
-    csv_path, md_path = (output_path(out, ".csv", (".csv", ".md")),
-                         output_path(out, ".md", (".csv", ".md")))
+    csv_path, md_path = (output_path(out, suffix, OWN_SUFFIXES) for suffix in OWN_SUFFIXES)
     with csv_path.open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
         writer.writeheader()
