@@ -309,3 +309,23 @@ def test_an_evaluation_env_does_not_reseed_the_training_env() -> None:
     for a, b in zip(alone, first_resets(True), strict=True):
         assert torch.equal(a, b)
     assert not torch.equal(alone[0], alone[1])  # the env's own stream moves on
+
+
+@pytest.mark.slow
+def test_a_single_copy_keeps_its_last_state_until_reset_for_the_videos_last_frame() -> None:
+    """The one-copy env that ``ppo-eval``'s video renders: after the step that ends an
+    episode the world is still the one that step reached (the video's last frame), and
+    ``reset`` starts the next episode as seeded."""
+    from ppo_cli.envs.vmas_env import VmasEnv
+
+    env = VmasEnv("balance", {}, 5)
+    env.reset(seed=3)
+    for _ in range(5):
+        step = env.step([np.zeros((), dtype=np.int64) for _ in env.agents])
+    assert step.done
+    world = env.batch.env.agents[0].state.pos[0].numpy()
+    # balance's observation starts with the agent's position
+    np.testing.assert_allclose(world, step.obs[0, :2], atol=1e-6)
+    first = env.reset(seed=3)[0]
+    np.testing.assert_allclose(env.batch.env.agents[0].state.pos[0].numpy(), first[0, :2],
+                               atol=1e-6)

@@ -103,8 +103,10 @@ class VmasVectorEnv:
     action_mask = None
 
     def __init__(self, scenario: str, kwargs: dict[str, Any], num_envs: int,
-                 max_steps: int | None, device: torch.device | str = "cpu"):
+                 max_steps: int | None, device: torch.device | str = "cpu",
+                 autoreset: bool = True):
         self.device = torch.device(device)
+        self.autoreset = autoreset  # off: ended copies stay as they ended, until reset()
         try:
             from vmas.simulator.environment import Environment
         except ImportError:
@@ -227,6 +229,7 @@ class VmasVectorEnv:
                                         index=i, terminated=bool(terminated[i])))
             self._returns[index] = 0.0
             self._lengths[index] = 0
+        if len(index) and self.autoreset:
             if len(index) == self.num_envs:
                 self.env.reset(return_observations=False)
             else:
@@ -261,7 +264,8 @@ class VmasEnv:
     def __init__(self, scenario: str, kwargs: dict[str, Any], max_steps: int | None):
         kwargs = dict(kwargs)
         self._render_mode = kwargs.pop("render_mode", None)
-        self.batch = VmasVectorEnv(scenario, kwargs, 1, max_steps)
+        # no reset inside step(): an ended episode's last frame is still there to render
+        self.batch = VmasVectorEnv(scenario, kwargs, 1, max_steps, autoreset=False)
         b = self.batch
         self.agents, self.obs_dim, self.obs_dims, self.state_dim = (
             b.agents, b.obs_dim, b.obs_dims, b.state_dim)
@@ -275,7 +279,6 @@ class VmasEnv:
         s = self.batch.step([np.asarray(a)[None] for a in actions])
         done = bool(s.done[0])
         final_obs, final_state = s.final_obs[0].numpy(), s.final_state[0].numpy()
-        # where the episode ended the batch reset itself; an AgentEnv leaves that to reset()
         return Step(obs=final_obs, state=final_state, alive=s.alive[0].numpy(),
                     reward=s.reward[0].numpy(), terminated=s.terminated[0].numpy(),
                     truncated=s.truncated[0].numpy(), done=done)
