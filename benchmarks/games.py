@@ -8,7 +8,8 @@ after another, in ``<out>/<PRESET>/s<S>``; the final evaluation plays GAMES game
 seat, greedy, against the random legal policy and against the run's reference snapshot
 (summary.json's ``games``). Then it measures the raw env's env steps/s with random legal
 moves (one copy, PettingZoo's own loop) and writes ``<docs>/<PRESET>.md``: per seed the win,
-draw and loss rates and the mean return as first and as second player, the training env
+draw and loss rates and the mean return at each seat (as first and as second player where
+the order is fixed), the training env
 steps/s and wall time,
 and the ratio of training to raw env steps/s.
 """
@@ -74,8 +75,9 @@ def table(preset: str, runs: dict[int, dict[str, Any]], raw: float, games: int,
     for s in seats:
         order = first["games"]["vs_random"][s]["as"]
         head += [f"as {order}: won", "drawn", "lost", "mean return"]
-    head += ["vs snapshot as first: won / lost", "as second: won / lost", "env steps/s",
-             "wall (s)"]
+    orders = [first["games"]["vs_random"][s]["as"] for s in seats[:2]]
+    head += [f"vs snapshot as {orders[0]}: won / lost", f"as {orders[1]}: won / lost",
+             "env steps/s", "wall (s)"]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for seed, s in runs.items():
         row = [str(seed)]
@@ -92,6 +94,9 @@ def table(preset: str, runs: dict[int, dict[str, Any]], raw: float, games: int,
     lines += ["", "The raw env with random legal moves (PettingZoo's agent_iter loop, one copy, "
               f"the best of 3 timings): "
               f"{raw:,.0f} moves/s; training: {sps:,.0f} env steps/s, {sps / raw:.2f} of it.",
+              *([] if orders == ["first", "second"] else [
+                  "RLCard draws the first mover of each hand at random, so the seats are named "
+                  "by agent, not\nby order (each moved first in about half of its hands)."]),
               "The snapshot is the run's reference (the policy at half of training, its moves "
               "sampled)."]
     return "\n".join(lines) + "\n"

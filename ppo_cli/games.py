@@ -47,6 +47,13 @@ class GameEvaluator(Evaluator):
         """The uniformly random legal policy at every seat, seeded."""
         return random_policy([self.action_spaces[a] for a in self.agents], seed)
 
+    def first_movers(self, games: int, seed: int) -> np.ndarray:
+        """The seat that moves first in each of ``games`` games (game ``i`` reset with
+        ``seed + i``, as :meth:`seat_games` plays them): fixed in most board games, drawn
+        at random each hand in RLCard's card games."""
+        env = self.copies[0]
+        return np.asarray([int(np.argmax(env.reset(seed=seed + i)[2])) for i in range(games)])
+
     def seat_games(self, policy: Policy, opponent: Policy, seat: int, games: int, seed: int
                    ) -> np.ndarray:
         """``games`` episodes (episode ``i`` reset with ``seed + i``) of ``policy`` at
@@ -94,20 +101,35 @@ def matches(evaluator: GameEvaluator, policy: Policy, opponent: Policy | None, g
             seed: int) -> dict[str, dict[str, Any]]:
     """``games`` games of ``policy`` at each seat against ``opponent`` (default: the random
     legal policy): per seat (keyed by the agent's name) its order, win / draw / loss rates and
-    mean return."""
+    mean return. The order (``as``) is ``first``, ``second``, ... where the seats move in
+    their order in every game, else the agent's name; ``moved_first``: the share of the
+    seat's games it moved first in."""
+    movers = evaluator.first_movers(games, seed)
+    fixed = bool((movers == 0).all())
     out = {}
     for seat, agent in enumerate(evaluator.agents):
         opp = opponent if opponent is not None else evaluator.random_opponent(seed + 1000 * seat)
         r = evaluator.seat_games(policy, opp, seat, games, seed)
-        out[agent] = {"seat": seat + 1, "as": ordinal(seat), **outcome_rates(r)}
+        out[agent] = {"seat": seat + 1, "as": ordinal(seat) if fixed else agent,
+                      "moved_first": float(np.mean(movers == seat)), **outcome_rates(r)}
     return out
 
 
 def matches_line(records: dict[str, dict[str, Any]], against: str) -> str:
-    """``against random: as first won 97.0% (drawn 2.0%, lost 1.0%); as second ...``"""
-    parts = [f"as {r['as']} won {100 * r['won']:.1f}% (drawn {100 * r['drawn']:.1f}%, lost "
-             f"{100 * r['lost']:.1f}%)" for r in records.values()]
+    """``against random: as first won 97.0% (drawn 2.0%, lost 1.0%); as second ...``; where
+    the first mover changes from game to game, ``as player_0 (first in 49.6%) won ...``."""
+    parts = [f"as {r['as']}{first_share(r)} won {100 * r['won']:.1f}% "
+             f"(drawn {100 * r['drawn']:.1f}%, lost {100 * r['lost']:.1f}%)"
+             for r in records.values()]
     return f"against {against}: " + "; ".join(parts)
+
+
+def first_share(record: dict[str, Any]) -> str:
+    """`` (first in 49.6%)`` for a seat named by its agent (its order not fixed), else ``""``
+    (records from before ``moved_first`` was kept have none)."""
+    if record["as"] == ordinal(record["seat"] - 1) or "moved_first" not in record:
+        return ""
+    return f" (first in {100 * record['moved_first']:.1f}%)"
 
 
 def make_evaluator(env_cfg: Any, copies: int, device: Any = "cpu",

@@ -123,6 +123,31 @@ def test_each_seat_is_played_by_the_evaluated_policy_against_the_opponent() -> N
         ev.close()
 
 
+def test_a_seat_is_named_first_only_where_it_moved_first_in_every_game() -> None:
+    """Tictactoe's first player moves first in every game: its seats are "first" and
+    "second". Leduc's first mover is drawn each hand: its seats go by the agents' names, with
+    the share of hands each moved first in, and the line says it."""
+    from ppo_cli.games import matches_line
+
+    for preset, labels in (("tictactoe", ["first", "second"]),
+                           ("leduc_holdem", ["player_0", "player_1"])):
+        ev = GameEvaluator(compose_cfg([f"env={preset}"]).env, 2)
+        try:
+            rand = random_policy([ev.action_spaces[a] for a in ev.agents], 0)
+            out = matches(ev, rand, None, 40, 0)
+        finally:
+            ev.close()
+        assert [r["as"] for r in out.values()] == labels
+        shares = [r["moved_first"] for r in out.values()]
+        assert sum(shares) == 1.0
+        line = matches_line(out, "random")
+        if preset == "tictactoe":
+            assert shares == [1.0, 0.0] and line.startswith("against random: as first won")
+        else:
+            assert 0.2 < shares[0] < 0.8, shares
+            assert f"as player_0 (first in {100 * shares[0]:.1f}%) won" in line
+
+
 @pytest.mark.slow
 def test_the_evaluated_policy_plays_its_seat_and_the_opponent_the_other() -> None:
     """The same deterministic line both ways: the policy that always takes the lowest legal
