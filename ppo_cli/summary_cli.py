@@ -46,10 +46,10 @@ def row(job: Path, sweep: Path) -> dict[str, Any]:
     out: dict[str, Any] = {"job": str(job.relative_to(sweep)), "overrides": " ".join(overrides),
                            "status": status.get("status", "unfinished"),
                            "error": status.get("error", "")}
-    if runs.is_finished(job):
+    # a refused job's dir holds a run of another config: its figures are not this job's
+    if runs.is_finished(job) and out["status"] != "refused":
         s = runs.read_summary(job)
-        out.update(status="refused" if out["status"] == "refused" else "finished",
-                   final_mean=s["final_eval"]["return_mean"],
+        out.update(status="finished", final_mean=s["final_eval"]["return_mean"],
                    final_std=s["final_eval"]["return_std"],
                    best_eval=(s["best_eval"] or {}).get("return_mean"),
                    env_steps=s["total_timesteps"], wall_time_s=s["wall_time_s"], sps=s["sps"])

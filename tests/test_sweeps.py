@@ -258,6 +258,10 @@ def test_a_rerun_with_another_config_is_refused_and_touches_nothing(tmp_path: Pa
     assert {p: p.stat().st_mtime_ns for p in files} == before
     assert json.loads((job / "summary.json").read_text())["total_timesteps"] == 512
     assert json.loads((job / "status.json").read_text())["status"] == "refused"
+    # ppo-summary: the run in the dir is not this job's; its figures are not counted as it
+    s = run_tool("ppo-summary", [str(sweep)], tmp_path)
+    assert "total_timesteps=768 | refused | - | - | - | - | - | - | /" in s.stdout, s.stdout
+    assert "total_timesteps=768 | 1 | 0 | - | - |" in s.stdout, s.stdout
     # the sweep's own command again: skipped, and its status is the run's again
     p = run_cli(["-m", "seed=1", *TINY, *fixed], tmp_path)
     assert p.returncode == 0 and "skipped" in p.stdout
