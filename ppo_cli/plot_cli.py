@@ -47,7 +47,8 @@ class Run:
     overrides: dict[str, str]
     presets: dict[str, str] = field(default_factory=dict)  # {group: preset}, chosen ones only
     series: list[tuple[float, float]] = field(default_factory=list)  # (x, value)
-    final: float | None = None  # the final evaluation (summary.json), else the last value
+    last: float | None = None  # the tag's last value
+    final: float | None = None  # the final evaluation (summary.json); None: unfinished
     random: float | None = None
 
 
@@ -189,7 +190,7 @@ def load(paths: list[Path], tag: str, x: str, smooth: float) -> list[Run]:
             walls, np.array([w for series in events.values() for _, w, _ in series]),
             runs.attempt_starts(path))
         run.series = list(zip(xs.tolist(), ema(values, smooth).tolist(), strict=True))
-        run.final = float(values[-1])
+        run.last = float(values[-1])
         if runs.is_finished(path):  # an interrupted run has no final evaluation
             summary = runs.read_summary(path)
             final, rand = final_of(summary["final_eval"], tag), final_of(
@@ -235,13 +236,39 @@ def iqm(x: np.ndarray, axis: int = -1) -> Any:
     return trim_mean(x, 0.25, axis=axis)
 
 
+def scores(members: list[Run]) -> tuple[list[float], bool]:
+    """A configuration's score per run, all of one kind: the final evaluations where every
+    run has one (True), else every run's last value of the tag (False), so that a 100-episode
+    final evaluation and a 10-episode periodic one are never averaged together."""
+    if all(r.final is not None for r in members):
+        return [float(r.final) for r in members], True  # type: ignore[arg-type]
+    return [float(r.last) for r in members], False  # type: ignore[arg-type]
+
+
+def scored_by(groups: dict[str, list[Run]], tag: str) -> str:
+    """What the table's scores are, for its heading."""
+    finals = [scores(m)[1] for m in groups.values()]
+    if all(finals):
+        return "the final evaluation of each run (summary.json)"
+    if not any(finals):
+        return f"the last value of {tag}"
+    return (f"the final evaluation of each run (summary.json); {LAST_MARK} the last value of "
+            f"{tag} of each run, where a run of the configuration has no final evaluation")
+
+
+LAST_MARK = "*"  # marks a configuration scored by the tag's last values
+
+
 def final_table(groups: dict[str, list[Run]], rng: np.random.Generator) -> list[str]:
-    """Markdown: per configuration, the final evaluation over seeds, best first."""
+    """Markdown: per configuration, the final evaluation over seeds, best first (or the
+    tag's last values, marked where the others have final evaluations)."""
     from scipy.stats import bootstrap
 
     rows = []
+    mixed = len({scores(m)[1] for m in groups.values()}) > 1
     for name, members in groups.items():
-        x = np.array([r.final for r in members], dtype=float)
+        values, final = scores(members)
+        x = np.array(values, dtype=float)
         if len(x) >= 2 and np.ptp(x) > 0:
             ci = bootstrap((x,), iqm, vectorized=True, n_resamples=2000, method="percentile",
                            rng=rng).confidence_interval
@@ -249,7 +276,8 @@ def final_table(groups: dict[str, list[Run]], rng: np.random.Generator) -> list[
         else:
             interval = "-"
         rand = [r.random for r in members if r.random is not None]
-        random_cell = f"{np.mean(rand):.2f}" if rand else "-"
+        random_cell = f"{np.mean(rand):.2f}" if final and len(rand) == len(members) else "-"
+        name = f"{name} {LAST_MARK}" if mixed and not final else name
         rows.append((float(x.mean()), f"| {name} | {len(x)} | {x.mean():.2f} | {x.std():.2f} | "
                                       f"{iqm(x):.2f} | {interval} | {random_cell} |"))
     rows.sort(key=lambda r: -r[0])
@@ -330,8 +358,7 @@ def main(argv: list[str] | None = None) -> None:
         table = final_table(groups, rng)
     except ImportError as e:
         fail(f"{e}; install the extra: pip install 'ppo_cli[plot]'")
-    what = ("the final evaluation of each run (summary.json)"
-            if all(r.random is not None for r in found) else f"the last value of {args.tag}")
+    what = scored_by(groups, args.tag)
     text = "\n".join([f"Final score per configuration: {what}, over seeds.", "", *table, ""])
     md = output_path(out, ".md", OWN_SUFFIXES)
     md.write_text(text)

@@ -281,3 +281,23 @@ def test_the_time_axis_is_the_runs_own_clock() -> None:
     assert run_seconds(every, every, starts).tolist() == [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
     # a run without a record: from its first event of any tag
     assert run_seconds(evals[:1], every[:4], []).tolist() == [2.0]
+
+
+def test_a_configuration_is_scored_by_one_kind_of_figure(tmp_path: Path) -> None:
+    """A configuration with an unfinished run is scored by every run's last value of the tag
+    (never a 100-episode final evaluation averaged with a 10-episode periodic one), and is
+    marked where other configurations are scored by their final evaluations."""
+    from ppo_cli.plot_cli import final_table, scored_by
+
+    def run(last: float, final: float | None) -> Run:
+        return Run(tmp_path, {}, last=last, final=final, random=None if final is None else -1.0)
+
+    groups = {"a": [run(1.0, 10.0), run(2.0, 20.0)], "b": [run(5.0, 100.0), run(7.0, None)]}
+    rng = np.random.default_rng(0)
+    table = final_table(groups, rng)
+    assert table[2].startswith("| a | 2 | 15.00 |") and table[2].endswith("| -1.00 |")
+    assert table[3].startswith("| b * | 2 | 6.00 |") and table[3].endswith("| - |")
+    what = scored_by(groups, "eval/episode_return_sum")
+    assert what.startswith("the final evaluation of each run") and "* the last value" in what
+    assert scored_by({"b": groups["b"]}, "x") == "the last value of x"
+    assert final_table({"b": groups["b"]}, rng)[2].startswith("| b | 2 | 6.00 |")
