@@ -21,6 +21,7 @@ if TYPE_CHECKING:
 
 CHECKPOINTS = ("best", "last")
 RECORD = "run.json"  # what produced the run (ppo_cli.provenance)
+FINISHED = ("finished", "stopped")  # run.json's status of a run whose summary is its own
 
 
 def is_run(path: Path) -> bool:
@@ -43,14 +44,20 @@ def find_runs(paths: list[Path]) -> list[Path]:
 
 def is_finished(run_dir: Path) -> bool:
     """The run's training and final evaluations are done: a summary.json that is not that of
-    a run stopped on a signal (``status: "interrupted"``)."""
+    a run stopped on a signal (``status: "interrupted"``), written by the run's newest
+    attempt. Where run.json says a later attempt is running, or ended otherwise (an extension
+    to more env steps killed, or failed), the summary is an earlier attempt's, and the run is
+    not finished until a resume finishes it."""
     path = Path(run_dir) / "summary.json"
     if not path.is_file():
         return False
     try:
-        return bool(read_summary(run_dir).get("status") != "interrupted")
+        if read_summary(run_dir).get("status") == "interrupted":
+            return False
     except (OSError, ValueError):
         return False
+    record = read_record(run_dir)
+    return record is None or record.get("status") in FINISHED
 
 
 def read_summary(run_dir: Path) -> dict[str, Any]:

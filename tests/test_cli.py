@@ -332,6 +332,33 @@ def test_existing_run_dir_is_not_overwritten_and_finished_run_needs_more_steps(
     assert json.loads((run / "summary.json").read_text())["total_timesteps"] == 2048
 
 
+def test_an_extension_killed_in_its_final_evaluation_is_not_finished_and_resumes_into_it(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A finished run extended to more env steps, and killed (no end recorded) in the
+    extension's final evaluation: the summary.json there is the first attempt's, so the run
+    is not finished, and a resume with the same total finishes it."""
+    from ppo_cli import finals, provenance
+    from ppo_cli.runs import is_finished
+
+    run = tmp_path / "run"
+    assert run_cli([*TINY, f"hydra.run.dir={run}"], cwd=tmp_path).returncode == 0
+    assert is_finished(run)
+
+    def killed(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("killed")
+
+    with monkeypatch.context() as m:
+        m.setattr(finals, "final_evaluations", killed)
+        m.setattr(provenance, "end", lambda *a, **k: None)  # kill -9: no end recorded
+        assert run_cli([f"resume={run}", "total_timesteps=2048"], cwd=tmp_path).returncode
+    assert json.loads((run / "summary.json").read_text())["total_timesteps"] == 1024
+    assert not is_finished(run)
+    again = run_cli([f"resume={run}"], cwd=tmp_path)
+    assert again.returncode == 0, again.stderr
+    assert json.loads((run / "summary.json").read_text())["total_timesteps"] == 2048
+    assert is_finished(run)
+
+
 def test_runs_started_in_the_same_second_get_their_own_default_dirs(tmp_path: Path) -> None:
     """The default run dir names the second, env, algo and seed; a second run of the same
     ones in that second (a loop over another key, started in parallel) gets ``_2`` rather
