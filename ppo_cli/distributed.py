@@ -16,12 +16,13 @@ identity, and the trainer runs as it always has.
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import os
 import platform
 import sys
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -37,6 +38,9 @@ if TYPE_CHECKING:  # torch is imported where a collective runs: the CLI starts w
 # how long a collective waits for a rank that stopped answering before it fails (a rank that
 # exits closes its connections, which the others see at once)
 TIMEOUT_S = 300
+# while the main rank works alone (its evaluations), it tells the waiting ranks every BEAT_S
+# that it is still at it, so that a wait of any length keeps each collective inside TIMEOUT_S
+BEAT_S = 10.0
 
 
 # set to 0: every collective goes through torch.distributed, also where the ranks could share
@@ -261,6 +265,7 @@ class World:
     sent: bool = False  # the main rank has shared the run (or that there is none)
     # the ranks' sums through shared memory, where they share a machine (SharedSum.usable)
     local_sum: SharedSum | None = None
+    _beat_at: float | None = None  # the main rank's last beat while it works alone (alone())
 
     @property
     def main(self) -> bool:
@@ -315,6 +320,42 @@ class World:
         import torch
 
         return bool(self._all_reduce(torch.tensor([float(flag)])).item() > 0)
+
+    @contextlib.contextmanager
+    def alone(self) -> Iterator[None]:
+        """The main rank's work that the other ranks wait for (the evaluations), followed by
+        :meth:`agree` on every rank: :meth:`beat` sends beats within it."""
+        self._beat_at = time.monotonic()
+        try:
+            yield
+        finally:
+            self._beat_at = None
+
+    def beat(self) -> None:
+        """Called often within :meth:`alone` (before each evaluation step): every
+        :data:`BEAT_S`, tell the ranks waiting in :meth:`agree` that the main rank is still
+        at work. Nothing elsewhere, or in a one-process run."""
+        if self._beat_at is None or not self.active or not self.main:
+            return
+        now = time.monotonic()
+        if now - self._beat_at >= BEAT_S:
+            import torch
+
+            self._all_reduce(torch.tensor([1.0, 0.0]))
+            self._beat_at = now
+
+    def agree(self, flag: bool) -> bool:
+        """Whether ``flag`` is true on any rank (every rank gets the same answer), once the
+        main rank's work :meth:`alone` is done: until then the other ranks take its beats,
+        however long it works."""
+        if not self.active:
+            return flag
+        import torch
+
+        while True:
+            busy, raised = self._all_reduce(torch.tensor([0.0, float(flag)])).tolist()
+            if busy == 0:  # the main rank's own answer: it is done
+                return raised > 0
 
     def grads(self, params: Iterable[torch.nn.Parameter]) -> None:
         """Sum the gradients of ``params`` over the ranks, in place, as one flat buffer."""

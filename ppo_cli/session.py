@@ -170,6 +170,12 @@ class Run:
                            eval_before=self.progress.eval_time_s, steps_before=self.global_step)
         self.trained_s: float | None = None  # training time, once the loop is over
 
+    def _eval_check(self) -> None:
+        """Before each evaluation step: a stop asked raises; the waiting ranks hear that the
+        main rank is still evaluating."""
+        self.interrupts.check()
+        self.world.beat()
+
     def _build(self, init: Init | None, resume_from: dict[str, Any] | None) -> None:
         cfg, envs, ev = self.cfg, self.envs, self.cfg.eval
         most = max(ev.episodes, ev.final_episodes, ev.best_episodes)
@@ -177,7 +183,7 @@ class Run:
         if self.world.main:
             self.evaluator = make_evaluator(cfg.env, min(ev.num_envs, most), self.device,
                                             ev.max_episode_steps)
-            self.evaluator.check = self.interrupts.check
+            self.evaluator.check = self._eval_check
             self._owned.append(self.evaluator)
         a = cfg.algo
         self.groups = make_groups(envs.agents, envs.observation_spaces, envs.action_spaces,

@@ -122,7 +122,9 @@ def loop(run: Run, events: Callback) -> bool:
             run.logger.log(update_metrics(stats, group), run.global_step)
         metrics = iteration_metrics(run, episodes, lr)
         run.logger.log(metrics, run.global_step)
-        stopped = run.world.any(events.on_iteration_end(run, metrics))  # every rank stops
+        with run.world.alone():  # the main rank's evaluations: the others wait in agree
+            asked = events.on_iteration_end(run, metrics)
+        stopped = run.world.agree(asked)  # every rank stops
         run.mark()
         if stopped:
             return True
@@ -173,11 +175,14 @@ def begin(run: Run) -> None:
     """Before the first env step: the random policy's evaluation (once per run, on the
     final evaluation's episodes) and the hyperparameters as text: the main rank's."""
     if not run.world.main:
+        run.world.agree(False)  # while the main rank evaluates the random policy
         return
     if run.progress.random_policy is None:
         rand = random_policy(run.agent_spaces, run.cfg.seed)
-        result = run.evaluate(run.cfg.eval.final_episodes, rand)
+        with run.world.alone():
+            result = run.evaluate(run.cfg.eval.final_episodes, rand)
         run.progress.random_policy = result.summary(run.groups)
+    run.world.agree(False)
     if not run.resumed:
         run.logger.text("hyperparameters", hparams_markdown(run.cfg.to_dict()))
 

@@ -200,6 +200,58 @@ def three_main(rank: int, store: str, out_dir: str) -> None:
     dist.destroy_process_group()
 
 
+def alone_main(rank: int, store: str, out_dir: str) -> None:
+    """Rank 0 works alone for 2 s, twice the collectives' timeout, while rank 1 waits
+    to agree: over gloo, then through shared memory with beats every 0.1 s; then once more
+    without beats, where rank 1's wait fails."""
+    import datetime
+
+    import torch.distributed as dist
+
+    from ppo_cli import distributed
+
+    distributed.BEAT_S, distributed.TIMEOUT_S = 0.1, 1
+    dist.init_process_group("gloo", init_method=f"file://{store}", rank=rank, world_size=2,
+                            timeout=datetime.timedelta(seconds=1))
+    world = World(rank=rank, size=2, local_size=2)
+    got: list[Any] = []
+
+    def work(seconds: float) -> None:
+        with world.alone():
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                world.beat()
+                time.sleep(0.01)
+
+    for transport in ("gloo", "shared", "no beats"):
+        if transport == "shared":
+            world.local_sum = SharedSum.open(world)
+        if transport == "no beats":
+            distributed.BEAT_S = 100.0
+        try:
+            if rank == 0:
+                work(2.0)
+            got.append(world.agree(rank == 1))
+        except PeerLost as e:
+            got.append(str(e))
+    torch.save(got, Path(out_dir) / f"alone{rank}.pt")
+
+
+@pytest.mark.slow
+def test_the_ranks_wait_for_the_main_ranks_evaluations_past_the_collectives_timeout(
+        tmp_path: Path) -> None:
+    """The main rank evaluates alone while the others wait: its beats keep each collective
+    of their wait inside the timeout, however long it evaluates, and every rank then gets
+    the stop that any rank asked for. Without beats the wait fails at the timeout."""
+    if not SharedSum.supported():
+        pytest.skip("shared-memory sums: Linux on x86-64")
+    spawn(alone_main, tmp_path, 2)
+    rank1 = torch.load(tmp_path / "alone1.pt", weights_only=False)
+    assert torch.load(tmp_path / "alone0.pt", weights_only=False)[:2] == [True, True]
+    assert rank1[:2] == [True, True]
+    assert "stopped answering" in rank1[2], rank1
+
+
 TRANSPORTS = ["gloo", pytest.param("shared", marks=pytest.mark.skipif(
     not SharedSum.supported(), reason="shared-memory sums: Linux on x86-64"))]
 
