@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 import os
 import re
 import secrets
@@ -20,7 +21,7 @@ from ppo_cli.commands import EXIT_FAILED, CommandFailed, argv_of, error_line
 from ppo_cli.commands import fail as command_fail
 from ppo_cli.config import JOB_NAME_EXCLUDED, RESUME_CHANGEABLE
 from ppo_cli.distributed import World
-from ppo_cli.errors import ConfigError
+from ppo_cli.errors import ConfigError, RunError
 from ppo_cli.interrupts import Abort, Interrupted, Interrupts, signal_name
 from ppo_cli.overrides import GROUPS
 
@@ -187,6 +188,12 @@ def preflight(argv: list[str]) -> list[str]:
                           "hparams_search), or print one job's with its values")
     resume = next((a.split("=", 1)[1] for a in overrides if a.startswith("resume=")), None)
     if resume is not None and resume != "null":
+        own = next((argv[i] for i in positions
+                    if argv[i].startswith(("hydra.run.dir=", "hydra.output_subdir="))), None)
+        if own is not None:
+            raise ConfigError(f"{own}: a resume continues in the run's own dir; leave it out "
+                              "beside resume= (to train a copy, copy the run dir and resume "
+                              "the copy)")
         return _preflight_resume(resume.strip("'\""), argv, overrides, job)
     run_dir = next((a.split("=", 1)[1].strip("'\"") for a in argv
                     if a.startswith("hydra.run.dir=")), None)
@@ -372,6 +379,10 @@ def run(cfg: Any) -> float:
                 print(f"ppo-train: stopped ({signal_name(stops.signum)}) after the job in "
                       f"{run_dir}; the same command goes on with the sweep", file=sys.stderr)
                 raise Interrupted(stops.signum)
+            if math.isnan(value) and "optuna" in str(hc.sweeper.get("_target_", "")).lower():
+                # Optuna takes a failed trial as an exception (a NaN objective it refuses);
+                # its max_failure_rate (1.0 in the presets) lets the search go on
+                raise RunError(f"the trial in {run_dir} failed (its status.json says why)")
             return value
         except Interrupted as stop:
             stops.chain(stop.signum)  # submitit: requeue the job (it exits there)

@@ -4,7 +4,8 @@ Hydra's launchers (basic, joblib, submitit, ray) and the Optuna sweeper stop a s
 first failed job. Here a job never raises: :func:`run_job` records what happened in the job's
 ``status.json`` (``finished`` with the objective, ``failed`` with the error line, or
 ``interrupted`` by a signal, which stops the sweep) and gives
-the sweeper the objective, NaN for a failed job (Optuna counts it as a failed trial). A sweep
+the sweeper the objective, NaN for a failed job (under Optuna the job raises, which it records
+as a failed trial: :func:`ppo_cli.cli.run`). A sweep
 run again in the same ``hydra.sweep.dir`` skips its finished jobs and resumes killed ones from
 their ``checkpoints/last.pt``; a job dir that holds a run of another config, or that another
 process is running, is ``refused`` and left as it is. :class:`SweepEnd` (a Hydra callback)
@@ -71,9 +72,12 @@ def _differs(saved: dict[str, Any], wanted: dict[str, Any], prefix: str = "") ->
 
 
 def _clear(run_dir: Path) -> None:
+    """A failed attempt's events, checkpoints and summary (an interrupted one's, before it
+    was resumed and failed), so that the job starts again in its dir."""
     for stale in run_dir.glob("events.out.tfevents.*"):
         stale.unlink()
     shutil.rmtree(run_dir / "checkpoints", ignore_errors=True)
+    (run_dir / "summary.json").unlink(missing_ok=True)
 
 
 def prepare(run_dir: Path, config: Callable[[], dict[str, Any]]) -> str:
@@ -116,6 +120,9 @@ def run_job(run_dir: Path, overrides: list[str], config: Callable[[], dict[str, 
                 write_status(run_dir, status="finished", objective=objective(summary),
                              overrides=overrides)
                 return objective(summary)
+            # a job killed from here on is resumed by the next run of the sweep, not cleared
+            # as the failed attempt this dir's status may still name
+            write_status(run_dir, status="running", overrides=overrides)
             summary = job(action)
     except Interrupted as stop:  # the sweep stops here; running it again resumes this job
         write_status(run_dir, status="interrupted", signal=signal_name(stop.signum),
@@ -171,12 +178,19 @@ class SweepEnd(Callback):
         keys = swept_keys(list(hydra.overrides.task),
                           list(params.keys()) if params is not None else [])
         write_json(Path(str(hydra.sweep.dir)) / SWEEP_FILE,
-                   {"swept": keys, "overrides": list(hydra.overrides.task)})
+                   {"swept": keys, "overrides": list(hydra.overrides.task),
+                    "started": time.strftime("%Y-%m-%dT%H:%M:%S")})
 
     def on_multirun_end(self, config: Any, **kwargs: Any) -> None:
+        from ppo_cli.files import read_json
+        from ppo_cli.loggers import SWEEP_FILE
+
         sweep_dir = Path(str(config.hydra.sweep.dir))
-        statuses = [(p.parent, read_status(p.parent))
-                    for p in sorted(sweep_dir.rglob(STATUS))]
+        started = str((read_json(sweep_dir / SWEEP_FILE) or {}).get("started", ""))
+        # this command's jobs: those whose status it wrote (not an earlier command's jobs)
+        statuses = [(p.parent, s) for p in sorted(sweep_dir.rglob(STATUS))
+                    if (s := read_status(p.parent)) is not None
+                    and str(s.get("time", "")) >= started]
         failed = [(d, s) for d, s in statuses if s and s["status"] in ("failed", "refused")]
         stopped = [d for d, s in statuses if s and s["status"] == "interrupted"]
         done = len(statuses) - len(failed) - len(stopped)

@@ -318,13 +318,17 @@ def test_existing_run_dir_is_not_overwritten_and_finished_run_needs_more_steps(
     assert bad.returncode == 2 and "total_timesteps" in bad.stderr
     other = run_cli([f"resume={run}", "algo.lr=0.1"], cwd=tmp_path)
     assert other.returncode == 2 and "'algo.lr'" in other.stderr
+    elsewhere = run_cli([f"resume={run}", "total_timesteps=2048",
+                         f"hydra.run.dir={tmp_path / 'copy'}"], cwd=tmp_path)
+    assert elsewhere.returncode == 2 and "continues in the run's own dir" in elsewhere.stderr
+    assert not (tmp_path / "copy").exists()
     # --cfg job with a resume prints what the resume would train: the checkpoint's config
     for argv in ([f"resume={run}", "total_timesteps=2048", "--cfg", "job"],
                  ["--cfg", "job", f"resume={run}", "total_timesteps=2048"]):
         shown = run_cli(argv, cwd=tmp_path)
         assert shown.returncode == 0, shown.stderr
         assert "num_envs: 4" in shown.stdout and "total_timesteps: 2048" in shown.stdout
-    for out in (again, quoted, finished, bad, other):
+    for out in (again, quoted, finished, bad, other, elsewhere):
         assert len(out.stderr.strip().splitlines()) == 1 and "Traceback" not in out.stderr
     assert {p: p.read_bytes() for p in run.rglob("*") if p.is_file()} == before
     longer = run_cli([f"resume={run}", "total_timesteps=2048"], cwd=tmp_path)

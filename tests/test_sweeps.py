@@ -224,6 +224,22 @@ def test_optuna_search_returns_objectives_and_writes_the_best(tmp_path: Path) ->
     assert 1e-4 <= best["best_params"]["algo.lr"] <= 3e-3
 
 
+@pytest.mark.e2e
+def test_a_failed_optuna_trial_is_recorded_and_the_search_goes_on(tmp_path: Path) -> None:
+    """Every trial's env raises: each trial is a failed one in its status.json and in the
+    study (not a NaN objective Optuna refuses, which ended the search at the first), and the
+    search ends with Optuna's own line that no trial completed."""
+    if not plugin("hydra_optuna_sweeper"):
+        pytest.skip("hydra-optuna-sweeper not installed (the test extra installs it)")
+    sweep = tmp_path / "opt"
+    p = run_cli_process(["hparams_search=cartpole_optuna", "hydra.sweeper.n_trials=2",
+                         "env=gym", "env.id=tests.envs_for_tests:FailingChainEnv",
+                         "env.kwargs.fail_at=30", "env.max_episode_steps=20", *TINY,
+                         f"hydra.sweep.dir={sweep}"], tmp_path, timeout=600)
+    assert p.returncode != 0 and "No trials are completed yet" in p.stderr
+    assert [s["status"] for s in jobs(sweep).values()] == ["failed", "failed"], p.stderr
+
+
 def test_summary_bad_input(tmp_path: Path) -> None:
     (tmp_path / "empty").mkdir()
     for d, needle in ((tmp_path / "empty", "no job dirs"), (tmp_path / "no", "not a directory")):
@@ -305,3 +321,46 @@ def test_job_names_past_the_file_name_limit_are_numbers(tmp_path: Path) -> None:
     assert "job dirs are named by number" in p.stdout
     assert sorted(jobs(sweep)) == ["0", "1"]
     assert all(s["status"] == "finished" for s in jobs(sweep).values())
+
+
+def test_a_job_run_again_after_a_failure_starts_clean_and_a_killed_attempt_resumes(
+        tmp_path: Path) -> None:
+    """A failed job (interrupted once, then failed) starts again: its old summary goes with
+    its checkpoints, so the dir is not refused as holding a run. While a job trains its
+    status says running, so that a kill then is resumed next time rather than cleared as
+    the earlier failure."""
+    from ppo_cli.sweeps import prepare, read_status, run_job, write_status
+
+    job = tmp_path / "j"
+    (job / "checkpoints").mkdir(parents=True)
+    (job / "summary.json").write_text(json.dumps({"status": "interrupted"}))
+    write_status(job, status="failed", error="chain broke")
+    assert prepare(job, dict) == "start"
+    assert not (job / "summary.json").exists() and not (job / "checkpoints").exists()
+
+    write_status(job, status="failed", error="chain broke")
+    seen = []
+
+    def train(action: str) -> dict:
+        seen.append((action, read_status(job)["status"]))
+        return {"final_eval": {"return_mean": 1.5}}
+
+    assert run_job(job, ["seed=1"], dict, train) == 1.5
+    assert seen == [("start", "running")] and read_status(job)["status"] == "finished"
+
+
+def test_the_sweeps_end_counts_this_commands_jobs_only(tmp_path: Path, capsys) -> None:
+    from omegaconf import OmegaConf
+
+    from ppo_cli.sweeps import SweepEnd, write_status
+
+    old, new = tmp_path / "0_lr=-1", tmp_path / "0_lr=0.001"
+    old.mkdir()
+    new.mkdir()
+    write_status(old, status="failed", error="bad lr", time="2026-01-01T00:00:00")
+    config = OmegaConf.create({"hydra": {"sweep": {"dir": str(tmp_path)},
+                                         "overrides": {"task": ["algo.lr=0.001"]}}})
+    SweepEnd().on_multirun_start(config)
+    write_status(new, status="finished", objective=1.0)
+    SweepEnd().on_multirun_end(config)  # no exit: the failed job is an earlier command's
+    assert "1 jobs finished, 0 failed" in capsys.readouterr().out
