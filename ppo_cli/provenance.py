@@ -145,7 +145,7 @@ def git_state(cwd: str | None = None) -> dict[str, Any]:
     head = _git(["rev-parse", "HEAD"], cwd)
     if head is None:
         return {"commit": None, "dirty": None}
-    status = _git(["status", "--porcelain"], cwd)
+    status = _git(["status", "--porcelain", "--untracked-files=no"], cwd)
     return {"commit": head.strip() or None,
             "dirty": None if status is None else bool(status.strip())}
 

@@ -144,12 +144,18 @@ def test_the_git_commit_of_the_working_directory(repo: Path, tmp_path: Path) -> 
 
 
 @needs_git
-def test_a_changed_or_new_file_makes_the_checkout_dirty(repo: Path, tmp_path: Path) -> None:
+def test_a_changed_file_makes_the_checkout_dirty_an_untracked_one_not(repo: Path,
+                                                                       tmp_path: Path) -> None:
+    """As ``git describe --dirty``: changes to tracked files. Untracked ones (the runs' own
+    ``outputs/`` among them, in every checkout that does not ignore it) do not count."""
     (repo / "a.txt").write_text("changed\n")
     assert provenance.git_state()["dirty"] is True
     git(repo, "checkout", "-q", "a.txt")
     assert provenance.git_state()["dirty"] is False
-    (repo / "new.py").write_text("")
+    (repo / "outputs").mkdir()
+    (repo / "outputs" / "run.json").write_text("{}")
+    assert provenance.git_state()["dirty"] is False
+    git(repo, "add", "outputs")
     assert provenance.git_state()["dirty"] is True
 
 
