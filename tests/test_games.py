@@ -411,3 +411,38 @@ def test_a_games_figures_are_the_seat_the_policy_played() -> None:
                           seats=np.array([0, 0]))
     assert np.isnan(alone.summary([second])["groups"]["player_2"]["return_sum"])
     assert (result + alone).seats == [0, 0, 1, 1, 0, 0]
+
+
+def test_a_move_is_checked_against_the_mask_before_the_spaces_start_is_added() -> None:
+    """``Discrete(3, start=1)`` with moves 1 and 2 legal (mask ``[1, 1, 0]``): the trainer's
+    actions 0 and 1 are those moves and reach the env; its action 2 (move 3) is refused."""
+    import gymnasium as gym
+
+    sent = []
+
+    class Raw:
+        agents, agent_selection = ["p_0"], "p_0"
+        rewards, terminations, truncations, infos = ({"p_0": 0.0}, {"p_0": False},
+                                                     {"p_0": False}, {"p_0": {}})
+
+        def step(self, move: int) -> None:
+            sent.append(int(move))
+
+        def observe(self, agent: str) -> dict:
+            return {"observation": np.zeros(1, np.float32),
+                    "action_mask": np.array([1, 1, 0], np.int8)}
+
+    env = TurnBasedEnv.__new__(TurnBasedEnv)  # the adapter around a stub game
+    env.env = env._raw = Raw()
+    env.agents, env._index, env.num_agents = ["p_0"], {"p_0": 0}, 1
+    env.action_spaces = {"p_0": gym.spaces.Discrete(3, start=1)}
+    env._inner = {"p_0": gym.spaces.Box(-1, 1, (1,))}
+    env._mask_in_obs = {"p_0": True}
+    env.obs_dims, env.obs_dim, env.has_action_mask, env._n_actions = [1], 1, True, 3
+    for action in (0, 1):
+        env._arrays()
+        env.step([np.array(action)])
+    assert sent == [1, 2]
+    env._arrays()
+    with pytest.raises(IllegalAction, match=r"move 3, not a legal move here \(legal: \[1, 2\]"):
+        env.step([np.array(2)])

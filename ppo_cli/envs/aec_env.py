@@ -137,9 +137,10 @@ class TurnBasedEnv:
         agent = raw.agent_selection
         i = self._index[agent]
         move = to_env_action(self.action_spaces[agent], actions[i])
-        if self._legal is not None and not (0 <= int(move) < self._legal.size
-                                            and self._legal[int(move)]):
-            legal = np.flatnonzero(self._legal).tolist()
+        k = int(np.asarray(actions[i]))  # the mask's index: the action before any ``start``
+        if self._legal is not None and not (0 <= k < self._legal.size and self._legal[k]):
+            legal = (np.flatnonzero(self._legal)
+                     + int(getattr(self.action_spaces[agent], "start", 0))).tolist()
             raise IllegalAction(f"agent {agent!r} chose move {move}, not a legal move here "
                                 f"(legal: {legal}); it was not sent to the env")
         env.step(move)
