@@ -28,7 +28,10 @@ class Group:
 
 
 def name_prefix(agent: str) -> str:
-    """``adversary_0`` -> ``adversary``; a name without a numeric suffix is its own prefix."""
+    """``adversary_0`` -> ``adversary``; a name without a numeric suffix is its own prefix;
+    names that are numbers alone (``0``, ``1``) share the prefix ``agents``."""
+    if re.fullmatch(r"\d+", agent):
+        return "agents"
     return re.sub(r"[_-]?\d+$", "", agent) or agent
 
 

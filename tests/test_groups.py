@@ -41,7 +41,7 @@ def names(groups) -> dict[str, list[str]]:
 
 @pytest.mark.parametrize("agent,prefix", [
     ("adversary_0", "adversary"), ("agent_12", "agent"), ("walker-3", "walker"),
-    ("speaker", "speaker"), ("0", "0"),
+    ("speaker", "speaker"), ("0", "agents"), ("12", "agents"),
 ])
 def test_name_prefix(agent: str, prefix: str) -> None:
     assert name_prefix(agent) == prefix
@@ -62,6 +62,10 @@ def test_default_groups_split_by_spaces_and_prefix() -> None:
     same = dict.fromkeys(["agent_0", "agent_1"], BOX10)
     assert names(make_groups(list(same), same, dict.fromkeys(same, MOVE), "group")) == {
         "agent": ["agent_0", "agent_1"]}
+    # alike agents named by numbers alone: one group too
+    numbered = dict.fromkeys(["0", "1", "2"], BOX10)
+    assert names(make_groups(list(numbered), numbered, dict.fromkeys(numbered, MOVE),
+                             "group")) == {"agents": ["0", "1", "2"]}
 
 
 def test_all_and_none() -> None:
