@@ -608,6 +608,14 @@ def _check_step_limit(env: EnvConfig) -> None:
                           "Butterfly")
 
 
+def _check_state(env: EnvConfig) -> None:
+    """env.state='env': only a PettingZoo env has a state() of its own."""
+    if env.state == "env" and env.family not in ("pettingzoo", "aec"):
+        raise ConfigError(f"env.state='env': an env.family={env.family} env has no state() of "
+                          "its own (its global state is the agents' observations, "
+                          "concatenated); use env.state=auto")
+
+
 def _check_time_feature(env: EnvConfig) -> None:
     """env.time_feature: a family whose copies are single envs, and a known step limit."""
     _check_own_copies(env, "env.time_feature=true", "for env.family gymnasium or pettingzoo")
@@ -685,6 +693,7 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     if cfg.env.num_workers is not None and cfg.env.num_workers < 1:
         raise ConfigError(f"env.num_workers={cfg.env.num_workers!r}: must be positive or null")
     _check_step_limit(cfg.env)
+    _check_state(cfg.env)
     for key in ("model.actor_hidden", "model.critic_hidden"):
         sizes = _get(cfg, key)
         if not sizes or any(s < 1 for s in sizes):

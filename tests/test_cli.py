@@ -234,6 +234,8 @@ BAD = [
     (["algo.bounds_coef=-1"], "algo.bounds_coef=-1"),
     (["checkpoint.keep=0"], "checkpoint.keep=0: must be positive"),
     (["algo.bounds_coef=0.1"], "algo.bounds_coef=0.1: penalizes a Gaussian mean"),
+    (["env.state=env"], "env.state='env': an env.family=gymnasium env has no state()"),
+    (["env=vmas_navigation", "env.state=env"], "env.family=vmas env has no state()"),
 ]
 
 
