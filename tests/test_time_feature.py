@@ -88,3 +88,21 @@ def test_image_observations_are_refused_with_the_agent_and_its_space() -> None:
                                           r"observations; agent_0's is Box\(0, 255"):
         make_env(EnvConfig(id="tests.envs_for_tests:PixelChainEnv", max_episode_steps=20,
                            time_feature=True))
+
+
+def test_a_tuple_space_envs_truncated_agents_bootstrap_from_the_time_they_ended_at() -> None:
+    """LBF (Tuple spaces, no final observation of its own) cut off at 5 steps: the
+    observation its truncated agents bootstrap from says 5 / 5, as the global state does,
+    not the 0 of an agent no longer present."""
+    pytest.importorskip("lbforaging")
+    cfg = compose_cfg(["env=lbf", "algo=ippo"]).env
+    env = make_env(dataclasses.replace(cfg, time_feature=True, max_episode_steps=5))
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for t in range(1, 6):
+        s = env.step(actions_for(env, rng))
+        assert s.done == (t == 5)
+    assert s.truncated.all()
+    final = s.obs if s.final_obs is None else s.final_obs
+    assert [final[i, d - 1] for i, d in enumerate(env.obs_dims)] == [1.0] * len(env.agents)
+    assert (s.state if s.final_state is None else s.final_state)[-1] == 1.0

@@ -84,6 +84,10 @@ class TimeFeatureEnv:
         self.t += 1
         if s.final_obs is not None:
             s.final_obs = self._obs(s.final_obs, self._everyone)
+        elif (s.terminated | s.truncated).any():
+            # the env bootstraps from obs (no final_obs of its own), where an agent that ended
+            # is no longer alive: its final observation still carries the time
+            s.final_obs = self._obs(s.obs, self._everyone)
         if s.final_state is not None:
             s.final_state = self._state(s.final_state)
         s.obs, s.state = self._obs(s.obs, s.alive), self._state(s.state)
