@@ -79,13 +79,49 @@ def _linear_keys(state: dict[str, torch.Tensor], prefix: str) -> list[str]:
             and state[k].dim() == 2]
 
 
+def _encoded(state: dict[str, torch.Tensor], prefix: str) -> bool:
+    """Whether the network under ``prefix`` reads its inputs through a CNN encoder."""
+    return any(k.startswith(prefix) and state[k].dim() == 4 for k in state)
+
+
+def _check_encoders(target: dict[str, torch.Tensor], source: dict[str, torch.Tensor],
+                    prefix: str, group: str) -> str:
+    """The first Linear layer's key under ``prefix``, where both networks read their inputs
+    the same way (both through a CNN encoder, or neither); else one line."""
+    first = _linear_keys(target, prefix)[0]
+    kinds = [_encoded(net, prefix) for net in (target, source)]
+    if kinds[0] != kinds[1] or first not in source:
+        said = ["through a CNN encoder" if k else "with an MLP" for k in kinds]
+        raise ConfigError(f"transfer: group {group!r} layer {first}: the source's network "
+                          f"reads its inputs {said[1]}, this run's {said[0]}; transfer "
+                          "between runs whose model.encoder is the same")
+    return first
+
+
 def copy_part(target: dict[str, torch.Tensor], source: dict[str, torch.Tensor],
               prefixes: Sequence[str], feature_map: list[tuple[slice, slice]] | None,
-              group: str, report: dict[str, Any], later: bool = True) -> None:
+              group: str, report: dict[str, Any], later: bool = True,
+              recurrent_first: bool = False) -> None:
     """Copy one network (the actor: ``actor_body.`` and ``head.``; or ``critic.``) into
     ``target`` in place; ``feature_map`` pairs target with source input columns of the first
-    layer (None: the widths must match); ``later=False`` copies the first layer alone."""
-    first = _linear_keys(target, prefixes[0])[0]
+    layer (None: the widths must match); ``later=False`` copies the first layer alone;
+    ``recurrent_first``: the inputs go into the recurrent layer (``*_memory.``), whose input
+    widths must then match."""
+    first = _check_encoders(target, source, prefixes[0], group)
+    if _encoded(target, prefixes[0]) and (feature_map is not None or not later):
+        what = "the maps" if feature_map is not None else "transfer.layers=first"
+        raise ConfigError(f"transfer: group {group!r}: {what} reach the first Linear layer, "
+                          "which reads a CNN encoder's features here, not the observation's; "
+                          "with a CNN, transfer between runs of the same observations with "
+                          "transfer.layers=all")
+    for key in (f"{p}rnn.weight_ih_l0" for p in prefixes if p.endswith("memory.")):
+        if (recurrent_first and key in target and key in source
+                and target[key].shape[1] != source[key].shape[1]):
+            raise ConfigError(f"transfer: group {group!r} layer {key}: the source reads "
+                              f"{source[key].shape[1]} input features, this run "
+                              f"{target[key].shape[1]} (with model.recurrent_first the inputs "
+                              "go into the recurrent layer, which no map reaches); transfer "
+                              "between runs of the same inputs")
     tw, sw = target[first], source[first]
     if tw.shape[0] != sw.shape[0]:
         raise ConfigError(f"transfer: group {group!r} layer {first}: the source has "
@@ -195,17 +231,19 @@ def initializer(cfg: TrainConfig) -> Callable[[Sequence[GroupLearner]], dict[str
             source = data["groups"][src]["model"]
             target = learner.agent.state_dict(keep_vars=False)
             with torch.no_grad():
-                actor_in = _linear_keys(target, "actor_body.")[0]
+                actor_in = _check_encoders(target, source, "actor_body.", name)
                 obs_map = (_map(tr.obs_map, cfg.env.obs_features, target[actor_in].shape[1],
                                 src_cfg.env.obs_features, source[actor_in].shape[1], "obs_map")
                            if tr.obs_map else None)
                 actor = ("actor_body.", "actor_memory.", "head.")
+                # the source's flag is the same (_check_recurrent_first)
+                first_memory = cfg.model.recurrent is not None and cfg.model.recurrent_first
                 later = tr.layers == "all"
                 # a share below 1 needs the head copied (config.validate): its fresh values
                 head_fresh = ({k: v.clone() for k, v in target.items() if k.startswith("head.")}
                               if tr.head_share != 1.0 else {})
                 copy_part(target, source, actor if tr.head == "copy" else actor[:2], obs_map,
-                          name, report, later)
+                          name, report, later, first_memory)
                 for k, v in head_fresh.items():
                     if f"{name}/{k}" in report["copied"]:  # shapes that differ stay fresh
                         target[k].mul_(tr.head_share).add_(v, alpha=1.0 - tr.head_share)
@@ -213,7 +251,7 @@ def initializer(cfg: TrainConfig) -> Callable[[Sequence[GroupLearner]], dict[str
                 if tr.head == "fresh":
                     report["fresh"] += [f"{name}/{k}" for k in target if k.startswith("head.")]
                 if tr.critic == "copy":
-                    critic_in = _linear_keys(target, "critic.")[0]
+                    critic_in = _check_encoders(target, source, "critic.", name)
                     crit_map: list[tuple[slice, slice]] | None
                     src_global = src_cfg.algo.critic == "global"
                     if tr.state_map:
@@ -229,7 +267,7 @@ def initializer(cfg: TrainConfig) -> Callable[[Sequence[GroupLearner]], dict[str
                     else:
                         crit_map = None
                     copy_part(target, source, ("critic.", "critic_memory."), crit_map, name,
-                              report, later)
+                              report, later, first_memory)
                 else:
                     report["fresh"] += [f"{name}/{k}" for k in target
                                         if k.startswith(("critic.", "critic_memory."))]

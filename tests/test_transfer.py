@@ -357,3 +357,37 @@ def test_recurrent_first_without_a_recurrent_layer_is_an_mlp_to_transfer_into(
     assert cfg.model.recurrent is None
     report = initializer(cfg)(learners_for(cfg))
     assert "agent/actor_body.0.weight" in report["mapped"]
+
+
+@pytest.mark.slow
+def test_transfers_the_first_layer_cannot_reach_are_one_line(tmp_path: Path) -> None:
+    """A CNN's first Linear layer reads the encoder's features: transfer.layers=first (as
+    the maps) would copy it without the convolutions, so it is refused, as is a transfer
+    between a CNN and an MLP run (once a KeyError). With model.recurrent_first the inputs go
+    into the recurrent layer: runs whose input widths differ there are refused too (their
+    recurrent layers were left fresh without a word)."""
+    pixels = ["env=gym", "env.id=tests.envs_for_tests:PixelChainEnv", "model.encoder=cnn"]
+    cnn = tmp_path / "cnn"
+    train(compose_cfg([*pixels, "total_timesteps=256", "env.num_envs=2", "algo.num_steps=64",
+                       *TINY]), cnn)
+    for extra, needle in ((["model.encoder=cnn", "transfer.layers=first"],
+                           "transfer.layers=first reach the first Linear layer, which reads "
+                           "a CNN encoder's features"),
+                          (["model.encoder=mlp"], "the source's network reads its inputs "
+                           "through a CNN encoder, this run's with an MLP")):
+        cfg = compose_cfg([*pixels[:2], *extra, f"init_from={cnn}", "transfer.checkpoint=last",
+                           *TINY])
+        with pytest.raises(ConfigError, match=needle):
+            initializer(cfg)(learners_for(cfg))
+    cnn_to_cnn = compose_cfg([*pixels, f"init_from={cnn}", "transfer.checkpoint=last", *TINY])
+    assert initializer(cnn_to_cnn)(learners_for(cnn_to_cnn))["fresh"] == []
+
+    novel = tmp_path / "novel"  # CartPole's 2 positions, into a GRU first
+    gru_first = ["model=gru", "model.recurrent_first=true", "algo.num_minibatches=2"]
+    train(compose_cfg(["env=cartpole_novel", *gru_first, "total_timesteps=256",
+                       "env.num_envs=2", "algo.num_steps=64", *TINY]), novel)
+    cfg = compose_cfg(["env=cartpole", *gru_first, f"init_from={novel}",
+                       "transfer.checkpoint=last", *TINY])
+    with pytest.raises(ConfigError, match=r"actor_memory.rnn.weight_ih_l0: the source reads "
+                                          r"2 input features, this run 4"):
+        initializer(cfg)(learners_for(cfg))
