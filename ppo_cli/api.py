@@ -52,6 +52,12 @@ def _composed(checked: list[str]) -> tuple[Any, dict[str, str | None]]:
     cli.register_schema()
     cli._check_presets(checked)
     composed = cli._compose(checked, hydra=True)
+    from hydra.types import RunMode
+
+    if composed.hydra.mode == RunMode.MULTIRUN:  # a search preset (hparams_search=...)
+        search = next((a for a in checked if a.startswith("hparams_search=")), "the preset")
+        raise ConfigError(f"{search}: a search is a multirun, for the command line "
+                          "(ppo-train ...); ppo_cli.run trains one run")
     presets = preset_choices(OmegaConf.to_container(composed.hydra.runtime.choices))
     with open_dict(composed):
         del composed["hydra"]

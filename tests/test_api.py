@@ -178,6 +178,10 @@ def test_bad_input_is_one_config_error(tmp_path: Path) -> None:
         ppo_cli.run(["env=nope"], run_dir=tmp_path / "a")
     with pytest.raises(ConfigError, match="run_dir: required"):
         ppo_cli.run(TINY)
+    # a search is a multirun of the command line's (it trained one plain run)
+    with pytest.raises(ConfigError, match="hparams_search=cartpole_optuna: a search is a "
+                                          "multirun, for the command line"):
+        ppo_cli.run(["hparams_search=cartpole_optuna", *TINY], run_dir=tmp_path / "a")
     assert not (tmp_path / "a").exists()
 
 
