@@ -396,6 +396,14 @@ class TrainConfig:
     def num_iterations(self) -> int:
         return self.total_timesteps // self.batch_size
 
+    @property
+    def sequence_length(self) -> int | None:
+        """A recurrent policy's sequence length (``algo.chunk_length``, else the whole
+        rollout); None for a policy without a recurrent layer."""
+        if self.model.recurrent is None:
+            return None
+        return self.algo.num_steps if self.algo.chunk_length is None else self.algo.chunk_length
+
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 

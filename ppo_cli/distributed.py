@@ -446,8 +446,10 @@ class World:
         """This rank's env copies of the run's ``num_envs``."""
         return num_envs // self.size
 
-    def check(self, num_envs: int, num_steps: int, num_minibatches: int) -> None:
-        """One line for a run that cannot be split among the ranks."""
+    def check(self, num_envs: int, num_steps: int, num_minibatches: int,
+              chunk: int | None = None) -> None:
+        """One line for a run that cannot be split among the ranks (``chunk``: a recurrent
+        policy's sequence length, whose minibatches hold whole sequences of each rank's)."""
         if not self.active:
             return
         if num_envs < self.size:
@@ -462,6 +464,12 @@ class World:
         if rows % num_minibatches:
             raise ConfigError(f"algo.num_minibatches={num_minibatches}: must divide each "
                               f"rank's env.num_envs / {self.size} * algo.num_steps = {rows}")
+        sequences = num_envs // self.size * (num_steps // chunk) if chunk else None
+        if sequences is not None and num_minibatches > sequences:
+            raise ConfigError(f"algo.num_minibatches={num_minibatches}: a recurrent policy's "
+                              f"minibatches hold whole sequences; each of the {self.size} "
+                              f"ranks has env.num_envs / {self.size} * algo.num_steps / chunk "
+                              f"length = {sequences}")
 
 
 def check_resume(world: World, resume_from: dict[str, Any] | None, run_dir: Path) -> None:
@@ -484,7 +492,8 @@ def send_job(world: World, cfg: TrainConfig, run_dir: Path,
     """The main rank: the run the others train beside it (its config, run dir, and the
     checkpoint a resume continues from; no shared file system is needed), once the run is
     known to split among the ranks (:func:`check_resume` comes first)."""
-    world.check(cfg.env.num_envs, cfg.algo.num_steps, cfg.algo.num_minibatches)
+    world.check(cfg.env.num_envs, cfg.algo.num_steps, cfg.algo.num_minibatches,
+                cfg.sequence_length)
     world.sent = True
     world.share({"config": cfg.to_dict(), "run_dir": str(run_dir), "resume": resume_from})
 

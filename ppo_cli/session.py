@@ -141,7 +141,8 @@ class Run:
         # ``num_envs`` of the run's env copies, from copy ``env_offset``; only the main rank
         # evaluates, logs and writes
         self.world = world if world is not None else World()
-        self.world.check(cfg.env.num_envs, cfg.algo.num_steps, cfg.algo.num_minibatches)
+        self.world.check(cfg.env.num_envs, cfg.algo.num_steps, cfg.algo.num_minibatches,
+                         cfg.sequence_length)
         self.num_envs = self.world.envs_of(cfg.env.num_envs)
         self.env_offset = self.world.rank * self.num_envs
         # the stop mark that the rollout, the update and evaluations check at their safe points

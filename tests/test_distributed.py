@@ -338,6 +338,13 @@ def test_a_run_that_cannot_be_split_among_the_ranks_is_named() -> None:
         world.check(8, 8, 3)
     world.check(8, 8, 4)
     World().check(1, 3, 1)  # one process: nothing to split
+    # a recurrent policy: 2 ranks of 2 copies x 16 steps in sequences of 16, 2 sequences each
+    # (the run's 4 would pass the one-process check; the ranks' minibatches would be empty)
+    with pytest.raises(ConfigError, match=r"^algo.num_minibatches=4: a recurrent policy's "
+                                          r".* = 2$"):
+        World(rank=0, size=2).check(4, 16, 4, chunk=16)
+    World(rank=0, size=2).check(4, 16, 2, chunk=16)
+    World(rank=0, size=2).check(4, 16, 4)  # no recurrent layer: rows, not sequences
 
 
 # -- under torchrun ----------------------------------------------------------------------------
