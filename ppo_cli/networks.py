@@ -54,13 +54,14 @@ def image_layout(space: gym.Space[Any] | None
     pixels: channels first where the first axis is the smallest and below the last, as
     Stable-Baselines3 tells them apart, ``(8, 84, 84)`` of 8 stacked frames too; other boxes
     (a game's board planes, go's ``(N, N, 17)``): channels first where the first axis is at
-    most 4 and the last is not; else channels last; uint8 pixels scaled by 1/255); None for
-    any other space."""
+    most 4, the last is not, and the first is below the second (a square board's two sides
+    come first: go's ``(3, 3, 17)`` too); else channels last; uint8 pixels scaled by 1/255);
+    None for any other space."""
     if not isinstance(space, gym.spaces.Box) or len(space.shape) != 3:
         return None
     a, b, c = (int(x) for x in space.shape)
     pixels = space.dtype == np.uint8
-    last = not (a < c and a <= b) if pixels else not (a <= 4 < c)
+    last = not (a < c and a <= b) if pixels else not (a <= 4 < c and a < b)
     shape = (c, a, b) if last else (a, b, c)
     return shape, last, (1.0 / 255.0 if pixels else 1.0)
 

@@ -35,6 +35,8 @@ def test_layouts_channels_last_or_first_and_the_scale_of_uint8() -> None:
     # board planes that are not pixels keep the rule before: go's 5 x 5 x 17, chess 8 x 8 x 111
     assert image_layout(box(5, 5, 17, dtype=np.float32)) == ((17, 5, 5), True, 1.0)
     assert image_layout(box(8, 8, 111, dtype=np.float32)) == ((111, 8, 8), True, 1.0)
+    for n in (3, 4):  # go's smallest boards: their sides are no more than 4
+        assert image_layout(box(n, n, 17, dtype=np.float32)) == ((17, n, n), True, 1.0)
     assert image_layout(box(10, 10, dtype=np.float32)) is None
     assert image_layout(gym.spaces.Discrete(3)) is None
 
