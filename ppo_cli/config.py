@@ -463,12 +463,21 @@ POSITIVE: tuple[str, ...] = (
 LOGGER_KEYS = ("logger", "wandb", "mlflow")
 EXECUTION_KEYS = ("resume", "progress", "device", "torch_threads", "algo.compile",
                   *LOGGER_KEYS)
+
+
+def is_execution_key(key: str) -> bool:
+    """A key (dotted) that sets how a run is executed (:data:`EXECUTION_KEYS`, or a key
+    below one), not what it computes."""
+    return any(key == k or key.startswith(k + ".") for k in EXECUTION_KEYS)
+
+
 # what a resume may change: the budget, and how the run is executed; not the loggers (a
 # resumed run goes on logging where it logged: the same CSV, W&B run and MLflow run)
 RESUME_CHANGEABLE = ("total_timesteps", "progress", "device", "torch_threads", "algo.compile")
 # left out of a sweep job's dir name (Hydra's override_dirname): paths, and what does not
 # change the job (Hydra matches whole keys: each logger key by name)
-JOB_NAME_EXCLUDED = ("resume", "progress", "hparams_search", "init_from", "logger",
+JOB_NAME_EXCLUDED = ("resume", "progress", "device", "torch_threads", "algo.compile",
+                     "hparams_search", "init_from", "logger",
                      *(f"{section}.{f.name}" for section, schema in
                        (("wandb", WandbConfig), ("mlflow", MlflowConfig))
                        for f in fields(schema)))

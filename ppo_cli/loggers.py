@@ -202,14 +202,6 @@ def summary_scalars(summary: Mapping[str, Any]) -> dict[str, float | int | str |
             if isinstance(v, bool | int | float | str)}
 
 
-def is_execution_key(key: str) -> bool:
-    """A key that sets how a run is executed (``config.EXECUTION_KEYS``), not what it
-    computes."""
-    from ppo_cli.config import EXECUTION_KEYS
-
-    return any(key == k or key.startswith(k + ".") for k in EXECUTION_KEYS)
-
-
 # -- TensorBoard -------------------------------------------------------------------------------
 
 # the final figures of a run in TensorBoard's HParams tab (the last value of each tag): the last
@@ -255,6 +247,8 @@ def run_hparams(cfg: TrainConfig, sweep: SweepInfo | None = None) -> HParams:
                     values[k] = _hparam_value(v)
     first = tuple(values)
     for key, value in flat.items():
+        from ppo_cli.config import is_execution_key
+
         if key not in values and not is_execution_key(key):
             values[key] = _hparam_value(value)
     return HParams(values, first)

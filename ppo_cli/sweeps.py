@@ -26,7 +26,7 @@ from typing import Any
 
 from hydra.experimental.callback import Callback
 
-from ppo_cli.config import EXECUTION_KEYS
+from ppo_cli.config import is_execution_key
 from ppo_cli.errors import ConfigError
 from ppo_cli.interrupts import Interrupted, signal_name
 from ppo_cli.locks import InUse, RunLock
@@ -59,7 +59,7 @@ def objective(summary: dict[str, Any]) -> float:
 def _differs(saved: dict[str, Any], wanted: dict[str, Any], prefix: str = "") -> str | None:
     """The first key whose value differs between two configs (as plain dicts), as text."""
     for key in sorted(set(saved) | set(wanted)):
-        if not prefix and key in EXECUTION_KEYS:
+        if is_execution_key(f"{prefix}{key}"):
             continue
         a, b = saved.get(key), wanted.get(key)
         if isinstance(a, dict) and isinstance(b, dict):

@@ -278,9 +278,11 @@ def test_a_rerun_with_another_config_is_refused_and_touches_nothing(tmp_path: Pa
     s = run_tool("ppo-summary", [str(sweep)], tmp_path)
     assert "total_timesteps=768 | refused | - | - | - | - | - | - | /" in s.stdout, s.stdout
     assert "total_timesteps=768 | 1 | 0 | - | - |" in s.stdout, s.stdout
-    # the sweep's own command again: skipped, and its status is the run's again
-    p = run_cli(["-m", "seed=1", *TINY, *fixed], tmp_path)
-    assert p.returncode == 0 and "skipped" in p.stdout
+    # the sweep's own command again, with a key of how it runs (nested too): skipped, and its
+    # status is the run's again
+    p = run_cli(["-m", "seed=1", *TINY, *fixed, "algo.compile=true", "torch_threads=1"],
+                tmp_path)
+    assert p.returncode == 0 and "skipped" in p.stdout, p.stderr
     assert json.loads((job / "status.json").read_text())["status"] == "finished"
 
 
@@ -364,3 +366,16 @@ def test_the_sweeps_end_counts_this_commands_jobs_only(tmp_path: Path, capsys) -
     write_status(new, status="finished", objective=1.0)
     SweepEnd().on_multirun_end(config)  # no exit: the failed job is an earlier command's
     assert "1 jobs finished, 0 failed" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_a_key_of_how_jobs_run_leaves_their_dir_names_alone(tmp_path: Path) -> None:
+    """torch_threads, device and algo.compile do not name a job's dir: the same sweep run
+    again with one of them finds its jobs finished."""
+    sweep = tmp_path / "sw"
+    assert run_cli(["-m", "seed=1", *TINY, "torch_threads=1", f"hydra.sweep.dir={sweep}"],
+                   tmp_path).returncode == 0
+    names = [p.name for p in sweep.iterdir() if p.is_dir()]
+    assert len(names) == 1 and "seed=1" in names[0] and "torch_threads" not in names[0]
+    p = run_cli(["-m", "seed=1", *TINY, "device=cpu", f"hydra.sweep.dir={sweep}"], tmp_path)
+    assert p.returncode == 0 and "skipped" in p.stdout, p.stderr
