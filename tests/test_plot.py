@@ -127,6 +127,7 @@ def test_labels_come_from_the_runs_record(a2c_run: Path, tmp_path: Path) -> None
     assert presets["algo"] == "a2c" and presets["model"] == "mlp"
     provenance.start(copy, device="cpu", threads=1, presets=presets,
                      overrides=[*runs.read_overrides(a2c_run), "seed=7", "algo.ent_coef=0.01"])
+    provenance.end(copy, "finished")  # the copied summary.json is this record's run's
     out = tmp_path / "fig"
     p = run_tool("ppo-plot", [str(copy), str(a2c_run), "--out", str(out)], tmp_path)
     assert p.returncode == 0, p.stderr
