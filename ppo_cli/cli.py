@@ -374,7 +374,8 @@ def run(cfg: Any) -> float:
 
             sweep = SweepInfo(Path(hc.sweep.dir), tuple(hc.overrides.task))
             value = sweep_job(run_dir, list(hc.overrides.task), config,
-                              lambda action: run_job(cfg, run_dir, action, stops, sweep))
+                              lambda action: run_job(cfg, run_dir, action, stops, sweep),
+                              Path(hc.sweep.dir))
             if stops.signum is not None:  # it came after the job's last safe point
                 print(f"ppo-train: stopped ({signal_name(stops.signum)}) after the job in "
                       f"{run_dir}; the same command goes on with the sweep", file=sys.stderr)

@@ -104,10 +104,15 @@ def prepare(run_dir: Path, config: Callable[[], dict[str, Any]]) -> str:
     return "resume"
 
 
+IN_USE = ".ppo_cli_in_use"  # in the sweep dir: the jobs another process was running
+
+
 def run_job(run_dir: Path, overrides: list[str], config: Callable[[], dict[str, Any]],
-            job: Callable[[str], dict[str, Any]]) -> float:
+            job: Callable[[str], dict[str, Any]], sweep_dir: Path | None = None) -> float:
     """Run one job of a sweep (``job(action)`` trains and returns the summary; ``config()``
-    is the job's config as a dict); never raises for the job's own failure."""
+    is the job's config as a dict); never raises for the job's own failure. A job dir that
+    another process holds is left alone (its status.json is that process's): the refusal is
+    recorded in ``sweep_dir``'s :data:`IN_USE` for :class:`SweepEnd`."""
     try:
         with RunLock(run_dir, "this sweep's job"):
             action = prepare(run_dir, config)
@@ -130,6 +135,15 @@ def run_job(run_dir: Path, overrides: list[str], config: Callable[[], dict[str, 
         raise
     except InUse as e:  # another process runs this job: its dir is left as it is
         print(f"ppo-train: error: {e}", file=sys.stderr)
+        if sweep_dir is not None:
+            import hashlib
+
+            from ppo_cli.files import write_json
+
+            name = hashlib.sha1(str(Path(run_dir).resolve()).encode()).hexdigest()[:16]
+            write_json(Path(sweep_dir) / IN_USE / f"{name}.json",
+                       {"time": time.strftime("%Y-%m-%dT%H:%M:%S"), "status": "refused",
+                        "job": str(run_dir), "error": str(e)})
         return math.nan
     except ConfigError as e:  # the dir holds another run: nothing of it is touched
         print(f"ppo-train: error: {e}", file=sys.stderr)  # the job goes on: no exit
@@ -188,9 +202,14 @@ class SweepEnd(Callback):
         sweep_dir = Path(str(config.hydra.sweep.dir))
         started = str((read_json(sweep_dir / SWEEP_FILE) or {}).get("started", ""))
         # this command's jobs: those whose status it wrote (not an earlier command's jobs)
-        statuses = [(p.parent, s) for p in sorted(sweep_dir.rglob(STATUS))
-                    if (s := read_status(p.parent)) is not None
-                    and str(s.get("time", "")) >= started]
+        jobs = {p.parent.resolve(): s for p in sorted(sweep_dir.rglob(STATUS))
+                if (s := read_status(p.parent)) is not None
+                and str(s.get("time", "")) >= started}
+        # a job another process held: refused here, whatever that process wrote in its dir
+        jobs.update({Path(s["job"]).resolve(): s for p in sorted((sweep_dir / IN_USE).glob("*"))
+                     if (s := read_json(p)) is not None and str(s.get("time", "")) >= started})
+        statuses = sorted(jobs.items())
+        sweep_dir = sweep_dir.resolve()
         failed = [(d, s) for d, s in statuses if s and s["status"] in ("failed", "refused")]
         stopped = [d for d, s in statuses if s and s["status"] == "interrupted"]
         done = len(statuses) - len(failed) - len(stopped)

@@ -295,6 +295,16 @@ def test_a_job_dir_in_use_is_refused_and_a_released_lock_taken_again(tmp_path: P
             RunLock(tmp_path, "this sweep's job").__enter__()
     with RunLock(tmp_path):
         assert json.loads((tmp_path / ".ppo_cli.lock").read_text())["pid"] == os.getpid()
+    # a sweep whose job another process holds: that job is refused, counted and named at the
+    # end (it ended 0 jobs finished, 0 failed, exit 0), and its dir is left as it is
+    sweep = tmp_path / "sw"
+    (sweep / "s1").mkdir(parents=True)
+    with RunLock(sweep / "s1"):
+        p = run_cli(["-m", "seed=1", *TINY, f"hydra.sweep.dir={sweep}",
+                     "hydra.sweep.subdir=s1"], tmp_path)
+    assert p.returncode == 1 and "0 jobs finished, 1 failed" in p.stdout, (p.stdout, p.stderr)
+    assert "failed job s1: " in p.stderr and "in use by process" in p.stderr
+    assert not (sweep / "s1" / "status.json").exists()
 
 
 LONG = ["algo.lr=0.00100000000000000002", "algo.ent_coef=0.00000000000000000001",
