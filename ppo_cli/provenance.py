@@ -52,7 +52,8 @@ def start(run_dir: Path, *, device: str, threads: int,
     ``presets`` (``{"env": "cartpole", "algo": "ppo", ...}``) and ``overrides`` default to the
     Hydra job's (``hydra.runtime.choices``, ``hydra.overrides.task``) where this process runs
     a Hydra job in ``run_dir``, else null; ``command`` defaults to this process's command line.
-    A resume (an override ``resume=...``) never changes the run's presets and overrides.
+    A resume (an override ``resume=...``) never changes the run's presets and overrides; a new
+    start does (a run in the dir of one that failed before its first checkpoint).
     ``ranks``: the processes of a data-parallel run (``torchrun``; this is the main one).
     """
     run_dir = Path(run_dir)
@@ -89,10 +90,11 @@ def start(run_dir: Path, *, device: str, threads: int,
             earlier["status"] = "interrupted"
             earlier["error"] = (earlier.get("error")
                                 or "the process ended without recording its end (killed?)")
-    if not _is_resume(task):
-        if record.get("presets") is None:
+    if not _is_resume(task):  # a new run (in the dir of one that failed before it saved, or
+        # a sweep's job started again): its presets and overrides are the run's
+        if groups is not None or record.get("presets") is None:
             record["presets"] = groups
-        if record.get("overrides") is None:
+        if task is not None or record.get("overrides") is None:
             record["overrides"] = task
     record["attempts"].append(attempt)
     record["status"], record["error"] = RUNNING, None

@@ -216,6 +216,19 @@ def test_a_resume_of_a_run_without_a_record_leaves_its_presets_to_hydras_files(
     assert record(tmp_path)["presets"] == {"env": "simple"}
 
 
+def test_a_new_run_in_a_failed_runs_dir_records_its_own_presets(tmp_path: Path) -> None:
+    """A run that failed before its first checkpoint leaves its dir free: the run started
+    there next is named by its own presets and overrides (the tools label runs by them)."""
+    provenance.start(tmp_path, device="cpu", threads=1, presets={"env": "cartpole"},
+                     overrides=["algo.lr=1e38"])
+    provenance.end(tmp_path, "failed", "losses/policy_loss is nan")
+    provenance.start(tmp_path, device="cpu", threads=1, presets={"env": "cartpole"},
+                     overrides=["algo.lr=0.002"])
+    assert runs.read_overrides(tmp_path) == ["algo.lr=0.002"]
+    assert [a["overrides"] for a in record(tmp_path)["attempts"]] == [["algo.lr=1e38"],
+                                                                     ["algo.lr=0.002"]]
+
+
 def test_an_attempt_that_never_ended_is_marked_when_the_next_starts(tmp_path: Path) -> None:
     provenance.start(tmp_path, device="cpu", threads=1)  # then killed: no end()
     provenance.start(tmp_path, device="cpu", threads=1)
