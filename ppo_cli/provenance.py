@@ -45,7 +45,7 @@ GIT_TIMEOUT_S = 5.0
 def start(run_dir: Path, *, device: str, threads: int,
           presets: Mapping[str, str | None] | None = None,
           overrides: Sequence[str] | None = None, command: Sequence[str] | None = None,
-          ranks: int = 1) -> None:
+          ranks: int = 1, resumed: bool | None = None) -> None:
     """Record this process's part of the run in ``<run_dir>/run.json`` (written atomically):
     a new attempt with status ``running``, appended to the attempts already there.
 
@@ -55,6 +55,8 @@ def start(run_dir: Path, *, device: str, threads: int,
     A resume (an override ``resume=...``) never changes the run's presets and overrides; a new
     start does (a run in the dir of one that failed before its first checkpoint).
     ``ranks``: the processes of a data-parallel run (``torchrun``; this is the main one).
+    ``resumed``: whether this process continues the run from its checkpoint, or starts it
+    (again: a sweep's failed job) from its first env step; None where not known.
     """
     run_dir = Path(run_dir)
     hydra_presets, hydra_overrides = _hydra_job(run_dir)
@@ -74,6 +76,7 @@ def start(run_dir: Path, *, device: str, threads: int,
         "device": device,
         "torch_threads": threads,
         "ranks": ranks,
+        "resumed": resumed,
         "versions": versions(),
         "git": git_state(),
     }

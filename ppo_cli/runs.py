@@ -76,13 +76,16 @@ def read_record(run_dir: Path) -> dict[str, Any] | None:
 
 
 def attempt_starts(run_dir: Path) -> list[float]:
-    """When each process that trained the run started (run.json's attempts, in order), as
-    POSIX seconds; [] for a run without a record."""
+    """When each process that trained the run started (run.json's attempts, in order, from
+    the last that started it from its first env step: a sweep's failed job started again
+    leaves its failed attempt out), as POSIX seconds; [] for a run without a record."""
     from datetime import datetime
 
     record = read_record(run_dir)
+    attempts = [a for a in (record or {}).get("attempts", []) if isinstance(a, dict)]
+    fresh = [i for i, a in enumerate(attempts) if a.get("resumed") is False]
     out = []
-    for attempt in (record or {}).get("attempts", []):
+    for attempt in attempts[fresh[-1] if fresh else 0:]:
         try:
             out.append(datetime.fromisoformat(str(attempt["started"])).timestamp())
         except (KeyError, TypeError, ValueError):

@@ -74,7 +74,7 @@ def train(cfg: TrainConfig, run_dir: Path, resume_from: dict[str, Any] | None = 
         log.info(plan_line(cfg, run.run_dir, run.global_step if run.resumed else None,
                            run.world.size))
         provenance.start(run.run_dir, device=str(run.device), threads=torch.get_num_threads(),
-                         command=command, ranks=run.world.size,
+                         command=command, ranks=run.world.size, resumed=run.resumed,
                          presets=origin[0] if origin else None,
                          overrides=origin[1] if origin else None)
         events = CallbackList([*default_callbacks(), *callbacks])

@@ -293,3 +293,20 @@ def test_the_record_wins_over_hydras_files(tmp_path: Path) -> None:
     assert runs.read_presets(tmp_path) == {"env": "simple", "algo": "mappo"}
     assert runs.read_overrides(tmp_path) == ["env=simple"]
     assert runs.read_presets(tmp_path / "none") == {} and runs.read_overrides(tmp_path / "x") == []
+
+
+def test_the_runs_clock_starts_at_its_last_start_from_the_first_env_step(tmp_path: Path) -> None:
+    """A sweep's failed job started again: its events begin anew, so the run's clock
+    (``runs.attempt_starts``, ppo-plot's ``--x time``) leaves the failed attempt out; a
+    resume after it keeps both of the run's processes."""
+    from datetime import datetime
+
+    provenance.start(tmp_path, device="cpu", threads=1, resumed=False)
+    provenance.end(tmp_path, "failed", "chain broke")
+    provenance.start(tmp_path, device="cpu", threads=1, resumed=False)  # started again
+    provenance.end(tmp_path, "interrupted", "SIGTERM")
+    provenance.start(tmp_path, device="cpu", threads=1, resumed=True)
+    started = [datetime.fromisoformat(a["started"]).timestamp()
+               for a in record(tmp_path)["attempts"]]
+    assert runs.attempt_starts(tmp_path) == started[1:]
+    assert [a["resumed"] for a in record(tmp_path)["attempts"]] == [False, False, True]
