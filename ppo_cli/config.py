@@ -819,11 +819,52 @@ def _others(n: Any) -> int | None:
     return others if others > 0 else None
 
 
+def _agents(n: Any, name: str) -> int:
+    try:
+        agents = int(n)
+    except (TypeError, ValueError):
+        agents = 0
+    if agents < 1:
+        raise ValueError(f"{name} takes a number of agents, not {n!r}")
+    return agents
+
+
+def _spread_obs(n: Any) -> dict[str, str]:
+    """``${ppo_cli.spread_obs:N}``: what each of an mpe2 simple_spread agent's 6 N observation
+    features is, with N agents each seeing every landmark and every other agent (the preset's
+    neighbour caps): own velocity and position, the landmarks' and the other agents'
+    positions relative to it (nearest first), the other agents' communication."""
+    agents = _agents(n, "ppo_cli.spread_obs")
+    landmarks, others = 4 + 2 * agents, 4 + 4 * agents - 2
+    return {"self_vel": "0:2", "self_pos": "2:4", "landmarks": f"4:{landmarks}",
+            "nearest_landmark": "4:6", "other_agents": f"{landmarks}:{others}",
+            "comm": f"{others}:{6 * agents}"}
+
+
+def _spread_state(n: Any) -> dict[str, str]:
+    """``${ppo_cli.spread_state:N}``: simple_spread's env.state(), the N agents' observations
+    one after another (6 N features each): ``agent_<i>``, ``agent_<i>_self_vel``,
+    ``agent_<i>_nearest_landmark``."""
+    width = 6 * _agents(n, "ppo_cli.spread_state")
+    out = {}
+    for i in range(int(n)):
+        a = i * width
+        out.update({f"agent_{i}": f"{a}:{a + width}", f"agent_{i}_self_vel": f"{a}:{a + 2}",
+                    f"agent_{i}_nearest_landmark": f"{a + 4}:{a + 6}"})
+    return out
+
+
+RESOLVERS = {"ppo_cli.others": _others, "ppo_cli.spread_obs": _spread_obs,
+             "ppo_cli.spread_state": _spread_state}
+
+
 def register_resolvers() -> None:
-    """The interpolations the presets use beyond OmegaConf's own (``${ppo_cli.others:...}``);
-    registered once per process, before anything resolves a composed config."""
-    if not OmegaConf.has_resolver("ppo_cli.others"):
-        OmegaConf.register_new_resolver("ppo_cli.others", _others)
+    """The interpolations the presets use beyond OmegaConf's own (``${ppo_cli.others:...}``,
+    simple_spread's feature names for its N); registered once per process, before anything
+    resolves a composed config."""
+    for name, resolver in RESOLVERS.items():
+        if not OmegaConf.has_resolver(name):
+            OmegaConf.register_new_resolver(name, resolver)
 
 
 @functools.cache

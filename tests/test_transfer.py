@@ -294,9 +294,11 @@ def test_transfer_keeps_source_untouched(simple_run: Path) -> None:
 
 
 def test_preset_feature_names_match_the_mpe_observations() -> None:
-    """env.obs_features / state_features of the MPE presets name what mpe2 puts there."""
-    for preset in ("simple", "simple_spread"):
-        cfg = compose_cfg([f"env={preset}"]).env
+    """env.obs_features / state_features of the MPE presets name what mpe2 puts there, for
+    simple_spread's N=4 too (the names follow env.kwargs.N)."""
+    for preset, extra in (("simple", []), ("simple_spread", []),
+                          ("simple_spread", ["env.kwargs.N=4"])):
+        cfg = compose_cfg([f"env={preset}", *extra]).env
         env = make_env(cfg)
         obs, state, _ = env.reset(seed=3)
         world = env.env.unwrapped.world  # type: ignore[attr-defined]
@@ -314,6 +316,7 @@ def test_preset_feature_names_match_the_mpe_observations() -> None:
                 assert np.all(np.diff(dists) >= 0)
                 others = np.linalg.norm(obs[i, f["other_agents"]].reshape(-1, 2), axis=1)
                 assert np.all(np.diff(others) >= 0) and np.all(others > 0)
+                assert f["comm"].stop == obs.shape[1] == 6 * len(world.agents)
                 for k in ("agent", "agent_self_vel", "agent_nearest_landmark"):
                     name = k.replace("agent", f"agent_{i}", 1)
                     s = parse_slice(name, cfg.state_features, env.state_dim, "s")

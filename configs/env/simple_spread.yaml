@@ -15,24 +15,13 @@ kwargs:
   continuous_actions: false
   num_landmark_neighbors: ${.N}
   num_agent_neighbors: ${ppo_cli.others:${.N}}
-# what each observation feature is (mpe2's simple_spread scenario with N=3; other N shift
-# them), for transfer maps: own velocity and position, the landmarks' and the other agents'
-# positions relative to the agent (nearest first), the other agents' communication
-obs_features:
-  self_vel: "0:2"
-  self_pos: "2:4"
-  landmarks: "4:10"
-  nearest_landmark: "4:6"
-  other_agents: "10:14"
-  comm: "14:18"
-# env.state(): the three agents' observations one after another (18 features each)
-state_features:
-  agent_0: "0:18"
-  agent_0_self_vel: "0:2"
-  agent_0_nearest_landmark: "4:6"
-  agent_1: "18:36"
-  agent_1_self_vel: "18:20"
-  agent_1_nearest_landmark: "22:24"
-  agent_2: "36:54"
-  agent_2_self_vel: "36:38"
-  agent_2_nearest_landmark: "40:42"
+# what each observation feature is (mpe2's simple_spread with env.kwargs.N agents, each
+# seeing all of them: 6 N features), for transfer maps: own velocity (self_vel) and position
+# (self_pos), the landmarks' (landmarks; nearest_landmark the first of them) and the other
+# agents' (other_agents) positions relative to the agent, nearest first, the other agents'
+# communication (comm). N=3: self_vel 0:2, self_pos 2:4, landmarks 4:10, nearest_landmark
+# 4:6, other_agents 10:14, comm 14:18
+obs_features: ${ppo_cli.spread_obs:${.kwargs.N}}
+# env.state(): the N agents' observations one after another (6 N features each): agent_<i>,
+# agent_<i>_self_vel, agent_<i>_nearest_landmark (N=3: agent_1 18:36, agent_1_self_vel 18:20)
+state_features: ${ppo_cli.spread_state:${.kwargs.N}}
