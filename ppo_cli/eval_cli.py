@@ -310,12 +310,22 @@ def record_video(policy: Any, env_cfg: Any, args: EvalArgs, dest: Path, name: st
     from ppo_cli.envs import make_env
 
     try:
-        env = make_env(dc.replace(env_cfg,
-                                  kwargs={**env_cfg.kwargs, "render_mode": "rgb_array"}))
-        try:
-            frames = video.record(policy, env, args.video_episodes, args.seed)
-        finally:
-            env.close()
+        if env_cfg.family == "vmas":  # the evaluation's own batched episodes
+            from ppo_cli.envs import make_vector_env
+            from ppo_cli.evaluate import EVAL_BLOCK
+
+            batch = make_vector_env(env_cfg, EVAL_BLOCK)
+            try:
+                frames = video.record_batch(policy, batch, args.video_episodes, args.seed)
+            finally:
+                batch.close()
+        else:
+            env = make_env(dc.replace(env_cfg,
+                                      kwargs={**env_cfg.kwargs, "render_mode": "rgb_array"}))
+            try:
+                frames = video.record(policy, env, args.video_episodes, args.seed)
+            finally:
+                env.close()
     except (DependencyNotInstalled, ImportError) as e:
         raise ConfigError(f"video=true: {str(e).splitlines()[0]}; install the extra: "
                           "pip install 'ppo_cli[video]'") from None

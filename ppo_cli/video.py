@@ -4,6 +4,7 @@ with imageio (MP4 through imageio-ffmpeg where it is installed, else GIF)."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -19,11 +20,7 @@ def record(policy: Policy, env: AgentEnv, episodes: int, seed: int,
     frames: list[np.ndarray] = []
 
     def grab() -> None:
-        frame = env.render()
-        if not isinstance(frame, np.ndarray) or frame.ndim != 3:
-            raise ConfigError("video: the env's render() gave no RGB frame (is render_mode "
-                              "rgb_array supported by this env?)")
-        frames.append(np.ascontiguousarray(frame[..., :3], dtype=np.uint8))
+        frames.append(_rgb(env.render()))
 
     memory = memory_of(policy)
     if memory is not None:
@@ -43,6 +40,48 @@ def record(policy: Policy, env: AgentEnv, episodes: int, seed: int,
                 break
             obs = step.obs
     return frames
+
+
+def record_batch(policy: Policy, venv: Any, episodes: int, seed: int,
+                 max_frames: int = 10_000) -> list[np.ndarray]:
+    """Frames of episodes ``0 .. episodes - 1`` of a batched env's evaluation (VMAS), the
+    very episodes :func:`ppo_cli.evaluate.evaluate_batch` plays: episode ``j`` is the first
+    episode of copy ``j % B`` after the batch is reset with ``seed + j // B``. Its frames are
+    that copy's, from the reset to the step that ends it (rendered before the copy is reset
+    for its next episode); the other copies step beside it, as they do in the evaluation."""
+    B = venv.num_envs
+    frames: list[np.ndarray] = []
+    memory = memory_of(policy)
+    for j in range(episodes):
+        copy = j % B
+
+        def grab(copy: int = copy) -> None:
+            frames.append(_rgb(venv.render(copy)))
+
+        obs = venv.reset([seed + j // B])[0]
+        if memory is not None:
+            memory.begin(B)
+            memory.acting(range(B))
+        grab()
+        venv.on_step = grab
+        try:
+            while len(frames) < max_frames:
+                step = venv.step(policy(obs, None))
+                if any(e.index == copy for e in step.episodes):
+                    break
+                if memory is not None:
+                    memory.restart([e.index for e in step.episodes])
+                obs = step.obs
+        finally:
+            venv.on_step = None
+    return frames
+
+
+def _rgb(frame: Any) -> np.ndarray:
+    if not isinstance(frame, np.ndarray) or frame.ndim != 3:
+        raise ConfigError("video: the env's render() gave no RGB frame (is render_mode "
+                          "rgb_array supported by this env?)")
+    return np.ascontiguousarray(frame[..., :3], dtype=np.uint8)
 
 
 def is_blank(frames: list[np.ndarray]) -> bool:

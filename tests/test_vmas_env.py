@@ -329,3 +329,24 @@ def test_a_single_copy_keeps_its_last_state_until_reset_for_the_videos_last_fram
     first = env.reset(seed=3)[0]
     np.testing.assert_allclose(env.batch.env.agents[0].state.pos[0].numpy(), first[0, :2],
                                atol=1e-6)
+
+
+@pytest.mark.slow
+def test_a_video_replays_the_evaluations_own_batched_episodes() -> None:
+    """ppo-eval's VMAS video plays episode j as the evaluation does, copy j % B of a batch
+    reset with seed + j // B: each recorded episode is as long as that evaluation episode
+    (packages fall at different steps in different copies), its last frame the world that
+    ended it."""
+    from ppo_cli import video
+    from ppo_cli.evaluate import evaluate_batch
+
+    def policy(obs: torch.Tensor, masks: object) -> list[torch.Tensor]:
+        lean = (obs.sum(-1) * 7).long() % 9  # a fixed rule of the observation, per agent
+        return [lean[:, i] for i in range(obs.shape[1])]
+
+    env = balance()
+    lengths = evaluate_batch(policy, env, 3, seed=5).length
+    assert len(set(lengths)) > 1, lengths  # copies whose episodes end apart: a real check
+    frames = video.record_batch(policy, env, 3, seed=5)
+    assert len(frames) == sum(lengths) + 3
+    assert frames[0].ndim == 3 and frames[0].shape[-1] == 3

@@ -107,6 +107,8 @@ class VmasVectorEnv:
                  autoreset: bool = True):
         self.device = torch.device(device)
         self.autoreset = autoreset  # off: ended copies stay as they ended, until reset()
+        # called after each step, before ended copies are reset (a video's frame of the end)
+        self.on_step: Any = None
         try:
             from vmas.simulator.environment import Environment
         except ImportError:
@@ -229,6 +231,8 @@ class VmasVectorEnv:
                                         index=i, terminated=bool(terminated[i])))
             self._returns[index] = 0.0
             self._lengths[index] = 0
+        if self.on_step is not None:
+            self.on_step()
         if len(index) and self.autoreset:
             if len(index) == self.num_envs:
                 self.env.reset(return_observations=False)
@@ -242,6 +246,11 @@ class VmasVectorEnv:
                        truncated=truncated[:, None].expand(-1, A), final_obs=final_obs,
                        final_state=final_state, done=done, episodes=episodes)
 
+    def render(self, index: int = 0) -> Any:
+        """Copy ``index`` as an RGB frame ``[H, W, 3]``."""
+        with self._own_rng():
+            return self.env.render(mode="rgb_array", env_index=index)
+
     def get_state(self) -> None:
         """A VMAS scenario holds lambdas and classes loaded from files, which do not pickle:
         its envs are not saved in checkpoints, and a resumed run starts new episodes."""
@@ -254,8 +263,8 @@ class VmasVectorEnv:
 
 class VmasEnv:
     """One VMAS scenario copy (a batch of one, on the CPU) in the
-    :class:`~ppo_cli.envs.types.AgentEnv` interface: what ``ppo-eval``'s video and the
-    checkpoint loader use. Training and evaluation use :class:`VmasVectorEnv`."""
+    :class:`~ppo_cli.envs.types.AgentEnv` interface: what the checkpoint loader and
+    ``make_env`` callers use. Training, evaluation and its video use :class:`VmasVectorEnv`."""
 
     has_env_state = False
     has_action_mask = False
@@ -284,8 +293,7 @@ class VmasEnv:
                     truncated=s.truncated[0].numpy(), done=done)
 
     def render(self) -> Any:
-        with self.batch._own_rng():
-            return self.batch.env.render(mode="rgb_array", env_index=0)
+        return self.batch.render(0)
 
     def close(self) -> None:
         self.batch.close()
