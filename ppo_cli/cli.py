@@ -22,7 +22,7 @@ from ppo_cli.commands import fail as command_fail
 from ppo_cli.config import JOB_NAME_EXCLUDED, RESUME_CHANGEABLE
 from ppo_cli.distributed import World
 from ppo_cli.errors import ConfigError, RunError
-from ppo_cli.interrupts import Abort, Interrupted, Interrupts, signal_name
+from ppo_cli.interrupts import Abort, Interrupted, Interrupts, exit_code, signal_name
 from ppo_cli.overrides import GROUPS
 
 if TYPE_CHECKING:
@@ -587,7 +587,7 @@ def with_override(argv: list[str], override: str) -> list[str]:
 
 
 # the stop mark of a sweep's own process, around its jobs
-SWEEP = Interrupts()
+SWEEP = Interrupts(forward=True)
 
 
 def is_multirun(argv: list[str]) -> bool:
@@ -691,6 +691,10 @@ def _main(args: list[str]) -> None:
         with SWEEP if is_multirun(args) else contextlib.nullcontext():
             hydra.main(version_base=None, config_path=str(config_dir()),
                        config_name="config")(run)()
+        if is_multirun(args) and SWEEP.signum is not None:  # its workers' jobs ended first
+            print(f"ppo-train: stopped ({signal_name(SWEEP.signum)}); the same command goes "
+                  "on with the sweep", file=sys.stderr, flush=True)
+            raise SystemExit(exit_code(SWEEP.signum))
     except Interrupted as stop:  # the one line is printed: no traceback
         raise SystemExit(stop.exit_code) from None
     except Abort as stop:

@@ -15,6 +15,7 @@ the job, and the requeued job resumes from last.pt.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import signal
@@ -72,6 +73,25 @@ class Abort(BaseException):  # noqa: N818
         return exit_code(self.signum)
 
 
+def children() -> list[int]:
+    """The pids of this process's child processes (Linux's /proc; [] where there is none)."""
+    me, out = os.getpid(), []
+    try:
+        names = os.listdir("/proc")
+    except OSError:
+        return []
+    for name in names:
+        if not name.isdigit():
+            continue
+        try:
+            with open(f"/proc/{name}/stat") as f:
+                if int(f.read().rsplit(")", 1)[1].split()[1]) == me:
+                    out.append(int(name))
+        except (OSError, ValueError, IndexError):
+            continue
+    return out
+
+
 class Interrupts:
     """The run's stop mark, and (as a context manager, in the main thread) its signal
     handlers; the handlers that were there before are put back on exit.
@@ -80,8 +100,11 @@ class Interrupts:
     """
 
     def __init__(self, signals: tuple[int, ...] = SIGNALS, prog: str = "ppo-train",
-                 grace_s: float = 0.0, quiet: tuple[int, ...] = ()):
+                 grace_s: float = 0.0, quiet: tuple[int, ...] = (), forward: bool = False):
         self.signals, self.prog = signals, prog
+        # pass each signal on to this process's children: a sweep's launcher workers
+        # (joblib's), which a SIGTERM to the sweep's process alone (kill, docker stop) misses
+        self.forward = forward
         self.signum: int | None = None
         self.previous: dict[int, Any] = {}
         # a second signal within grace_s of the first is the same stop: under torchrun, a
@@ -106,6 +129,10 @@ class Interrupts:
     # -- the handlers -------------------------------------------------------------------------
 
     def _handle(self, signum: int, frame: FrameType | None) -> None:
+        if self.forward:
+            for pid in children():
+                with contextlib.suppress(OSError):
+                    os.kill(pid, signum)
         if self.signum is not None:
             if time.monotonic() - self._first_at < self.grace_s:
                 return

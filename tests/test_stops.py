@@ -478,3 +478,29 @@ def test_checkpoint_envs_off_keeps_no_envs_and_resumes_into_new_episodes(
     monkeypatch.undo()
     assert run_cli([f"resume={run}"], cwd=tmp_path).returncode == 0
     assert json.loads((run / "summary.json").read_text())["total_timesteps"] == 1024
+
+
+@pytest.mark.e2e
+def test_a_sigterm_to_a_parallel_sweeps_process_alone_stops_its_workers_jobs(
+        tmp_path: Path) -> None:
+    """`kill PID` or `docker stop` reach the sweep's process alone, not joblib's workers: it
+    passes the signal on, each job stops at its next safe point and saves, and the sweep
+    exits 143 (the jobs once trained to their end, and the sweep exited 0)."""
+    pytest.importorskip("hydra_plugins.hydra_joblib_launcher")
+    sweep = tmp_path / "sweep"
+    args = ["-m", "hydra/launcher=parallel", "hydra.launcher.n_jobs=2", "seed=1,2", *RUN,
+            "total_timesteps=200000", "checkpoint.every=1", "eval.every=0",
+            f"hydra.sweep.dir={sweep}"]
+    proc = subprocess.Popen([*ppo_train_cmd(), *args], cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            env={**os.environ, "PYTHONPATH": str(REPO)})
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(sweep.glob("*/checkpoints/last.pt"))) < 2:
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGTERM)  # the sweep's process alone: not its process group
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 143, stderr
+    statuses = [json.loads(p.read_text()) for p in sorted(sweep.glob("*/status.json"))]
+    assert [s["status"] for s in statuses] == ["interrupted", "interrupted"], stderr
+    for job in sweep.glob("*/summary.json"):
+        assert 0 < json.loads(job.read_text())["total_timesteps"] < 200000
