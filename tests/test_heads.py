@@ -76,6 +76,11 @@ def test_box_actions_are_clipped_for_the_env_only() -> None:
     out = to_env_action(space, np.array([3.5, -0.5]))
     assert out.dtype == np.float32 and out.tolist() == [2.0, -0.5]
     assert to_env_action(gym.spaces.Discrete(4), np.array(3)) == 3
+    # an integer Box: the nearest whole action within the bounds (a cast alone truncated
+    # 9.99 to 9 and -0.6 to 0), and a sample far past a bound stays at it
+    whole = gym.spaces.Box(0, 10, (4,), np.int64)
+    out = to_env_action(whole, np.array([0.9, 9.99, -0.6, 1e30]))
+    assert out.dtype == np.int64 and out.tolist() == [1, 10, 0, 10]
     with pytest.raises(ConfigError, match="not supported yet"):
         check_action_space(gym.spaces.Box(-np.inf, np.inf, (2,)), "env.id='x'")
     with pytest.raises(ConfigError, match="not supported yet"):

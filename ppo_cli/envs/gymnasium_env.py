@@ -11,6 +11,7 @@ import numpy as np
 
 from ppo_cli.envs.loading import construction_error, import_attr, sibling_ids
 from ppo_cli.envs.spaces import (
+    box_action,
     check_action_space,
     check_mask_space,
     check_obs_space,
@@ -219,7 +220,7 @@ class GymnasiumNativeVectorEnv:
     def step(self, actions: Sequence[np.ndarray]) -> VecStep:
         act = numpy_actions(actions)[0]
         if isinstance(self.action_space, gym.spaces.Box):
-            act = np.clip(act, self.action_space.low, self.action_space.high)
+            act = box_action(self.action_space, act)
         elif isinstance(self.action_space, gym.spaces.Discrete | gym.spaces.MultiDiscrete):
             act = act + self.action_space.start  # the trainer's actions are 0-based
         raw, reward, terminated, truncated, _ = self.env.step(act)

@@ -63,11 +63,21 @@ def to_env_action(space: gym.Space[Any], action: np.ndarray) -> Any:
     (Discrete, MultiDiscrete: the space's ``start`` is added here) or unclipped Gaussian
     samples (Box: clipped to the bounds here)."""
     if isinstance(space, gym.spaces.Box):
-        return np.clip(np.asarray(action, dtype=space.dtype), space.low, space.high)
+        return box_action(space, action)
     if isinstance(space, gym.spaces.MultiDiscrete):
         return (np.asarray(action, dtype=np.int64) + space.start).astype(space.dtype)
     assert isinstance(space, gym.spaces.Discrete)
     return _discrete_action(int(space.start), action)
+
+
+def box_action(space: gym.spaces.Box, action: Any) -> np.ndarray:
+    """A Gaussian sample (one copy's, or a batch of them) as a Box takes it: clipped to the
+    bounds, and for an integer Box rounded to the nearest whole action (a cast alone would
+    truncate, and all but never reach the upper bound)."""
+    if np.issubdtype(space.dtype, np.integer):
+        whole = np.rint(np.asarray(action, dtype=np.float64))
+        return np.clip(whole, space.low, space.high).astype(space.dtype)
+    return np.clip(np.asarray(action, dtype=space.dtype), space.low, space.high)
 
 
 def _discrete_action(start: int, action: np.ndarray) -> int:
