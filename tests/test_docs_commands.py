@@ -243,3 +243,13 @@ def test_the_config_reference_shows_types_and_pipes_as_written() -> None:
     assert "| `env.max_episode_steps` | `int | None` | `null` |" in text
     assert "| `algo.minibatch_by_step` | `bool | None` | `false` |" in text
     assert hook._cell("mse|huber, `a|b`") == "mse\\|huber, `a|b`"
+
+
+def test_the_preset_table_names_every_preset() -> None:
+    """docs/configuration.md's table of presets names each preset file of each group."""
+    text = (ROOT / "docs" / "configuration.md").read_text()
+    table = text[text.index("## Presets"):text.index("## Every key")]
+    for group in ("env", "algo", "model", "experiment", "hparams_search"):
+        row = next(line for line in table.splitlines() if line.startswith(f"| `{group}` |"))
+        for preset in sorted((ROOT / "configs" / group).glob("*.yaml")):
+            assert f"`{preset.stem}`" in row, f"{group}={preset.stem} is not in the table"
