@@ -87,9 +87,11 @@ def prepare(run_dir: Path, config: Callable[[], dict[str, Any]]) -> str:
     config (``config()``: this job's) is refused, and nothing in it is touched."""
     last = run_dir / "checkpoints" / "last.pt"
     if last.is_file():
-        from ppo_cli.runs import load_checkpoint
+        from ppo_cli.runs import load_checkpoint, run_config
 
-        found = _differs(load_checkpoint(last)["config"], config())
+        # the checkpoint's config as this version reads it (as a resume= does): the keys an
+        # older version took without effect dropped, the schema's newer keys at their defaults
+        found = _differs(run_config(load_checkpoint(last)).to_dict(), config())
         if found:
             raise ConfigError(f"{run_dir}: holds a run of another config ({found}); give "
                               "this sweep another hydra.sweep.dir")

@@ -389,3 +389,30 @@ def test_a_key_of_how_jobs_run_leaves_their_dir_names_alone(tmp_path: Path) -> N
     assert len(names) == 1 and "seed=1" in names[0] and "torch_threads" not in names[0]
     p = run_cli(["-m", "seed=1", *TINY, "device=cpu", f"hydra.sweep.dir={sweep}"], tmp_path)
     assert p.returncode == 0 and "skipped" in p.stdout, p.stderr
+
+
+def test_a_rerun_reads_an_older_checkpoints_config_as_a_resume_does(tmp_path: Path) -> None:
+    """A job killed under an older version: its checkpoint's config has a key that version
+    took without effect (a PettingZoo env.max_episode_steps) and lacks one added since; the
+    rerun resumes it, as resume= would, rather than refusing it as another config."""
+    import copy
+
+    import torch
+
+    from ppo_cli.sweeps import prepare
+    from tests.conftest import compose_cfg
+
+    now = compose_cfg(["env=simple_spread", "algo=mappo"]).to_dict()
+    older = copy.deepcopy(now)
+    older["env"]["max_episode_steps"] = 25
+    del older["env"]["time_feature"]
+    now["env"]["time_feature"] = False  # the schema's default, which the older run had
+    job = tmp_path / "j"
+    (job / "checkpoints").mkdir(parents=True)
+    from ppo_cli.checkpoint import FORMAT
+
+    torch.save({"format": FORMAT, "config": older}, job / "checkpoints" / "last.pt")
+    assert prepare(job, lambda: now) == "resume"
+    now["algo"]["lr"] = 1.0
+    with pytest.raises(ConfigError, match="holds a run of another config"):
+        prepare(job, lambda: now)
