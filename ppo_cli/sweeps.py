@@ -14,7 +14,6 @@ then says how many jobs finished and failed, and makes the command exit 1 if any
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import shutil
@@ -36,11 +35,12 @@ log = logging.getLogger(__name__)
 
 
 def read_status(run_dir: Path) -> dict[str, Any] | None:
-    path = Path(run_dir) / STATUS
-    if not path.is_file():
-        return None
-    data: dict[str, Any] = json.loads(path.read_text())
-    return data
+    """The job's status.json; None where it is missing, or torn or edited into something
+    that is not a status (the job is then judged by its checkpoints and summary alone)."""
+    from ppo_cli.files import read_json
+
+    data = read_json(Path(run_dir) / STATUS)
+    return data if data is not None and isinstance(data.get("status"), str) else None
 
 
 def write_status(run_dir: Path, **fields: Any) -> None:

@@ -416,3 +416,13 @@ def test_a_rerun_reads_an_older_checkpoints_config_as_a_resume_does(tmp_path: Pa
     now["algo"]["lr"] = 1.0
     with pytest.raises(ConfigError, match="holds a run of another config"):
         prepare(job, lambda: now)
+
+
+def test_a_torn_status_file_is_no_status(tmp_path: Path) -> None:
+    from ppo_cli.sweeps import prepare, read_status
+
+    (tmp_path / "status.json").write_text('{"status": "fini')  # a crash mid-write, by hand
+    assert read_status(tmp_path) is None
+    (tmp_path / "status.json").write_text("[1, 2]")
+    assert read_status(tmp_path) is None
+    assert prepare(tmp_path, dict) == "start"
