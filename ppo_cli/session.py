@@ -152,7 +152,8 @@ class Run:
         # (iteration, payload) at the end of the last whole iteration: what a stop writes
         self.boundary: tuple[int, dict[str, Any]] | None = None
         self.ckpt_dir = self.run_dir / "checkpoints"
-        self.run_dir.mkdir(parents=True, exist_ok=True)
+        if self.world.main:  # rank 0 alone writes (the others' nodes may have no such dir)
+            self.run_dir.mkdir(parents=True, exist_ok=True)
         torch.set_num_threads(cfg.torch_threads)
         self.device = resolve_device(cfg.device, self.world)
         seed_everything(cfg.seed)
@@ -319,8 +320,8 @@ class Run:
         self.progress = Progress(**copy.deepcopy(data["progress"]))
         self.start_iteration = self.iteration = data["iteration"]
         self.global_step = data["global_step"]
-        for stale in self.ckpt_dir.glob(".*.tmp"):  # a save the kill interrupted
-            stale.unlink()
+        for stale in self.ckpt_dir.glob(".*.tmp") if self.world.main else ():
+            stale.unlink()  # a save the kill interrupted
         self.progress.best = best_on_disk(self.ckpt_dir / "best.pt", self.progress.best)
 
     # -- the loop's schedule ----------------------------------------------------------------
