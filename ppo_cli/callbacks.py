@@ -218,6 +218,9 @@ class StopRequest(Callback):
     def on_end(self, run: Run, summary: Mapping[str, Any]) -> None:
         self.reason = None  # answered: the same object may serve a later run
 
+    def on_exception(self, run: Run, error: BaseException) -> None:
+        self.reason = None  # the run ended otherwise: a later run starts without the stop
+
 
 class SelfPlaySnapshots(Callback):
     """A turn-based game's opponent pool takes its snapshots (:mod:`ppo_cli.selfplay`)."""

@@ -141,6 +141,10 @@ def test_a_stop_requested_from_outside_the_loop(tmp_path: Path) -> None:
     summary = ppo_cli.run(TINY, run_dir=tmp_path / "run", callbacks=[Ask(), stop])
     assert summary["status"] == "stopped" and summary["total_timesteps"] == 256
     assert checkpoint.load(tmp_path / "run" / "checkpoints" / "last.pt")["iteration"] == 1
+    # a stop asked in a run that then failed is not carried into the next run
+    stop.request("late")
+    stop.on_exception(None, RuntimeError("the env broke"))  # type: ignore[arg-type]
+    assert stop.reason is None
 
 
 @pytest.mark.slow
