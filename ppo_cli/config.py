@@ -11,6 +11,7 @@ import dataclasses
 import difflib
 import functools
 import math
+import re
 import typing
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field, fields, is_dataclass
@@ -819,43 +820,38 @@ def _others(n: Any) -> int | None:
     return others if others > 0 else None
 
 
-def _agents(n: Any, name: str) -> int:
+def _spread_feature(name: Any, n: Any) -> str:
+    """``${ppo_cli.spread:<feature>,N}``: the ``start:stop`` columns of one feature of mpe2's
+    simple_spread with N agents, each seeing every landmark and every other agent (the
+    preset's neighbour caps): 6 N observation features, own velocity and position, the
+    landmarks' and the other agents' positions relative to the agent (nearest first), the
+    other agents' communication; and in env.state(), the N agents' observations one after
+    another: ``agent_<i>``, ``agent_<i>_self_vel``, ``agent_<i>_nearest_landmark``."""
     try:
         agents = int(n)
     except (TypeError, ValueError):
         agents = 0
     if agents < 1:
-        raise ValueError(f"{name} takes a number of agents, not {n!r}")
-    return agents
+        raise ValueError(f"ppo_cli.spread takes a number of agents, not {n!r}")
+    width, landmarks, others = 6 * agents, 4 + 2 * agents, 4 + 4 * agents - 2
+    own = {"self_vel": (0, 2), "self_pos": (2, 4), "landmarks": (4, landmarks),
+           "nearest_landmark": (4, 6), "other_agents": (landmarks, others),
+           "comm": (others, width)}
+    text = str(name)
+    found = re.fullmatch(r"agent_(\d+)(?:_(self_vel|nearest_landmark))?", text)
+    if found:  # a block of the state (past N agents: outside it, which a map then says)
+        at = int(found.group(1)) * width
+        a, b = own[found.group(2)] if found.group(2) else (0, width)
+        return f"{at + a}:{at + b}"
+    if text not in own:
+        raise ValueError(f"ppo_cli.spread: no feature {text!r} (features: "
+                         f"{', '.join(own)}, agent_<i>[_self_vel|_nearest_landmark])")
+    a, b = own[text]
+    return f"{a}:{b}"
 
 
-def _spread_obs(n: Any) -> dict[str, str]:
-    """``${ppo_cli.spread_obs:N}``: what each of an mpe2 simple_spread agent's 6 N observation
-    features is, with N agents each seeing every landmark and every other agent (the preset's
-    neighbour caps): own velocity and position, the landmarks' and the other agents'
-    positions relative to it (nearest first), the other agents' communication."""
-    agents = _agents(n, "ppo_cli.spread_obs")
-    landmarks, others = 4 + 2 * agents, 4 + 4 * agents - 2
-    return {"self_vel": "0:2", "self_pos": "2:4", "landmarks": f"4:{landmarks}",
-            "nearest_landmark": "4:6", "other_agents": f"{landmarks}:{others}",
-            "comm": f"{others}:{6 * agents}"}
-
-
-def _spread_state(n: Any) -> dict[str, str]:
-    """``${ppo_cli.spread_state:N}``: simple_spread's env.state(), the N agents' observations
-    one after another (6 N features each): ``agent_<i>``, ``agent_<i>_self_vel``,
-    ``agent_<i>_nearest_landmark``."""
-    width = 6 * _agents(n, "ppo_cli.spread_state")
-    out = {}
-    for i in range(int(n)):
-        a = i * width
-        out.update({f"agent_{i}": f"{a}:{a + width}", f"agent_{i}_self_vel": f"{a}:{a + 2}",
-                    f"agent_{i}_nearest_landmark": f"{a + 4}:{a + 6}"})
-    return out
-
-
-RESOLVERS = {"ppo_cli.others": _others, "ppo_cli.spread_obs": _spread_obs,
-             "ppo_cli.spread_state": _spread_state}
+RESOLVERS: dict[str, typing.Callable[..., Any]] = {"ppo_cli.others": _others,
+                                                  "ppo_cli.spread": _spread_feature}
 
 
 def register_resolvers() -> None:

@@ -293,6 +293,19 @@ def test_transfer_keeps_source_untouched(simple_run: Path) -> None:
     assert all(torch.equal(before[k], after[k]) for k in before)
 
 
+def test_simple_spreads_feature_names_take_overrides_and_more_names() -> None:
+    """The names follow env.kwargs.N and stay a plain mapping: a key may be changed or
+    added on the command line, as under any other preset; an agent past N is outside the
+    state, which a map naming it is told."""
+    cfg = compose_cfg(["env=simple_spread", "algo=mappo", "env.obs_features.self_vel=0:1",
+                       "+env.obs_features.mine=0:4", "env.kwargs.N=4"]).env
+    assert cfg.obs_features["self_vel"] == "0:1" and cfg.obs_features["mine"] == "0:4"
+    assert cfg.obs_features["comm"] == "18:24" and cfg.state_features["agent_3"] == "72:96"
+    three = compose_cfg(["env=simple_spread", "algo=mappo"]).env
+    with pytest.raises(ConfigError, match="'agent_3' = 54:72 is outside the 55 input"):
+        parse_slice("agent_3", three.state_features, 55, "transfer.state_map (this run)")
+
+
 def test_preset_feature_names_match_the_mpe_observations() -> None:
     """env.obs_features / state_features of the MPE presets name what mpe2 puts there, for
     simple_spread's N=4 too (the names follow env.kwargs.N)."""
