@@ -354,7 +354,10 @@ def run(cfg: Any) -> float:
 
     hc = HydraConfig.get()
     run_dir = Path(hc.runtime.output_dir)
-    with Interrupts(**ranks_interrupts() if WORLD.active else {}) as stops:
+    marks = (ranks_interrupts() if WORLD.active
+             else {"grace_s": RANKS_GRACE_S} if hc.mode == RunMode.MULTIRUN and not IN_SWEEP
+             else {})  # a launcher's worker: a Ctrl-C comes from the terminal and the sweep
+    with Interrupts(**marks) as stops:
         stops.signum = SWEEP.signum  # a signal that came between two jobs of this sweep
         try:
             if hc.mode != RunMode.MULTIRUN:
@@ -588,6 +591,7 @@ def with_override(argv: list[str], override: str) -> list[str]:
 
 # the stop mark of a sweep's own process, around its jobs
 SWEEP = Interrupts(forward=True)
+IN_SWEEP = False  # this process runs the sweep (not one of its launcher's workers)
 
 
 def is_multirun(argv: list[str]) -> bool:
@@ -685,6 +689,8 @@ def _main(args: list[str]) -> None:
         fail(str(e))
     saved, sys.argv = sys.argv, [sys.argv[0], *with_job_name_excluded(args)]
     SWEEP.signum = None
+    global IN_SWEEP
+    IN_SWEEP = is_multirun(args)
     try:
         # a sweep's process waits for its jobs (in launcher workers, or here) to stop on a
         # signal and save, rather than ending them with a KeyboardInterrupt
@@ -706,6 +712,7 @@ def _main(args: list[str]) -> None:
         raise SystemExit(130) from None
     finally:
         sys.argv = saved
+        IN_SWEEP = False
 
 
 if __name__ == "__main__":

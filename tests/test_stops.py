@@ -481,11 +481,14 @@ def test_checkpoint_envs_off_keeps_no_envs_and_resumes_into_new_episodes(
 
 
 @pytest.mark.e2e
-def test_a_sigterm_to_a_parallel_sweeps_process_alone_stops_its_workers_jobs(
-        tmp_path: Path) -> None:
+@pytest.mark.parametrize("to", ["process", "group"])
+def test_a_signal_to_a_parallel_sweep_stops_its_workers_jobs_at_a_safe_point(
+        tmp_path: Path, to: str) -> None:
     """`kill PID` or `docker stop` reach the sweep's process alone, not joblib's workers: it
     passes the signal on, each job stops at its next safe point and saves, and the sweep
-    exits 143 (the jobs once trained to their end, and the sweep exited 0)."""
+    exits 143 (the jobs once trained to their end, and the sweep exited 0). A Ctrl-C reaches
+    the whole process group, so each worker gets it twice (from the terminal and from the
+    sweep): still one stop at a safe point, not a stop at once mid-save."""
     pytest.importorskip("hydra_plugins.hydra_joblib_launcher")
     sweep = tmp_path / "sweep"
     args = ["-m", "hydra/launcher=parallel", "hydra.launcher.n_jobs=2", "seed=1,2", *RUN,
@@ -497,9 +500,13 @@ def test_a_sigterm_to_a_parallel_sweeps_process_alone_stops_its_workers_jobs(
     deadline = time.time() + 120
     while time.time() < deadline and len(list(sweep.glob("*/checkpoints/last.pt"))) < 2:
         time.sleep(0.1)
-    proc.send_signal(signal.SIGTERM)  # the sweep's process alone: not its process group
+    signum = signal.SIGTERM if to == "process" else signal.SIGINT
+    if to == "process":
+        proc.send_signal(signum)  # the sweep's process alone: not its process group
+    else:
+        os.killpg(proc.pid, signum)  # as the terminal's Ctrl-C
     stdout, stderr = proc.communicate(timeout=120)
-    assert proc.returncode == 143, stderr
+    assert proc.returncode == 128 + signum, stderr
     statuses = [json.loads(p.read_text()) for p in sorted(sweep.glob("*/status.json"))]
     assert [s["status"] for s in statuses] == ["interrupted", "interrupted"], stderr
     for job in sweep.glob("*/summary.json"):
