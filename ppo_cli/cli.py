@@ -590,7 +590,7 @@ def with_override(argv: list[str], override: str) -> list[str]:
 
 
 # the stop mark of a sweep's own process, around its jobs
-SWEEP = Interrupts(forward=True)
+SWEEP = Interrupts()  # forward: set for joblib's workers (sweeps.SweepEnd)
 IN_SWEEP = False  # this process runs the sweep (not one of its launcher's workers)
 
 

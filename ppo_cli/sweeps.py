@@ -186,10 +186,16 @@ class SweepEnd(Callback):
     def on_multirun_start(self, config: Any, **kwargs: Any) -> None:
         from omegaconf import OmegaConf
 
+        from ppo_cli import cli
         from ppo_cli.files import write_json
         from ppo_cli.loggers import SWEEP_FILE
 
         hydra = config.hydra
+        # joblib's workers are this process's children, which a signal to this process alone
+        # (kill, docker stop) misses: it passes its signals on to them. Not to other
+        # launchers' children (Ray's daemons, submitit's jobs, which take their own signals)
+        target = str(OmegaConf.select(hydra, "launcher._target_", default="")).lower()
+        cli.SWEEP.forward = "joblib" in target
         params = OmegaConf.select(hydra, "sweeper.params", default=None)
         keys = swept_keys(list(hydra.overrides.task),
                           list(params.keys()) if params is not None else [])
