@@ -688,7 +688,7 @@ def _main(args: list[str]) -> None:
     except ConfigError as e:
         fail(str(e))
     saved, sys.argv = sys.argv, [sys.argv[0], *with_job_name_excluded(args)]
-    SWEEP.signum = None
+    SWEEP.signum, SWEEP.forward = None, False  # SweepEnd sets forward for joblib
     global IN_SWEEP
     IN_SWEEP = is_multirun(args)
     try:
