@@ -691,6 +691,10 @@ def _main(args: list[str]) -> None:
     SWEEP.signum, SWEEP.forward = None, False  # SweepEnd sets forward for joblib
     global IN_SWEEP
     IN_SWEEP = is_multirun(args)
+    if IN_SWEEP:  # this command's mark on its jobs' records (its launcher's workers inherit it)
+        from ppo_cli.sweeps import COMMAND_VAR
+
+        os.environ[COMMAND_VAR] = secrets.token_hex(4)
     try:
         # a sweep's process waits for its jobs (in launcher workers, or here) to stop on a
         # signal and save, rather than ending them with a KeyboardInterrupt

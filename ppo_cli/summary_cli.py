@@ -43,9 +43,14 @@ def row(job: Path, sweep: Path) -> dict[str, Any]:
     status = read_status(job) or {}
     overrides = [o for o in (status.get("overrides") or runs.read_overrides(job))
                  if not o.startswith(HIDDEN)]
+    state = status.get("status", "unfinished")
+    if state == "running":
+        from ppo_cli.locks import holder
+
+        # a job whose process holds its dir runs; one that no process holds was killed
+        state = "running" if holder(job) is not None else "unfinished"
     out: dict[str, Any] = {"job": str(job.relative_to(sweep)), "overrides": " ".join(overrides),
-                           "status": status.get("status", "unfinished"),
-                           "error": status.get("error", "")}
+                           "status": state, "error": status.get("error", "")}
     # a refused job's dir holds a run of another config: its figures are not this job's
     if runs.is_finished(job) and out["status"] != "refused":
         s = runs.read_summary(job)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import shutil
 import sys
 import time
@@ -31,6 +32,9 @@ from ppo_cli.interrupts import Interrupted, signal_name
 from ppo_cli.locks import InUse, RunLock
 
 STATUS = "status.json"
+# the environment variable that names the sweep command a job runs under: its records carry
+# it, so that the sweep's end counts its own jobs alone
+COMMAND_VAR = "PPO_CLI_SWEEP_COMMAND"
 log = logging.getLogger(__name__)
 
 
@@ -46,7 +50,8 @@ def read_status(run_dir: Path) -> dict[str, Any] | None:
 def write_status(run_dir: Path, **fields: Any) -> None:
     from ppo_cli.files import write_json
 
-    write_json(Path(run_dir) / STATUS, {"time": time.strftime("%Y-%m-%dT%H:%M:%S"), **fields})
+    write_json(Path(run_dir) / STATUS, {"time": time.strftime("%Y-%m-%dT%H:%M:%S"),
+                                        "command": os.environ.get(COMMAND_VAR), **fields})
 
 
 def objective(summary: dict[str, Any]) -> float:
@@ -144,7 +149,8 @@ def run_job(run_dir: Path, overrides: list[str], config: Callable[[], dict[str, 
 
             name = hashlib.sha1(str(Path(run_dir).resolve()).encode()).hexdigest()[:16]
             write_json(Path(sweep_dir) / IN_USE / f"{name}.json",
-                       {"time": time.strftime("%Y-%m-%dT%H:%M:%S"), "status": "refused",
+                       {"time": time.strftime("%Y-%m-%dT%H:%M:%S"),
+                        "command": os.environ.get(COMMAND_VAR), "status": "refused",
                         "job": str(run_dir), "error": str(e)})
         return math.nan
     except ConfigError as e:  # the dir holds another run: nothing of it is touched
@@ -209,20 +215,29 @@ class SweepEnd(Callback):
 
         sweep_dir = Path(str(config.hydra.sweep.dir))
         started = str((read_json(sweep_dir / SWEEP_FILE) or {}).get("started", ""))
-        # this command's jobs: those whose status it wrote (not an earlier command's jobs)
+        command = os.environ.get(COMMAND_VAR)
+
+        def ours(record: dict[str, Any]) -> bool:
+            """Written by this command's jobs (not by another command's, before or beside it;
+            a record without the mark, from a worker that had no such variable, by its
+            time)."""
+            if record.get("command") is not None and command is not None:
+                return bool(record["command"] == command)
+            return str(record.get("time", "")) >= started
+
         jobs = {p.parent.resolve(): s for p in sorted(sweep_dir.rglob(STATUS))
-                if (s := read_status(p.parent)) is not None
-                and str(s.get("time", "")) >= started}
+                if (s := read_status(p.parent)) is not None and ours(s)}
         # a job another process held: refused here, whatever that process wrote in its dir
         jobs.update({Path(s["job"]).resolve(): s for p in sorted((sweep_dir / IN_USE).glob("*"))
-                     if (s := read_json(p)) is not None and str(s.get("time", "")) >= started})
+                     if (s := read_json(p)) is not None and ours(s)})
         statuses = sorted(jobs.items())
         sweep_dir = sweep_dir.resolve()
         failed = [(d, s) for d, s in statuses if s and s["status"] in ("failed", "refused")]
-        stopped = [d for d, s in statuses if s and s["status"] == "interrupted"]
+        # a job of this command still "running" at its end: its worker was killed
+        stopped = [d for d, s in statuses if s and s["status"] in ("interrupted", "running")]
         done = len(statuses) - len(failed) - len(stopped)
         print(f"ppo-train: sweep {sweep_dir}: {done} jobs finished, {len(failed)} failed"
-              + (f", {len(stopped)} interrupted (run the sweep again to resume them)"
+              + (f", {len(stopped)} interrupted or killed (run the sweep again to resume them)"
                  if stopped else "")
               + (f"; ppo-summary {sweep_dir} shows them" if failed else ""))
         for d, s in failed:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -378,6 +379,36 @@ def test_the_sweeps_end_counts_this_commands_jobs_only(tmp_path: Path, capsys) -
     assert "1 jobs finished, 0 failed" in capsys.readouterr().out
 
 
+def test_a_sweep_beside_another_on_its_dir_counts_its_own_records(
+        tmp_path: Path, capsys, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Command A runs job s1; command B, started later on the same sweep dir, finds s1 in
+    A's hands and records it refused, and rewrites sweep.json: A still counts s1 finished
+    (by its own mark, not by the time), and B counts s1 refused."""
+    from omegaconf import OmegaConf
+
+    from ppo_cli.locks import RunLock
+    from ppo_cli.sweeps import COMMAND_VAR, SweepEnd, run_job, write_status
+
+    job = tmp_path / "s1"
+    job.mkdir()
+    config = OmegaConf.create({"hydra": {"sweep": {"dir": str(tmp_path)},
+                                         "overrides": {"task": ["seed=1"]}}})
+    monkeypatch.setenv(COMMAND_VAR, "a")
+    SweepEnd().on_multirun_start(config)
+    with RunLock(job):  # A's job, running
+        monkeypatch.setenv(COMMAND_VAR, "b")
+        SweepEnd().on_multirun_start(config)
+        assert math.isnan(run_job(job, ["seed=1"], dict, lambda action: {}, tmp_path))
+        monkeypatch.setenv(COMMAND_VAR, "a")
+        write_status(job, status="finished", objective=1.0)
+    SweepEnd().on_multirun_end(config)
+    assert "1 jobs finished, 0 failed" in capsys.readouterr().out
+    monkeypatch.setenv(COMMAND_VAR, "b")
+    with pytest.raises(SystemExit):
+        SweepEnd().on_multirun_end(config)
+    assert "0 jobs finished, 1 failed" in capsys.readouterr().out
+
+
 @pytest.mark.slow
 def test_a_key_of_how_jobs_run_leaves_their_dir_names_alone(tmp_path: Path) -> None:
     """torch_threads, device and algo.compile do not name a job's dir: the same sweep run
@@ -426,3 +457,19 @@ def test_a_torn_status_file_is_no_status(tmp_path: Path) -> None:
     (tmp_path / "status.json").write_text("[1, 2]")
     assert read_status(tmp_path) is None
     assert prepare(tmp_path, dict) == "start"
+
+
+def test_ppo_summary_tells_a_running_job_from_a_killed_one(tmp_path: Path) -> None:
+    """status.json says running while a job trains: ppo-summary shows it so while a process
+    holds the job's dir, and unfinished once none does (the job was killed)."""
+    from ppo_cli.locks import RunLock
+    from ppo_cli.sweeps import write_status
+
+    job = tmp_path / "0_seed=1"
+    job.mkdir()
+    write_status(job, status="running", overrides=["seed=1"])
+    with RunLock(job):
+        p = run_tool("ppo-summary", [str(tmp_path)], tmp_path)
+        assert "| 0_seed=1 | seed=1 | running |" in p.stdout, p.stdout
+    p = run_tool("ppo-summary", [str(tmp_path)], tmp_path)
+    assert "| 0_seed=1 | seed=1 | unfinished |" in p.stdout, p.stdout
