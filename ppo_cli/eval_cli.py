@@ -266,8 +266,8 @@ def evaluate_into(args: EvalArgs, cfg: Any, data: dict[str, Any] | None,
         "games": games,
         "video": None,
     }
-    video = (lambda: record_video(policy, env_cfg, args, dest, name, stamp, stops)
-             ) if args.video else None
+    video = (lambda: record_video(policy, env_cfg, args, dest, name, stamp, stops,
+                                  cfg.eval.max_episode_steps)) if args.video else None
     return write_report(report, dest / "evals", f"{name}_{stamp}", video, stops)
 
 
@@ -299,7 +299,7 @@ def write_report(report: dict[str, Any], folder: Path, stem: str,
 
 
 def record_video(policy: Any, env_cfg: Any, args: EvalArgs, dest: Path, name: str,
-                 stamp: str, stops: Any) -> Path:
+                 stamp: str, stops: Any, max_steps: int | None = None) -> Path:
     """The video of ``args.video_episodes`` episodes in ``dest/videos`` (and eight of its
     frames in TensorBoard); a stop asked while it records or writes leaves no file."""
     import dataclasses as dc
@@ -316,7 +316,8 @@ def record_video(policy: Any, env_cfg: Any, args: EvalArgs, dest: Path, name: st
 
             batch = make_vector_env(env_cfg, EVAL_BLOCK)
             try:
-                frames = video.record_batch(policy, batch, args.video_episodes, args.seed)
+                frames = video.record_batch(policy, batch, args.video_episodes, args.seed,
+                                            max_steps=max_steps)
             finally:
                 batch.close()
         else:

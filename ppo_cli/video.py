@@ -43,12 +43,13 @@ def record(policy: Policy, env: AgentEnv, episodes: int, seed: int,
 
 
 def record_batch(policy: Policy, venv: Any, episodes: int, seed: int,
-                 max_frames: int = 10_000) -> list[np.ndarray]:
+                 max_frames: int = 10_000, max_steps: int | None = None) -> list[np.ndarray]:
     """Frames of episodes ``0 .. episodes - 1`` of a batched env's evaluation (VMAS), the
     very episodes :func:`ppo_cli.evaluate.evaluate_batch` plays: episode ``j`` is the first
     episode of copy ``j % B`` after the batch is reset with ``seed + j // B``. Its frames are
     that copy's, from the reset to the step that ends it (rendered before the copy is reset
-    for its next episode); the other copies step beside it, as they do in the evaluation."""
+    for its next episode), or to ``max_steps`` steps, where the evaluation cuts an episode
+    (``eval.max_episode_steps``); the other copies step beside it, as in the evaluation."""
     B = venv.num_envs
     frames: list[np.ndarray] = []
     memory = memory_of(policy)
@@ -65,9 +66,11 @@ def record_batch(policy: Policy, venv: Any, episodes: int, seed: int,
         grab()
         venv.on_step = grab
         try:
+            steps = 0
             while len(frames) < max_frames:
                 step = venv.step(policy(obs, None))
-                if any(e.index == copy for e in step.episodes):
+                steps += 1
+                if any(e.index == copy for e in step.episodes) or steps == max_steps:
                     break
                 if memory is not None:
                     memory.restart([e.index for e in step.episodes])

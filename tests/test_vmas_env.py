@@ -350,3 +350,6 @@ def test_a_video_replays_the_evaluations_own_batched_episodes() -> None:
     frames = video.record_batch(policy, env, 3, seed=5)
     assert len(frames) == sum(lengths) + 3
     assert frames[0].ndim == 3 and frames[0].shape[-1] == 3
+    # eval.max_episode_steps cuts the evaluation's episodes there, and the video's
+    cut = evaluate_batch(policy, env, 3, seed=5, max_steps=20).length
+    assert len(video.record_batch(policy, env, 3, seed=5, max_steps=20)) == sum(cut) + 3
