@@ -93,8 +93,9 @@ def start(run_dir: Path, *, device: str, threads: int,
             earlier["status"] = "interrupted"
             earlier["error"] = (earlier.get("error")
                                 or "the process ended without recording its end (killed?)")
-    if not _is_resume(task):  # a new run (in the dir of one that failed before it saved, or
-        # a sweep's job started again): its presets and overrides are the run's
+    if not _is_resume(task) and resumed is not True:  # a new run (in the dir of one that
+        # failed before it saved, or a sweep's job started again): its presets and overrides
+        # are the run's; a sweep's rerun resuming a killed job keeps the run's
         if groups is not None or record.get("presets") is None:
             record["presets"] = groups
         if task is not None or record.get("overrides") is None:

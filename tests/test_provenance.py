@@ -227,6 +227,10 @@ def test_a_new_run_in_a_failed_runs_dir_records_its_own_presets(tmp_path: Path) 
     assert runs.read_overrides(tmp_path) == ["algo.lr=0.002"]
     assert [a["overrides"] for a in record(tmp_path)["attempts"]] == [["algo.lr=1e38"],
                                                                      ["algo.lr=0.002"]]
+    # a sweep run again resumes the job (no resume= among its overrides): the run's stay
+    provenance.start(tmp_path, device="cpu", threads=1, presets={"env": "cartpole"},
+                     overrides=["algo.lr=0.002", "device=cpu"], resumed=True)
+    assert runs.read_overrides(tmp_path) == ["algo.lr=0.002"]
 
 
 def test_an_attempt_that_never_ended_is_marked_when_the_next_starts(tmp_path: Path) -> None:
