@@ -355,7 +355,7 @@ def run(cfg: Any) -> float:
     hc = HydraConfig.get()
     run_dir = Path(hc.runtime.output_dir)
     marks = (ranks_interrupts() if WORLD.active
-             else {"grace_s": RANKS_GRACE_S} if hc.mode == RunMode.MULTIRUN and not IN_SWEEP
+             else {"grace_s": RANKS_GRACE_S} if in_launcher_worker()
              else {})  # a launcher's worker: a Ctrl-C comes from the terminal and the sweep
     with Interrupts(**marks) as stops:
         stops.signum = SWEEP.signum  # a signal that came between two jobs of this sweep
@@ -591,7 +591,24 @@ def with_override(argv: list[str], override: str) -> list[str]:
 
 # the stop mark of a sweep's own process, around its jobs
 SWEEP = Interrupts()  # forward: set for joblib's workers (sweeps.SweepEnd)
-IN_SWEEP = False  # this process runs the sweep (not one of its launcher's workers)
+
+
+def sweep_marks() -> dict[str, str]:
+    """What a sweep command gives each of its jobs (Hydra's ``hydra.job.env_set``, which
+    every launcher applies where it runs the job): the command's own mark, which its jobs'
+    records carry (:data:`ppo_cli.sweeps.COMMAND_VAR`), and this process's pid, by which a
+    job tells whether it runs in a launcher's worker."""
+    from ppo_cli.sweeps import COMMAND_VAR, PID_VAR
+
+    return {COMMAND_VAR: secrets.token_hex(4), PID_VAR: str(os.getpid())}
+
+
+def in_launcher_worker() -> bool:
+    """This job of a sweep runs in a launcher's worker process, not in the sweep's own."""
+    from ppo_cli.sweeps import PID_VAR
+
+    pid = os.environ.get(PID_VAR)
+    return pid is not None and pid != str(os.getpid())
 
 
 def is_multirun(argv: list[str]) -> bool:
@@ -687,14 +704,13 @@ def _main(args: list[str]) -> None:
         args = with_short_job_names(args)
     except ConfigError as e:
         fail(str(e))
-    saved, sys.argv = sys.argv, [sys.argv[0], *with_job_name_excluded(args)]
     SWEEP.signum, SWEEP.forward = None, False  # SweepEnd sets forward for joblib
-    global IN_SWEEP
-    IN_SWEEP = is_multirun(args)
-    if IN_SWEEP:  # this command's mark on its jobs' records (its launcher's workers inherit it)
-        from ppo_cli.sweeps import COMMAND_VAR
-
-        os.environ[COMMAND_VAR] = secrets.token_hex(4)
+    marks = sweep_marks() if is_multirun(args) else {}
+    for key, value in marks.items():  # each job's, in whatever process a launcher runs it
+        args = with_override(args, f"+hydra.job.env_set.{key}={value}")
+    saved, sys.argv = sys.argv, [sys.argv[0], *with_job_name_excluded(args)]
+    before = {key: os.environ.get(key) for key in marks}
+    os.environ.update(marks)  # and this process's, for the sweep's end (sweeps.SweepEnd)
     try:
         # a sweep's process waits for its jobs (in launcher workers, or here) to stop on a
         # signal and save, rather than ending them with a KeyboardInterrupt
@@ -716,8 +732,14 @@ def _main(args: list[str]) -> None:
         raise SystemExit(130) from None
     finally:
         sys.argv = saved
-        IN_SWEEP = False
+        for key, earlier in before.items():
+            if earlier is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = earlier
 
 
-if __name__ == "__main__":
-    main()
+if __name__ == "__main__":  # python -m ppo_cli.cli: the module's own globals, not a copy's
+    from ppo_cli import cli
+
+    cli.main()

@@ -466,6 +466,11 @@ EXECUTION_KEYS = ("resume", "progress", "device", "torch_threads", "algo.compile
                   *LOGGER_KEYS)
 
 
+# keys that name input columns for transfer maps and change nothing a run computes (a rerun's
+# job may differ in them: a preset's names grow with a version)
+NAMING_KEYS = ("env.obs_features", "env.state_features")
+
+
 def is_execution_key(key: str) -> bool:
     """A key (dotted) that sets how a run is executed (:data:`EXECUTION_KEYS`, or a key
     below one), not what it computes."""

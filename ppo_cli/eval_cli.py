@@ -324,7 +324,8 @@ def record_video(policy: Any, env_cfg: Any, args: EvalArgs, dest: Path, name: st
             env = make_env(dc.replace(env_cfg,
                                       kwargs={**env_cfg.kwargs, "render_mode": "rgb_array"}))
             try:
-                frames = video.record(policy, env, args.video_episodes, args.seed)
+                frames = video.record(policy, env, args.video_episodes, args.seed,
+                                      max_steps=max_steps)
             finally:
                 env.close()
     except (DependencyNotInstalled, ImportError) as e:

@@ -28,12 +28,13 @@ LOCK = ".ppo_cli.lock"
 
 def holder(run_dir: Path) -> dict[str, Any] | None:
     """Who holds ``run_dir``'s lock now (host, pid, command, since), or None where no live
-    process does."""
+    process does, or none can (a file system without flock, where :class:`RunLock` goes on
+    without the lock)."""
     path = Path(run_dir) / LOCK
     if not path.is_file():
         return None
     try:
-        fd = os.open(path, os.O_RDWR)
+        fd = os.open(path, os.O_RDONLY)  # flock needs no write access to the file
     except OSError:
         return None
     try:
@@ -41,6 +42,8 @@ def holder(run_dir: Path) -> dict[str, Any] | None:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             return read_json(path) or {}
+        except OSError:  # no locks on this file system (ENOLCK): no process holds one
+            return None
         fcntl.flock(fd, fcntl.LOCK_UN)
         return None
     finally:

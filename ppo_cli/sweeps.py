@@ -26,7 +26,7 @@ from typing import Any
 
 from hydra.experimental.callback import Callback
 
-from ppo_cli.config import is_execution_key
+from ppo_cli.config import NAMING_KEYS, is_execution_key
 from ppo_cli.errors import ConfigError
 from ppo_cli.interrupts import Interrupted, signal_name
 from ppo_cli.locks import InUse, RunLock
@@ -35,6 +35,7 @@ STATUS = "status.json"
 # the environment variable that names the sweep command a job runs under: its records carry
 # it, so that the sweep's end counts its own jobs alone
 COMMAND_VAR = "PPO_CLI_SWEEP_COMMAND"
+PID_VAR = "PPO_CLI_SWEEP_PID"  # the sweep's process (cli.sweep_marks)
 log = logging.getLogger(__name__)
 
 
@@ -64,7 +65,7 @@ def objective(summary: dict[str, Any]) -> float:
 def _differs(saved: dict[str, Any], wanted: dict[str, Any], prefix: str = "") -> str | None:
     """The first key whose value differs between two configs (as plain dicts), as text."""
     for key in sorted(set(saved) | set(wanted)):
-        if is_execution_key(f"{prefix}{key}"):
+        if is_execution_key(f"{prefix}{key}") or f"{prefix}{key}" in NAMING_KEYS:
             continue
         a, b = saved.get(key), wanted.get(key)
         if isinstance(a, dict) and isinstance(b, dict):

@@ -14,9 +14,10 @@ from ppo_cli.evaluate import Policy, memory_of
 
 
 def record(policy: Policy, env: AgentEnv, episodes: int, seed: int,
-           max_frames: int = 10_000) -> list[np.ndarray]:
+           max_frames: int = 10_000, max_steps: int | None = None) -> list[np.ndarray]:
     """Frames ``[H, W, 3]`` uint8 of ``episodes`` episodes (episode ``j`` reset with
-    ``seed + j``, as in :func:`ppo_cli.evaluate.evaluate`), the first frame of each included."""
+    ``seed + j``, as in :func:`ppo_cli.evaluate.evaluate`), the first frame of each included,
+    each to its end or to ``max_steps`` steps, where the evaluation cuts it."""
     frames: list[np.ndarray] = []
 
     def grab() -> None:
@@ -31,12 +32,14 @@ def record(policy: Policy, env: AgentEnv, episodes: int, seed: int,
         if memory is not None:
             memory.restart([0])
         grab()
+        steps = 0
         while len(frames) < max_frames:
             mask = env.action_mask[None] if env.has_action_mask else None  # type: ignore[index]
             actions = policy(obs[None], mask)
             step = env.step([a[0] for a in actions])
+            steps += 1
             grab()
-            if step.done:
+            if step.done or steps == max_steps:
                 break
             obs = step.obs
     return frames

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import signal
 from pathlib import Path
@@ -347,3 +348,21 @@ def test_a_video_that_cannot_be_made_keeps_the_evaluation(tmp_path: Path) -> Non
     assert len(written) == 1 and str(written[0]) in line
     report = json.loads(written[0].read_text())
     assert report["result"]["episodes"] == 2 and report["video"] is None
+
+
+@pytest.mark.slow
+def test_a_video_cuts_its_episodes_where_the_evaluation_does() -> None:
+    """eval.max_episode_steps cuts an evaluation episode there: the video's episode too
+    (simple_spread's own end is 25 steps; cut at 10, each episode is 11 frames)."""
+    from ppo_cli import video
+    from ppo_cli.envs import make_env
+    from ppo_cli.evaluate import random_policy
+
+    cfg = compose_cfg(["env=simple_spread"]).env
+    env = make_env(dataclasses.replace(cfg, kwargs={**cfg.kwargs, "render_mode": "rgb_array"}))
+    try:
+        policy = random_policy([env.action_spaces[a] for a in env.agents], 0)
+        assert len(video.record(policy, env, 2, seed=0)) == 2 * 26
+        assert len(video.record(policy, env, 2, seed=0, max_steps=10)) == 2 * 11
+    finally:
+        env.close()

@@ -437,6 +437,7 @@ def test_a_rerun_reads_an_older_checkpoints_config_as_a_resume_does(tmp_path: Pa
     older = copy.deepcopy(now)
     older["env"]["max_episode_steps"] = 25
     del older["env"]["time_feature"]
+    del older["env"]["state_features"]["agent_3"]  # a name the preset gained since
     now["env"]["time_feature"] = False  # the schema's default, which the older run had
     job = tmp_path / "j"
     (job / "checkpoints").mkdir(parents=True)
@@ -473,3 +474,36 @@ def test_ppo_summary_tells_a_running_job_from_a_killed_one(tmp_path: Path) -> No
         assert "| 0_seed=1 | seed=1 | running |" in p.stdout, p.stdout
     p = run_tool("ppo-summary", [str(tmp_path)], tmp_path)
     assert "| 0_seed=1 | seed=1 | unfinished |" in p.stdout, p.stdout
+
+
+def test_a_file_system_without_locks_has_no_holder(tmp_path: Path,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """flock refused (ENOLCK on some network mounts): RunLock goes on without the lock, and
+    holder() says no process holds the dir rather than raising (ppo-summary, preflight)."""
+    import errno
+    import fcntl
+
+    from ppo_cli import locks
+
+    (tmp_path / ".ppo_cli.lock").write_text("{}")
+
+    def no_locks(fd: int, op: int) -> None:
+        raise OSError(errno.ENOLCK, "No locks available")
+
+    monkeypatch.setattr(fcntl, "flock", no_locks)
+    assert locks.holder(tmp_path) is None
+    locks.check_free(tmp_path, "hydra.run.dir=x")
+
+
+@pytest.mark.e2e
+def test_two_parallel_sweeps_in_one_process_each_count_their_own_jobs(tmp_path: Path) -> None:
+    """joblib keeps its worker processes from one sweep to the next in the same process
+    (notebooks, the API, these tests): each command's mark reaches its jobs through Hydra's
+    env_set, so the second sweep counts its own jobs (it counted none, and exited 0 with a
+    failed job)."""
+    pytest.importorskip("hydra_plugins.hydra_joblib_launcher")
+    for name in ("a", "b"):
+        p = run_cli(["-m", "hydra/launcher=parallel", "hydra.launcher.n_jobs=2",
+                     "algo.lr=-1,1e-3", *TINY, f"hydra.sweep.dir={tmp_path / name}"], tmp_path)
+        assert p.returncode == 1, (name, p.stdout, p.stderr)
+        assert "1 jobs finished, 1 failed" in p.stdout, (name, p.stdout)
