@@ -338,6 +338,7 @@ def test_existing_run_dir_is_not_overwritten_and_finished_run_needs_more_steps(
     assert json.loads((run / "summary.json").read_text())["total_timesteps"] == 2048
 
 
+@pytest.mark.slow
 def test_an_extension_killed_in_its_final_evaluation_is_not_finished_and_resumes_into_it(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A finished run extended to more env steps, and killed (no end recorded) in the

@@ -379,6 +379,7 @@ def test_the_sweeps_end_counts_this_commands_jobs_only(tmp_path: Path, capsys) -
     assert "1 jobs finished, 0 failed" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_a_sweep_beside_another_on_its_dir_counts_its_own_records(
         tmp_path: Path, capsys, monkeypatch: pytest.MonkeyPatch) -> None:
     """Command A runs job s1; command B, started later on the same sweep dir, finds s1 in
