@@ -29,6 +29,9 @@ class Memory(Protocol):
 
     def acting(self, copies: Sequence[int]) -> None: ...
 
+    # optional: ``back(copy, agents)``, the agents (a mask over all of them) of ``copy``
+    # present again after a step absent, whose state starts anew as in training
+
 
 def memory_of(policy: Policy) -> Memory | None:
     """The policy's memory, where it has one (:class:`Memory`)."""
@@ -157,6 +160,8 @@ def evaluate(policy: Policy, envs: Sequence[AgentEnv], episodes: int, seed: int,
     memory = memory_of(policy)
     if memory is not None:
         memory.begin(P)
+    back = getattr(memory, "back", None)
+    absent = np.zeros((P, len(envs[0].agents)), dtype=bool)  # each copy's, after its last step
     for k in range(P):
         j = queues[k].pop(0)
         current[k] = j
@@ -182,12 +187,17 @@ def evaluate(policy: Policy, envs: Sequence[AgentEnv], episodes: int, seed: int,
                 if queues[k]:
                     current[k] = queues[k].pop(0)
                     obs[k] = envs[k].reset(seed=seed + current[k])[0]
+                    absent[k] = False
                     if memory is not None:
                         memory.restart([k])
                 else:
                     del current[k]
             else:
                 obs[k] = s.obs
+                alive = np.asarray(s.alive, dtype=bool)
+                if back is not None and (absent[k] & alive).any():
+                    back(k, absent[k] & alive)
+                absent[k] = ~alive
     return EvalResult.of(returns, lengths, terminated, cut)
 
 

@@ -79,12 +79,20 @@ class GroupPolicy:
         memory = self.agent.actor_memory
         if memory is not None:
             self.state = memory.initial(copies, len(self.rows), device=self.device)
-            self.fresh = torch.ones(copies, dtype=torch.bool, device=self.device)
+            self.fresh = torch.ones((copies, len(self.rows)), dtype=torch.bool,
+                                    device=self.device)
             self.copies = list(range(copies))
 
     def restart(self, copies: Sequence[int]) -> None:
         if self.fresh is not None:
             self.fresh[list(copies)] = True
+
+    def back(self, copy: int, agents: np.ndarray) -> None:
+        """``agents`` (a mask over all the env's agents) of ``copy`` are present again after
+        a step absent: their state starts anew at their next step, as in training."""
+        if self.fresh is not None:
+            mine = torch.as_tensor(np.asarray(agents)[self.rows], device=self.device)
+            self.fresh[copy] |= mine
 
     def acting(self, copies: Sequence[int]) -> None:
         self.copies = list(copies)
@@ -112,7 +120,7 @@ class GroupPolicy:
             self.begin(o.shape[0])
         assert self.state is not None and self.fresh is not None
         rows = self.copies
-        start = self.fresh[rows, None].expand(len(rows), len(self.rows))
+        start = self.fresh[rows]
         legal = self.legal(mask)
         dist, self.state[rows] = self.agent.dist_sequence(
             self.agent.actor_input(o)[None], self.state[rows], start[None],
@@ -175,6 +183,10 @@ class JointPolicy:
     def acting(self, copies: Sequence[int]) -> None:
         for p in self.policies:
             p.acting(copies)
+
+    def back(self, copy: int, agents: np.ndarray) -> None:
+        for p in self.policies:
+            p.back(copy, agents)
 
 
 def joint_policy(policies: Sequence[GroupPolicy], num_agents: int, deterministic: bool,

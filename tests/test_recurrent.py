@@ -593,3 +593,48 @@ def test_the_bounds_loss_on_sequences_reads_each_rows_own_mean() -> None:
     ((excess, mine),) = seen
     assert excess.numel() > 0 and (mine > 0.5).all()  # every mean past the bound
     torch.testing.assert_close(excess, mine, rtol=1e-3, atol=1e-3)
+
+
+def test_an_agent_present_again_after_a_step_absent_starts_its_state_anew_in_evaluation(
+        ) -> None:
+    """As in training: evaluate() tells the memory which agents of a copy are back after a
+    step absent, and the policy starts their state anew there, the others' kept."""
+    from ppo_cli.envs.types import Step
+    from ppo_cli.evaluate import evaluate
+    from ppo_cli.policy import GroupPolicy
+
+    class Blinking:  # agent b is absent after the first step and back after the second
+        agents, obs_dim, has_action_mask, action_mask = ["a", "b"], 4, False, None
+
+        def reset(self, seed: int | None = None) -> tuple:
+            self.t = 0
+            return np.ones((2, 4), np.float32), np.ones(8, np.float32), np.ones(2, bool)
+
+        def step(self, actions: list) -> Step:
+            self.t += 1
+            alive = np.array([True, self.t != 1])
+            zeros = np.zeros(2, bool)
+            return Step(np.full((2, 4), self.t, np.float32), np.ones(8, np.float32), alive,
+                        np.zeros(2, np.float32), zeros, zeros, done=self.t == 3)
+
+    class Told(Recorder):
+        def back(self, copy: int, agents: np.ndarray) -> None:
+            self.calls.append(("back", (copy, agents.tolist())))
+
+    told = Told()
+    evaluate(told, [Blinking()], episodes=1, seed=0)
+    assert [c for c in told.calls if c[0] == "back"] == [("back", (0, [False, True]))]
+
+    cfg = tiny_cartpole(**{"model.recurrent": "gru"})
+    space = gym.spaces.Discrete(2)
+    policy = GroupPolicy(Group("ab", ("a", "b"), (0, 1)), 4, 8, space, cfg, torch.device("cpu"))
+    obs = np.random.default_rng(0).normal(size=(1, 2, 4)).astype(np.float32)
+    policy.begin(1)
+    policy.acting([0])
+    policy.act(obs, None, True)
+    once = policy.state.clone()  # type: ignore[union-attr]
+    policy.back(0, np.array([False, True]))
+    policy.act(obs, None, True)
+    state = policy.state  # type: ignore[union-attr]
+    torch.testing.assert_close(state[0, 1], once[0, 1])  # b: from a fresh state, as at first
+    assert not torch.allclose(state[0, 0], once[0, 0])  # a: carried on
