@@ -349,7 +349,7 @@ def run(cfg: Any) -> float:
     from hydra.types import RunMode
 
     from ppo_cli.loggers import SweepInfo
-    from ppo_cli.sweeps import objective
+    from ppo_cli.sweeps import SWEEP, objective
     from ppo_cli.sweeps import run_job as sweep_job
 
     hc = HydraConfig.get()
@@ -589,10 +589,6 @@ def with_override(argv: list[str], override: str) -> list[str]:
     return [*argv[:at], override, *argv[at:]]
 
 
-# the stop mark of a sweep's own process, around its jobs
-SWEEP = Interrupts()  # forward: set for joblib's workers (sweeps.SweepEnd)
-
-
 def sweep_marks() -> dict[str, str]:
     """What a sweep command gives each of its jobs (Hydra's ``hydra.job.env_set``, which
     every launcher applies where it runs the job): the command's own mark, which its jobs'
@@ -704,6 +700,8 @@ def _main(args: list[str]) -> None:
         args = with_short_job_names(args)
     except ConfigError as e:
         fail(str(e))
+    from ppo_cli.sweeps import SWEEP
+
     SWEEP.signum, SWEEP.forward = None, False  # SweepEnd sets forward for joblib
     marks = sweep_marks() if is_multirun(args) else {}
     for key, value in marks.items():  # each job's, in whatever process a launcher runs it

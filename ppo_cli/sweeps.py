@@ -28,7 +28,7 @@ from hydra.experimental.callback import Callback
 
 from ppo_cli.config import NAMING_KEYS, is_execution_key
 from ppo_cli.errors import ConfigError
-from ppo_cli.interrupts import Interrupted, signal_name
+from ppo_cli.interrupts import Interrupted, Interrupts, signal_name
 from ppo_cli.locks import InUse, RunLock
 
 STATUS = "status.json"
@@ -37,6 +37,9 @@ STATUS = "status.json"
 COMMAND_VAR = "PPO_CLI_SWEEP_COMMAND"
 PID_VAR = "PPO_CLI_SWEEP_PID"  # the sweep's process (cli.sweep_marks)
 log = logging.getLogger(__name__)
+# the stop mark of a sweep's own process, around its jobs (ppo-train's main holds it;
+# forward: set for joblib's workers, SweepEnd)
+SWEEP = Interrupts()
 
 
 def read_status(run_dir: Path) -> dict[str, Any] | None:
@@ -48,11 +51,17 @@ def read_status(run_dir: Path) -> dict[str, Any] | None:
     return data if data is not None and isinstance(data.get("status"), str) else None
 
 
+def stamped(**fields: Any) -> dict[str, Any]:
+    """A job's record: its time and its sweep command's mark (:data:`COMMAND_VAR`), then
+    ``fields``."""
+    return {"time": time.strftime("%Y-%m-%dT%H:%M:%S"), "command": os.environ.get(COMMAND_VAR),
+            **fields}
+
+
 def write_status(run_dir: Path, **fields: Any) -> None:
     from ppo_cli.files import write_json
 
-    write_json(Path(run_dir) / STATUS, {"time": time.strftime("%Y-%m-%dT%H:%M:%S"),
-                                        "command": os.environ.get(COMMAND_VAR), **fields})
+    write_json(Path(run_dir) / STATUS, stamped(**fields))
 
 
 def objective(summary: dict[str, Any]) -> float:
@@ -150,9 +159,7 @@ def run_job(run_dir: Path, overrides: list[str], config: Callable[[], dict[str, 
 
             name = hashlib.sha1(str(Path(run_dir).resolve()).encode()).hexdigest()[:16]
             write_json(Path(sweep_dir) / IN_USE / f"{name}.json",
-                       {"time": time.strftime("%Y-%m-%dT%H:%M:%S"),
-                        "command": os.environ.get(COMMAND_VAR), "status": "refused",
-                        "job": str(run_dir), "error": str(e)})
+                       stamped(status="refused", job=str(run_dir), error=str(e)))
         return math.nan
     except ConfigError as e:  # the dir holds another run: nothing of it is touched
         print(f"ppo-train: error: {e}", file=sys.stderr)  # the job goes on: no exit
@@ -193,7 +200,6 @@ class SweepEnd(Callback):
     def on_multirun_start(self, config: Any, **kwargs: Any) -> None:
         from omegaconf import OmegaConf
 
-        from ppo_cli import cli
         from ppo_cli.files import write_json
         from ppo_cli.loggers import SWEEP_FILE
 
@@ -202,7 +208,7 @@ class SweepEnd(Callback):
         # (kill, docker stop) misses: it passes its signals on to them. Not to other
         # launchers' children (Ray's daemons, submitit's jobs, which take their own signals)
         target = str(OmegaConf.select(hydra, "launcher._target_", default="")).lower()
-        cli.SWEEP.forward = "joblib" in target
+        SWEEP.forward = "joblib" in target
         params = OmegaConf.select(hydra, "sweeper.params", default=None)
         keys = swept_keys(list(hydra.overrides.task),
                           list(params.keys()) if params is not None else [])

@@ -428,9 +428,8 @@ def test_metrics_go_out_at_iteration_ends_only() -> None:
 @pytest.mark.slow
 def test_a_signal_between_two_jobs_stops_the_sweep_before_the_next(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """Between jobs the sweep's own process holds the mark (cli.SWEEP); the next job takes it
+    """Between jobs the sweep's own process holds the mark (sweeps.SWEEP); the next job takes it
     at its first safe point. (A launcher's workers stop on the signal themselves.)"""
-    import ppo_cli.cli as cli
     import ppo_cli.sweeps as sweeps
 
     real = sweeps.write_status
@@ -438,7 +437,7 @@ def test_a_signal_between_two_jobs_stops_the_sweep_before_the_next(
     def write_status(run_dir, **fields):  # type: ignore[no-untyped-def]
         real(run_dir, **fields)
         if fields.get("status") == "finished":
-            cli.SWEEP.request(signal.SIGTERM)  # as its handler does, once the job is over
+            sweeps.SWEEP.request(signal.SIGTERM)  # as its handler does, once the job is over
 
     monkeypatch.setattr(sweeps, "write_status", write_status)
     sweep, args = two_seeds(tmp_path, "total_timesteps=256")
