@@ -313,14 +313,6 @@ class World:
 
         return self._all_reduce(t.clone(memory_format=torch.contiguous_format))
 
-    def any(self, flag: bool) -> bool:
-        """Whether ``flag`` is true on any rank (every rank gets the same answer)."""
-        if not self.active:
-            return flag
-        import torch
-
-        return bool(self._all_reduce(torch.tensor([float(flag)])).item() > 0)
-
     @contextlib.contextmanager
     def alone(self) -> Iterator[None]:
         """The main rank's work that the other ranks wait for (the evaluations), followed by

@@ -122,7 +122,7 @@ def rank_main(rank: int, store: str, out_dir: str) -> None:
     world = World(rank=rank, size=2, local_size=2)  # as torchrun says: both on this machine
     _, batch = _batch(N, 1)
     out = {"gloo": {"updates": updates(batch, world), "statistics": statistics(world),
-                    "any": [world.any(rank == 1), world.any(False)], "sums": sums(world)}}
+                    "any": [world.agree(rank == 1), world.agree(False)], "sums": sums(world)}}
     if SharedSum.supported():
         fallocate = os.posix_fallocate  # a full /dev/shm: no segment, on either rank
 
@@ -137,7 +137,7 @@ def rank_main(rank: int, store: str, out_dir: str) -> None:
         world.local_sum = SharedSum.open(world)
         assert world.local_sum is not None
         out["shared"] = {"updates": updates(batch, world), "statistics": statistics(world),
-                         "any": [world.any(rank == 1), world.any(False)], "sums": sums(world),
+                         "any": [world.agree(rank == 1), world.agree(False)], "sums": sums(world),
                          "count": world.local_sum.count, "no_room": no_room}
         try:  # one rank's sum of 3 values, the other's of 4
             world.sum(torch.ones(3 + rank))
