@@ -602,8 +602,10 @@ def horizon_of(cfg: EnvConfig) -> int | None:
     return None if cycles is None else int(cycles)
 
 
-# families whose envs end their episodes by their own step limit (env.max_episode_steps refused)
-OWN_LIMIT_FAMILIES = ("pettingzoo", "aec")
+# the PettingZoo families: their envs have a state() of their own, and end their episodes by
+# their own step limit (env.max_episode_steps refused)
+PETTINGZOO_FAMILIES = ("pettingzoo", "aec")
+OWN_LIMIT_FAMILIES = PETTINGZOO_FAMILIES
 
 
 def saved_config(config: dict[str, Any]) -> dict[str, Any]:
@@ -633,7 +635,7 @@ def _check_step_limit(env: EnvConfig) -> None:
 
 def _check_state(env: EnvConfig) -> None:
     """env.state='env': only a PettingZoo env has a state() of its own."""
-    if env.state == "env" and env.family not in ("pettingzoo", "aec"):
+    if env.state == "env" and env.family not in PETTINGZOO_FAMILIES:
         raise ConfigError(f"env.state='env': an env.family={env.family} env has no state() of "
                           "its own (its global state is the agents' observations, "
                           "concatenated); use env.state=auto")

@@ -168,15 +168,19 @@ def _map(spec: dict[str, str], target_features: dict[str, str], target_width: in
     return pairs
 
 
+def _memory_first(cfg: TrainConfig) -> bool:
+    """A recurrent layer reads the inputs (the flag means nothing without a recurrent layer:
+    the cartpole_novel preset sets it)."""
+    return cfg.model.recurrent is not None and cfg.model.recurrent_first
+
+
 def _check_recurrent_first(cfg: TrainConfig, src_cfg: TrainConfig) -> None:
     """With ``model.recurrent_first``, a network's observations (the critic's, the state) go
     into its recurrent layer, and the first Linear layer reads that layer's outputs: the maps
     and ``transfer.layers=first``, which take the first Linear layer as the one that reads
     the inputs, would write into the wrong layer; and a source whose layers read other inputs
     has no layer to copy into the same place."""
-    # (the flag means nothing without a recurrent layer: the cartpole_novel preset sets it)
-    mine = cfg.model.recurrent is not None and cfg.model.recurrent_first
-    theirs = src_cfg.model.recurrent is not None and src_cfg.model.recurrent_first
+    mine, theirs = _memory_first(cfg), _memory_first(src_cfg)
     if not (mine or theirs):
         return
     tr = cfg.transfer
@@ -205,6 +209,8 @@ def initializer(cfg: TrainConfig) -> Callable[[Sequence[GroupLearner]], dict[str
     data = runs.load_checkpoint(path)
     src_cfg = runs.run_config(data)
     _check_recurrent_first(cfg, src_cfg)
+
+    first_memory = _memory_first(cfg)  # the source's the same (_check_recurrent_first)
 
     def apply(learners: Sequence[GroupLearner]) -> dict[str, Any]:
         names = [g.group.name for g in learners]
@@ -236,8 +242,6 @@ def initializer(cfg: TrainConfig) -> Callable[[Sequence[GroupLearner]], dict[str
                                 src_cfg.env.obs_features, source[actor_in].shape[1], "obs_map")
                            if tr.obs_map else None)
                 actor = ("actor_body.", "actor_memory.", "head.")
-                # the source's flag is the same (_check_recurrent_first)
-                first_memory = cfg.model.recurrent is not None and cfg.model.recurrent_first
                 later = tr.layers == "all"
                 # a share below 1 needs the head copied (config.validate): its fresh values
                 head_fresh = ({k: v.clone() for k, v in target.items() if k.startswith("head.")}
