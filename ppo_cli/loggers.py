@@ -232,6 +232,8 @@ def _hparam_value(value: Any) -> float | int | str:
 def run_hparams(cfg: TrainConfig, sweep: SweepInfo | None = None) -> HParams:
     """The run's config as dotted keys (the keys that do not define a run left out), the keys
     its sweep sweeps first; a swept config group (``env=cartpole,acrobot``) as its preset."""
+    from ppo_cli.config import is_execution_key
+
     flat = flatten(cfg.to_dict())
     swept = sweep.swept() if sweep is not None else []
     choices = sweep.choices() if sweep is not None else {}
@@ -247,8 +249,6 @@ def run_hparams(cfg: TrainConfig, sweep: SweepInfo | None = None) -> HParams:
                     values[k] = _hparam_value(v)
     first = tuple(values)
     for key, value in flat.items():
-        from ppo_cli.config import is_execution_key
-
         if key not in values and not is_execution_key(key):
             values[key] = _hparam_value(value)
     return HParams(values, first)
